@@ -1,0 +1,392 @@
+"""Warp kernels over (member, cell): they index arrays and call the physics.
+
+Scheme (per member, on its own time step): finite volumes, MUSCL (minmod)
+reconstruction of h and u, HLL fluxes (pressure-only flux between two resting
+cells), Heun (SSP-RK2) in time, gravity as an explicit source and Coulomb
+friction as a bounded impulse applied after each stage (exact arrest).
+
+Two launch shapes share every @wp.func below:
+
+* ``advance_members_serial`` -- one thread per member looping over its cells
+  and over many steps per launch (fluxes carried from cell to cell). Fastest on
+  the single-threaded CPU backend (see TOOLCHAIN.md, and docs/performance.md).
+* ``interface_flux_kernel`` / ``stage_one_kernel`` / ``stage_two_kernel`` /
+  ``finish_step_kernel`` -- one thread per interface or cell, one step per
+  four launches, no host synchronisation; for CUDA (recordable in a graph).
+
+Per-member reductions (largest wave speed, largest |q|, last wet cell) use
+atomic max/min, whose result does not depend on thread order.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import warp as wp
+
+from .physics import (coulomb_friction, friction_threshold, gravity_impulse, hll_flux,
+                      minmod, rest_flux, velocity, wave_speed)
+
+# Member status codes (stored in the zarr store; see solver.Status).
+RUNNING = wp.constant(0)
+ARRESTED = wp.constant(1)
+LEFT_CHUTE = wp.constant(2)
+LIMIT_REACHED = wp.constant(3)
+FAILED = wp.constant(4)
+# Reasons (see solver.Reason).
+REASON_NONE = wp.constant(0)
+REASON_TIME_LIMIT = wp.constant(1)
+REASON_STEP_LIMIT = wp.constant(2)
+REASON_NOT_FINITE = wp.constant(3)
+REASON_NEGATIVE_DEPTH = wp.constant(4)
+REASON_VELOCITY_BLOWUP = wp.constant(5)
+REASON_ALL_MASS_LEFT = wp.constant(6)
+
+# Cells a step can wet beyond the last wet one: one per Heun stage (CFL < 1),
+# plus the cell whose flux reads it.
+WET_MARGIN = 3
+
+
+@wp.struct
+class Members:
+    """Per-member parameters, clocks and bookkeeping; every array has shape (member,)."""
+
+    gravity_term: wp.array(dtype=wp.float64)
+    friction_term: wp.array(dtype=wp.float64)
+    n_cells: wp.array(dtype=wp.int32)  # cells between the back wall and the chute end
+    t_max: wp.array(dtype=wp.float64)
+    lock_mass: wp.array(dtype=wp.float64)
+    t: wp.array(dtype=wp.float64)
+    dt: wp.array(dtype=wp.float64)
+    step: wp.array(dtype=wp.int32)
+    status: wp.array(dtype=wp.int32)
+    reason: wp.array(dtype=wp.int32)
+    wet_end: wp.array(dtype=wp.int32)  # index of the last cell deeper than h_dry
+    mass_out: wp.array(dtype=wp.float64)  # mass that has left through the chute end
+    outflow_step: wp.array(dtype=wp.float64)
+    was_at_rest: wp.array(dtype=wp.int32)
+    rest_since: wp.array(dtype=wp.float64)
+    wall_moving: wp.array(dtype=wp.int32)
+    t_wall_arrest: wp.array(dtype=wp.float64)
+    t_stop: wp.array(dtype=wp.float64)
+    # reductions over the cells of the step in progress
+    speed_next: wp.array(dtype=wp.float64)
+    q_abs_max: wp.array(dtype=wp.float64)
+    h_min: wp.array(dtype=wp.float64)
+    wet_next: wp.array(dtype=wp.int32)
+
+
+@wp.struct
+class StepConstants:
+    """Scalars shared by all members of a solve (dimensionless)."""
+
+    dx: wp.float64
+    cfl: wp.float64
+    h_dry: wp.float64
+    max_steps: wp.int32
+    velocity_blowup: wp.float64
+
+
+# --------------------------------------------------------------------------- grid functions
+
+
+@wp.func
+def load_cell(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), m: int, i: int, n: int):
+    """(h, q) of cell i, ghost cells included: a reflecting wall at x = 0 (mirror
+    image, velocity reversed) and an open chute end (copy, no inflow)."""
+    if i < 0:
+        j = -1 - i
+        return h[m, j], -q[m, j]
+    if i >= n:
+        return h[m, n - 1], wp.max(q[m, n - 1], type(q[m, n - 1])(0.0))
+    return h[m, i], q[m, i]
+
+
+@wp.func
+def interface_flux(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), m: int, i: int, n: int,
+                   h_dry: Any):
+    """Numerical flux (mass, momentum) through interface i, between cells i-1 and i."""
+    h_a, q_a = load_cell(h, q, m, i - 2, n)
+    h_b, q_b = load_cell(h, q, m, i - 1, n)
+    h_c, q_c = load_cell(h, q, m, i, n)
+    h_d, q_d = load_cell(h, q, m, i + 1, n)
+    u_a = velocity(h_a, q_a, h_dry)
+    u_b = velocity(h_b, q_b, h_dry)
+    u_c = velocity(h_c, q_c, h_dry)
+    u_d = velocity(h_d, q_d, h_dry)
+    half = type(h_a)(0.5)
+    h_left = h_b + half * minmod(h_b - h_a, h_c - h_b)
+    u_left = u_b + half * minmod(u_b - u_a, u_c - u_b)
+    h_right = h_c - half * minmod(h_c - h_b, h_d - h_c)
+    u_right = u_c - half * minmod(u_c - u_b, u_d - u_c)
+    zero = type(h_a)(0.0)
+    f_mass = zero
+    f_mom = zero
+    if q_b == zero and q_c == zero:
+        f_mass, f_mom = rest_flux(h_left, h_right)
+    else:
+        f_mass, f_mom = hll_flux(h_left, u_left, h_right, u_right, h_dry)
+    if i == 0:
+        f_mass = zero  # the back wall: no mass crosses it, exactly
+    return f_mass, f_mom
+
+
+@wp.func
+def stage_one_update(h: Any, q: Any, f_mass_left: Any, f_mom_left: Any, f_mass_right: Any,
+                     f_mom_right: Any, dt: Any, dx: Any, gravity_term: Any, friction_term: Any,
+                     h_dry: Any):
+    """Forward-Euler stage: returns (h1, q1, drive), drive = the frictionless momentum impulse."""
+    ratio = dt / dx
+    h_stage = h - ratio * (f_mass_right - f_mass_left)
+    drive = -ratio * (f_mom_right - f_mom_left) + gravity_impulse(h, gravity_term, dt)
+    q_stage = coulomb_friction(q + drive, friction_threshold(h, friction_term, dt))
+    if h_stage <= h_dry:
+        q_stage = type(h)(0.0)
+    return h_stage, q_stage, drive
+
+
+@wp.func
+def stage_two_update(h: Any, q: Any, h_stage: Any, drive_stage_one: Any, f_mass_left: Any,
+                     f_mom_left: Any, f_mass_right: Any, f_mom_right: Any, dt: Any, dx: Any,
+                     gravity_term: Any, friction_term: Any, h_dry: Any):
+    """Heun's second stage: the average of both stages' impulses, friction with the average depth."""
+    half = type(h)(0.5)
+    ratio = dt / dx
+    h_new = half * (h + h_stage - ratio * (f_mass_right - f_mass_left))
+    drive = -ratio * (f_mom_right - f_mom_left) + gravity_impulse(h_stage, gravity_term, dt)
+    q_new = coulomb_friction(q + half * (drive_stage_one + drive),
+                             friction_threshold(half * (h + h_stage), friction_term, dt))
+    if h_new <= h_dry:
+        q_new = type(h)(0.0)
+    return h_new, q_new
+
+
+@wp.func
+def active_cells(members: Members, m: int):
+    """Cells this step can change: up to WET_MARGIN beyond the last wet cell."""
+    return wp.min(members.n_cells[m], members.wet_end[m] + WET_MARGIN)
+
+
+@wp.func
+def finish_member_step(members: Members, m: int, q_wall: wp.float64, c: StepConstants):
+    """After a step: advance the clock, classify the member, choose its next dt."""
+    dt = members.dt[m]
+    t = members.t[m] + dt
+    members.t[m] = t
+    step = members.step[m] + 1
+    members.step[m] = step
+    speed = members.speed_next[m]
+    members.mass_out[m] = members.mass_out[m] + members.outflow_step[m]
+    status = RUNNING
+    reason = REASON_NONE
+    # Wall: the time the back-wall cell last came to rest.
+    zero = wp.float64(0.0)
+    if q_wall != zero:
+        members.wall_moving[m] = 1
+    elif members.wall_moving[m] == 1:
+        members.wall_moving[m] = 0
+        members.t_wall_arrest[m] = t
+    # A step that starts and ends with every cell exactly at rest leaves the
+    # state unchanged (no mass moves between resting cells): arrested for good.
+    if members.q_abs_max[m] == zero:
+        if members.was_at_rest[m] == 1:
+            status = ARRESTED
+            members.t_stop[m] = members.rest_since[m]
+        else:
+            members.rest_since[m] = t
+        members.was_at_rest[m] = 1
+    else:
+        members.was_at_rest[m] = 0
+    if not wp.isfinite(speed) or not wp.isfinite(members.h_min[m]):
+        status = FAILED
+        reason = REASON_NOT_FINITE
+    elif members.h_min[m] < -c.h_dry:
+        status = FAILED
+        reason = REASON_NEGATIVE_DEPTH
+    elif speed > c.velocity_blowup:
+        status = FAILED
+        reason = REASON_VELOCITY_BLOWUP
+    elif status == RUNNING:
+        if members.mass_out[m] >= members.lock_mass[m] * wp.float64(1.0 - 1.0e-9):
+            status = LEFT_CHUTE
+            reason = REASON_ALL_MASS_LEFT
+            members.t_stop[m] = t
+        elif t >= members.t_max[m] * wp.float64(1.0 - 1.0e-12):
+            status = LIMIT_REACHED
+            reason = REASON_TIME_LIMIT
+        elif step >= c.max_steps:
+            status = LIMIT_REACHED
+            reason = REASON_STEP_LIMIT
+    members.status[m] = status
+    members.reason[m] = reason
+    members.wet_end[m] = members.wet_next[m]
+    members.dt[m] = wp.min(c.cfl * c.dx / wp.max(speed, wp.float64(1.0e-30)), members.t_max[m] - t)
+    members.speed_next[m] = zero
+    members.q_abs_max[m] = zero
+    members.h_min[m] = zero
+    members.wet_next[m] = 0
+    members.outflow_step[m] = zero
+
+
+# --------------------------------------------------------------------------- one thread per member
+
+
+@wp.kernel(enable_backward=False)
+def advance_members_serial(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
+                           h_stage: wp.array2d(dtype=Any), q_stage: wp.array2d(dtype=Any),
+                           drive_stage: wp.array2d(dtype=Any), members: Members,
+                           c: StepConstants, n_steps: int):
+    """Up to n_steps Heun steps of one member (thread = member); stops with the member."""
+    m = wp.tid()
+    zero = h[m, 0] - h[m, 0]
+    h_dry = type(zero)(c.h_dry)
+    dx = type(zero)(c.dx)
+    gravity_term = type(zero)(members.gravity_term[m])
+    friction_term = type(zero)(members.friction_term[m])
+    n = members.n_cells[m]
+    for _step in range(n_steps):
+        if members.status[m] != RUNNING:
+            break
+        dt = type(zero)(members.dt[m])
+        n_active = active_cells(members, m)
+        f_mass_left, f_mom_left = interface_flux(h, q, m, 0, n, h_dry)
+        outflow = zero
+        for i in range(n_active):
+            f_mass_right, f_mom_right = interface_flux(h, q, m, i + 1, n, h_dry)
+            h1, q1, drive = stage_one_update(h[m, i], q[m, i], f_mass_left, f_mom_left,
+                                             f_mass_right, f_mom_right, dt, dx,
+                                             gravity_term, friction_term, h_dry)
+            h_stage[m, i] = h1
+            q_stage[m, i] = q1
+            drive_stage[m, i] = drive
+            f_mass_left = f_mass_right
+            f_mom_left = f_mom_right
+            if i == n - 1:
+                outflow = f_mass_right
+        speed = zero
+        q_abs_max = zero
+        h_min = zero
+        wet_next = int(0)
+        f_mass_left, f_mom_left = interface_flux(h_stage, q_stage, m, 0, n, h_dry)
+        for i in range(n_active):
+            f_mass_right, f_mom_right = interface_flux(h_stage, q_stage, m, i + 1, n, h_dry)
+            h_new, q_new = stage_two_update(h[m, i], q[m, i], h_stage[m, i], drive_stage[m, i],
+                                            f_mass_left, f_mom_left, f_mass_right, f_mom_right,
+                                            dt, dx, gravity_term, friction_term, h_dry)
+            h[m, i] = h_new
+            q[m, i] = q_new
+            f_mass_left = f_mass_right
+            f_mom_left = f_mom_right
+            speed = wp.max(speed, wave_speed(h_new, q_new, h_dry))
+            q_abs_max = wp.max(q_abs_max, wp.abs(q_new))
+            h_min = wp.min(h_min, h_new)
+            if h_new > h_dry:
+                wet_next = i
+            if i == n - 1:
+                outflow = type(zero)(0.5) * dt * (outflow + f_mass_right)
+        members.speed_next[m] = wp.float64(speed)
+        members.q_abs_max[m] = wp.float64(q_abs_max)
+        members.h_min[m] = wp.float64(h_min)
+        members.wet_next[m] = wet_next
+        members.outflow_step[m] = wp.float64(outflow)
+        finish_member_step(members, m, wp.float64(q[m, 0]), c)
+
+
+# --------------------------------------------------------------------------- one thread per cell
+
+
+@wp.kernel(enable_backward=False)
+def interface_flux_kernel(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
+                          f_mass: wp.array2d(dtype=Any), f_mom: wp.array2d(dtype=Any),
+                          members: Members, c: StepConstants):
+    """Fluxes through every interface 0..n_active of every running member."""
+    m, i = wp.tid()
+    if members.status[m] != RUNNING or i > active_cells(members, m):
+        return
+    fm, fq = interface_flux(h, q, m, i, members.n_cells[m], type(h[m, 0])(c.h_dry))
+    f_mass[m, i] = fm
+    f_mom[m, i] = fq
+
+
+@wp.kernel(enable_backward=False)
+def stage_one_kernel(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
+                     f_mass: wp.array2d(dtype=Any), f_mom: wp.array2d(dtype=Any),
+                     h_stage: wp.array2d(dtype=Any), q_stage: wp.array2d(dtype=Any),
+                     drive_stage: wp.array2d(dtype=Any), members: Members, c: StepConstants):
+    m, i = wp.tid()
+    if members.status[m] != RUNNING or i >= active_cells(members, m):
+        return
+    zero = h[m, i] - h[m, i]
+    dt = type(zero)(members.dt[m])
+    h1, q1, drive = stage_one_update(h[m, i], q[m, i], f_mass[m, i], f_mom[m, i],
+                                     f_mass[m, i + 1], f_mom[m, i + 1], dt, type(zero)(c.dx),
+                                     type(zero)(members.gravity_term[m]),
+                                     type(zero)(members.friction_term[m]), type(zero)(c.h_dry))
+    h_stage[m, i] = h1
+    q_stage[m, i] = q1
+    drive_stage[m, i] = drive
+    if i == members.n_cells[m] - 1:
+        members.outflow_step[m] = wp.float64(f_mass[m, i + 1])
+
+
+@wp.kernel(enable_backward=False)
+def stage_two_kernel(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
+                     h_stage: wp.array2d(dtype=Any), drive_stage: wp.array2d(dtype=Any),
+                     f_mass: wp.array2d(dtype=Any), f_mom: wp.array2d(dtype=Any),
+                     members: Members, c: StepConstants):
+    m, i = wp.tid()
+    if members.status[m] != RUNNING or i >= active_cells(members, m):
+        return
+    zero = h[m, i] - h[m, i]
+    dt = type(zero)(members.dt[m])
+    h_dry = type(zero)(c.h_dry)
+    h_new, q_new = stage_two_update(h[m, i], q[m, i], h_stage[m, i], drive_stage[m, i],
+                                    f_mass[m, i], f_mom[m, i], f_mass[m, i + 1], f_mom[m, i + 1],
+                                    dt, type(zero)(c.dx), type(zero)(members.gravity_term[m]),
+                                    type(zero)(members.friction_term[m]), h_dry)
+    h[m, i] = h_new
+    q[m, i] = q_new
+    wp.atomic_max(members.speed_next, m, wp.float64(wave_speed(h_new, q_new, h_dry)))
+    wp.atomic_max(members.q_abs_max, m, wp.float64(wp.abs(q_new)))
+    if h_new < zero or not wp.isfinite(h_new):
+        wp.atomic_min(members.h_min, m, wp.float64(h_new))
+    if h_new > h_dry:
+        wp.atomic_max(members.wet_next, m, i)
+    if i == members.n_cells[m] - 1:
+        # only this thread touches the member's outflow: no race
+        members.outflow_step[m] = wp.float64(0.5) * members.dt[m] * (
+            members.outflow_step[m] + wp.float64(f_mass[m, i + 1]))
+
+
+@wp.kernel(enable_backward=False)
+def finish_step_kernel(q: wp.array2d(dtype=Any), members: Members, c: StepConstants):
+    m = wp.tid()
+    if members.status[m] != RUNNING:
+        return
+    finish_member_step(members, m, wp.float64(q[m, 0]), c)
+
+
+KERNELS = (advance_members_serial, interface_flux_kernel, stage_one_kernel, stage_two_kernel,
+           finish_step_kernel)
+
+
+def overload_kernels() -> None:
+    """Explicit float32/float64 overloads: a launch with mixed dtypes would otherwise
+    create an implicit overload that fails to build and breaks the whole module."""
+    for dtype in (wp.float32, wp.float64):
+        a2 = wp.array2d(dtype=dtype)
+        wp.overload(advance_members_serial, {"h": a2, "q": a2, "h_stage": a2, "q_stage": a2,
+                                             "drive_stage": a2, "members": Members,
+                                             "c": StepConstants, "n_steps": int})
+        wp.overload(interface_flux_kernel, {"h": a2, "q": a2, "f_mass": a2, "f_mom": a2,
+                                            "members": Members, "c": StepConstants})
+        wp.overload(stage_one_kernel, {"h": a2, "q": a2, "f_mass": a2, "f_mom": a2,
+                                       "h_stage": a2, "q_stage": a2, "drive_stage": a2,
+                                       "members": Members, "c": StepConstants})
+        wp.overload(stage_two_kernel, {"h": a2, "q": a2, "h_stage": a2, "drive_stage": a2,
+                                       "f_mass": a2, "f_mom": a2, "members": Members,
+                                       "c": StepConstants})
+        wp.overload(finish_step_kernel, {"q": a2, "members": Members, "c": StepConstants})
+
+
+overload_kernels()

@@ -1,0 +1,380 @@
+"""Batched slump solver: state on the device, per-member stepping and stopping, results.
+
+    members = MemberParameters.from_eps([0.3, 0.5, 0.8])
+    result = solve(members, Numerics(cells_per_lock=100), device="cpu")
+    result.h_inf, result.runout, result.status
+
+Each member has its own CFL time step, clock and status; a finished member's
+threads return at once. The host looks at the members only every
+``Numerics.steps_per_sync`` steps (on CUDA those steps replay a recorded graph).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass, field
+from enum import IntEnum
+from typing import Callable
+
+import numpy as np
+import warp as wp
+
+from . import kernels
+from .parameters import MemberParameters, Numerics, ParameterError, Scales
+
+log = logging.getLogger(__name__)
+
+
+class Status(IntEnum):
+    RUNNING = 0
+    ARRESTED = 1  # the whole layer is at rest inside the chute
+    LEFT_CHUTE = 2  # material passed the chute end (the rest, if any, is at rest)
+    LIMIT_REACHED = 3  # time or step limit before arrest
+    FAILED = 4  # the numerics went wrong for this member (see Reason)
+
+
+class Reason(IntEnum):
+    NONE = 0
+    TIME_LIMIT = 1
+    STEP_LIMIT = 2
+    NOT_FINITE = 3
+    NEGATIVE_DEPTH = 4
+    VELOCITY_BLOWUP = 5
+    ALL_MASS_LEFT = 6
+    PART_OF_MASS_LEFT = 7
+
+
+# --------------------------------------------------------------------------- devices
+
+
+_warp_ready = False
+
+
+def init_warp() -> None:
+    """Initialise Warp once, quietly (the library never changes the default device)."""
+    global _warp_ready
+    if not _warp_ready:
+        wp.config.log_level = logging.WARNING
+        wp.init()
+        _warp_ready = True
+
+
+def resolve_device(device: str | None = None) -> str:
+    """'cuda' when a GPU is present, else 'cpu'; an explicit 'cuda' without a GPU is an error."""
+    init_warp()
+    if device in (None, "auto"):
+        return "cuda:0" if wp.get_cuda_device_count() > 0 else "cpu"
+    if device == "cpu":
+        return "cpu"
+    if device.startswith("cuda"):
+        if wp.get_cuda_device_count() == 0:
+            raise ParameterError(f"device = {device!r}: no CUDA device is available; allowed: cpu")
+        return "cuda:0" if device == "cuda" else device
+    raise ParameterError(f"device = {device!r} is unknown; allowed: auto, cpu, cuda, cuda:N")
+
+
+def warp_dtype(precision: str):
+    return wp.float32 if precision == "float32" else wp.float64
+
+
+# --------------------------------------------------------------------------- results
+
+
+@dataclass
+class SolveResult:
+    """Per-member results in dimensionless units (lengths / x0, depths / h0, the paper's time).
+
+    Arrays have shape (member,) except ``deposit`` (member, cell), the final
+    depth profile (NaN beyond a member's chute end), on cell centres ``x``.
+    ``h_inf``: depth at the back wall x = 0 (see :func:`wall_depth`); ``runout``: far edge of the last cell deeper than
+    ``runout_threshold``; ``runout_mass99``: position that holds 99% of the mass
+    in the chute; ``t_wall_arrest``: time the back-wall cell last came to rest
+    (NaN if it never moved); ``t_stop``: time the whole layer came to rest
+    (NaN if it did not); ``mass_error``: (mass in chute + mass out - initial) / initial;
+    ``mass_left``: fraction of the mass that passed the chute end.
+    """
+
+    eps3: np.ndarray
+    h_inf: np.ndarray
+    runout: np.ndarray
+    runout_mass99: np.ndarray
+    t_wall_arrest: np.ndarray
+    t_stop: np.ndarray
+    mass_error: np.ndarray
+    mass_left: np.ndarray
+    steps: np.ndarray
+    status: np.ndarray
+    reason: np.ndarray
+    x: np.ndarray
+    deposit: np.ndarray
+    precision: str
+    device: str
+    runout_threshold: float = field(default=1e-3)
+
+    @property
+    def eps(self) -> np.ndarray:
+        return np.cbrt(self.eps3)
+
+    @property
+    def n_members(self) -> int:
+        return int(self.h_inf.size)
+
+    def status_names(self) -> list[str]:
+        return [Status(s).name.lower() for s in self.status]
+
+    def reason_names(self) -> list[str]:
+        return [Reason(r).name.lower() for r in self.reason]
+
+    def records(self, scales: list[Scales] | None = None, include_deposit: bool = True) -> list[dict]:
+        """One dict per member; SI units when ``scales`` (one per member) is given."""
+        out = []
+        for k in range(self.n_members):
+            length = depth = time = 1.0
+            if scales is not None:
+                s = scales[k]
+                length, depth, time = float(s.length), float(s.depth), float(s.time)
+            wet = np.isfinite(self.deposit[k])
+            rec = {
+                "eps": float(self.eps[k]),
+                "h_inf": float(self.h_inf[k]) * depth,
+                "runout": float(self.runout[k]) * length,
+                "runout_mass99": float(self.runout_mass99[k]) * length,
+                "t_wall_arrest": _json_float(self.t_wall_arrest[k] * time),
+                "t_stop": _json_float(self.t_stop[k] * time),
+                "mass_error": float(self.mass_error[k]),
+                "mass_left": float(self.mass_left[k]),
+                "steps": int(self.steps[k]),
+                "status": Status(self.status[k]).name.lower(),
+                "reason": Reason(self.reason[k]).name.lower(),
+            }
+            if include_deposit:
+                rec["deposit"] = {"x": (self.x[wet] * length).tolist(),
+                                  "h": (self.deposit[k][wet] * depth).tolist()}
+            out.append(rec)
+        return out
+
+
+def _json_float(v) -> float | None:
+    v = float(v)
+    return v if math.isfinite(v) else None
+
+
+# --------------------------------------------------------------------------- solver
+
+
+class SlumpSolver:
+    """Holds the device state of a batch of members and advances it.
+
+    ``initial_depth`` / ``initial_discharge``: optional (cell,) or (member, cell)
+    dimensionless profiles replacing the dam-break lock (h = 1 on 0 < x < 1).
+    """
+
+    def __init__(self, members: MemberParameters, numerics: Numerics = Numerics(),
+                 device: str | None = None, initial_depth=None, initial_discharge=None):
+        init_warp()
+        self.members = members
+        self.numerics = numerics
+        self.device = resolve_device(device)
+        self.dtype = warp_dtype(numerics.precision)
+        shape = numerics.kernel_shape
+        if shape == "auto":
+            shape = "cell" if self.device.startswith("cuda") else "member"
+        self.kernel_shape = shape
+        npdt = np.float32 if numerics.precision == "float32" else np.float64
+
+        dx = numerics.dx
+        self.n_cells = np.maximum(np.rint(members.domain_length * numerics.cells_per_lock),
+                                  numerics.cells_per_lock).astype(np.int32)
+        n_max = int(self.n_cells.max())
+        self.x = (np.arange(n_max) + 0.5) * dx
+        n = members.n_members
+
+        if initial_depth is None:
+            h0 = np.zeros((n, n_max), dtype=npdt)
+            h0[:, : numerics.cells_per_lock] = 1.0
+        else:
+            h0 = np.broadcast_to(np.asarray(initial_depth, dtype=npdt), (n, n_max)).copy()
+        q0 = (np.zeros((n, n_max), dtype=npdt) if initial_discharge is None else
+              np.broadcast_to(np.asarray(initial_discharge, dtype=npdt), (n, n_max)).copy())
+        outside = np.arange(n_max)[None, :] >= self.n_cells[:, None]
+        if np.any(h0[outside] != 0):
+            raise ParameterError("initial_depth must be zero beyond each member's chute end")
+        if np.any(h0 < 0) or not np.all(np.isfinite(h0)):
+            raise ParameterError("initial_depth must be finite and >= 0")
+        h_dry = numerics.dry_depth
+        wet = h0 > h_dry
+        wet_end = np.where(wet.any(axis=1), n_max - 1 - np.argmax(wet[:, ::-1], axis=1), 0)
+        self.lock_mass = h0.astype(np.float64).sum(axis=1) * dx
+        speed0 = (np.abs(np.divide(q0, h0, out=np.zeros_like(q0), where=wet)) + np.sqrt(h0)).max(axis=1)
+
+        d = self.device
+        arr = lambda a, dt: wp.array(np.ascontiguousarray(a), dtype=dt, device=d)  # noqa: E731
+        self.h = arr(h0, self.dtype)
+        self.q = arr(q0, self.dtype)
+        self.h_stage = wp.zeros_like(self.h)
+        self.q_stage = wp.zeros_like(self.h)
+        self.drive_stage = wp.zeros_like(self.h)
+        if shape == "cell":
+            self.f_mass = wp.zeros((n, n_max + 1), dtype=self.dtype, device=d)
+            self.f_mom = wp.zeros((n, n_max + 1), dtype=self.dtype, device=d)
+
+        ms = kernels.Members()
+        f64 = lambda a: arr(np.asarray(a, dtype=np.float64), wp.float64)  # noqa: E731
+        i32 = lambda a: arr(np.asarray(a, dtype=np.int32), wp.int32)  # noqa: E731
+        zeros = np.zeros(n)
+        ms.gravity_term = f64(members.gravity_term)
+        ms.friction_term = f64(members.friction_term)
+        ms.n_cells = i32(self.n_cells)
+        ms.t_max = f64(members.t_max)
+        ms.lock_mass = f64(self.lock_mass)
+        ms.t = f64(zeros)
+        ms.dt = f64(np.minimum(numerics.cfl * dx / speed0, members.t_max))
+        ms.step = i32(zeros)
+        ms.status = i32(zeros)
+        ms.reason = i32(zeros)
+        ms.wet_end = i32(wet_end)
+        ms.mass_out = f64(zeros)
+        ms.outflow_step = f64(zeros)
+        ms.was_at_rest = i32(np.all(q0 == 0, axis=1))
+        ms.rest_since = f64(zeros)
+        ms.wall_moving = i32(q0[:, 0] != 0)
+        ms.t_wall_arrest = f64(np.full(n, np.nan))
+        ms.t_stop = f64(np.full(n, np.nan))
+        ms.speed_next = f64(zeros)
+        ms.q_abs_max = f64(zeros)
+        ms.h_min = f64(zeros)
+        ms.wet_next = i32(zeros)
+        self.member_state = ms
+
+        c = kernels.StepConstants()
+        c.dx = dx
+        c.cfl = numerics.cfl
+        c.h_dry = h_dry
+        c.max_steps = min(int(numerics.max_steps), 2**31 - 1)
+        c.velocity_blowup = numerics.velocity_blowup
+        self.constants = c
+        self._graph = None
+
+    # ------------------------------------------------------------------ stepping
+
+    def _launch_cell_step(self) -> None:
+        n, n_max = self.h.shape
+        ms, c, d = self.member_state, self.constants, self.device
+        for h, q in ((self.h, self.q), (self.h_stage, self.q_stage)):
+            wp.launch(kernels.interface_flux_kernel, dim=(n, n_max + 1),
+                      inputs=[h, q, self.f_mass, self.f_mom, ms, c], device=d)
+            if h is self.h:
+                wp.launch(kernels.stage_one_kernel, dim=(n, n_max),
+                          inputs=[self.h, self.q, self.f_mass, self.f_mom, self.h_stage,
+                                  self.q_stage, self.drive_stage, ms, c], device=d)
+        wp.launch(kernels.stage_two_kernel, dim=(n, n_max),
+                  inputs=[self.h, self.q, self.h_stage, self.drive_stage, self.f_mass,
+                          self.f_mom, ms, c], device=d)
+        wp.launch(kernels.finish_step_kernel, dim=n, inputs=[self.q, ms, c], device=d)
+
+    def advance(self, n_steps: int) -> None:
+        """Queue up to n_steps steps for every running member (no host synchronisation)."""
+        if self.kernel_shape == "member":
+            wp.launch(kernels.advance_members_serial, dim=self.h.shape[0],
+                      inputs=[self.h, self.q, self.h_stage, self.q_stage, self.drive_stage,
+                              self.member_state, self.constants, int(n_steps)],
+                      device=self.device)
+            return
+        if self.device.startswith("cuda") and n_steps == self.numerics.steps_per_sync:
+            if self._graph is None:
+                self._launch_cell_step()  # loads the module outside the capture
+                with wp.ScopedCapture(device=self.device) as capture:
+                    for _ in range(n_steps):
+                        self._launch_cell_step()
+                self._graph = capture.graph
+            wp.capture_launch(self._graph)
+            return
+        for _ in range(n_steps):
+            self._launch_cell_step()
+
+    def n_running(self) -> int:
+        return int(np.count_nonzero(self.member_state.status.numpy() == Status.RUNNING))
+
+    def run(self, progress: Callable[[int, int], None] | None = None) -> "SolveResult":
+        """Advance until every member has stopped; ``progress(n_finished, n_members)``."""
+        n = self.members.n_members
+        while True:
+            running = self.n_running()
+            if progress is not None:
+                progress(n - running, n)
+            if running == 0:
+                break
+            self.advance(self.numerics.steps_per_sync)
+        return self.result()
+
+    # ------------------------------------------------------------------ results
+
+    def result(self) -> SolveResult:
+        ms, num = self.member_state, self.numerics
+        dx = num.dx
+        h = self.h.numpy().astype(np.float64)
+        status = ms.status.numpy().copy()
+        reason = ms.reason.numpy().copy()
+        mass_out = ms.mass_out.numpy()
+        inside = np.arange(h.shape[1])[None, :] < self.n_cells[:, None]
+        deposit = np.where(inside, h, np.nan)
+        mass_in = np.where(inside, h, 0.0).sum(axis=1) * dx
+        mass_left = mass_out / self.lock_mass
+        partly = (status == Status.ARRESTED) & (mass_left > 1e-9)
+        status[partly] = Status.LEFT_CHUTE
+        reason[partly] = Reason.PART_OF_MASS_LEFT
+        return SolveResult(
+            eps3=self.members.eps3.copy(),
+            h_inf=wall_depth(h, np.isfinite(ms.t_wall_arrest.numpy()) | (ms.wall_moving.numpy() == 1)),
+            runout=threshold_runout(h, dx, num.runout_threshold),
+            runout_mass99=mass_quantile_position(np.where(inside, h, 0.0), dx, 0.99),
+            t_wall_arrest=ms.t_wall_arrest.numpy().copy(),
+            t_stop=ms.t_stop.numpy().copy(),
+            mass_error=(mass_in + mass_out - self.lock_mass) / self.lock_mass,
+            mass_left=mass_left,
+            steps=ms.step.numpy().copy(),
+            status=status,
+            reason=reason,
+            x=self.x.copy(),
+            deposit=deposit,
+            precision=num.precision,
+            device=self.device,
+            runout_threshold=num.runout_threshold,
+        )
+
+
+def wall_depth(h: np.ndarray, wall_moved: np.ndarray) -> np.ndarray:
+    """Depth at x = 0, shape (member,): linear extrapolation from the two wall cells
+    where the wall material moved (the deposit is smooth there); the cell value where
+    it never moved (the edge of the moving region may sit one cell away: a kink)."""
+    extrapolated = np.maximum(1.5 * h[:, 0] - 0.5 * h[:, 1], 0.0)
+    return np.where(wall_moved, extrapolated, h[:, 0])
+
+
+def threshold_runout(h: np.ndarray, dx: float, threshold: float) -> np.ndarray:
+    """Far edge of the last cell deeper than ``threshold``, shape (member,)."""
+    deep = h > threshold
+    last = h.shape[1] - 1 - np.argmax(deep[:, ::-1], axis=1)
+    return np.where(deep.any(axis=1), (last + 1) * dx, 0.0)
+
+
+def mass_quantile_position(h: np.ndarray, dx: float, fraction: float) -> np.ndarray:
+    """Position x with the given fraction of each member's mass in [0, x] (linear within a cell)."""
+    cumulative = np.cumsum(h, axis=1) * dx
+    target = fraction * cumulative[:, -1]
+    out = np.empty(h.shape[0])
+    for k in range(h.shape[0]):
+        j = int(np.searchsorted(cumulative[k], target[k]))
+        j = min(j, h.shape[1] - 1)
+        before = cumulative[k, j - 1] if j > 0 else 0.0
+        cell_mass = h[k, j] * dx
+        frac = (target[k] - before) / cell_mass if cell_mass > 0 else 0.0
+        out[k] = (j + frac) * dx
+    return out
+
+
+def solve(members: MemberParameters, numerics: Numerics = Numerics(), device: str | None = None,
+          progress: Callable[[int, int], None] | None = None, **initial) -> SolveResult:
+    """Solve every member to its stop and return the per-member results."""
+    return SlumpSolver(members, numerics, device, **initial).run(progress)

@@ -67,6 +67,7 @@ class Members:
     was_at_rest: wp.array(dtype=wp.int32)
     rest_since: wp.array(dtype=wp.float64)
     wall_moving: wp.array(dtype=wp.int32)
+    wall_changed: wp.array(dtype=wp.int32)  # did the back-wall cell's h or q change this step
     t_wall_arrest: wp.array(dtype=wp.float64)
     t_stop: wp.array(dtype=wp.float64)
     # reductions over the cells of the step in progress
@@ -162,13 +163,20 @@ def stage_two_update(h: Any, q: Any, h_stage: Any, drive_stage_one: Any, f_mass_
 
 
 @wp.func
+def wall_cell_changed(h_old: Any, h_new: Any, q_new: Any):
+    if h_new != h_old or q_new != type(h_new)(0.0):
+        return 1
+    return 0
+
+
+@wp.func
 def active_cells(members: Members, m: int):
     """Cells this step can change: up to WET_MARGIN beyond the last wet cell."""
     return wp.min(members.n_cells[m], members.wet_end[m] + WET_MARGIN)
 
 
 @wp.func
-def finish_member_step(members: Members, m: int, q_wall: wp.float64, c: StepConstants):
+def finish_member_step(members: Members, m: int, c: StepConstants):
     """After a step: advance the clock, classify the member, choose its next dt."""
     dt = members.dt[m]
     t = members.t[m] + dt
@@ -179,9 +187,11 @@ def finish_member_step(members: Members, m: int, q_wall: wp.float64, c: StepCons
     members.mass_out[m] = members.mass_out[m] + members.outflow_step[m]
     status = RUNNING
     reason = REASON_NONE
-    # Wall: the time the back-wall cell last came to rest.
+    # Wall: the end of the last step in which the back-wall cell changed. Its
+    # velocity alone is not enough: a cell with q = 0 still drains into a moving
+    # neighbour, so the wall depth is final only once h stops changing too.
     zero = wp.float64(0.0)
-    if q_wall != zero:
+    if members.wall_changed[m] == 1:
         members.wall_moving[m] = 1
     elif members.wall_moving[m] == 1:
         members.wall_moving[m] = 0
@@ -273,6 +283,8 @@ def advance_members_serial(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
             h_new, q_new = stage_two_update(h[m, i], q[m, i], h_stage[m, i], drive_stage[m, i],
                                             f_mass_left, f_mom_left, f_mass_right, f_mom_right,
                                             dt, dx, gravity_term, friction_term, h_dry)
+            if i == 0:
+                members.wall_changed[m] = wall_cell_changed(h[m, 0], h_new, q_new)
             h[m, i] = h_new
             q[m, i] = q_new
             f_mass_left = f_mass_right
@@ -289,7 +301,7 @@ def advance_members_serial(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
         members.h_min[m] = wp.float64(h_min)
         members.wet_next[m] = wet_next
         members.outflow_step[m] = wp.float64(outflow)
-        finish_member_step(members, m, wp.float64(q[m, 0]), c)
+        finish_member_step(members, m, c)
 
 
 # --------------------------------------------------------------------------- one thread per cell
@@ -344,6 +356,8 @@ def stage_two_kernel(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
                                     f_mass[m, i], f_mom[m, i], f_mass[m, i + 1], f_mom[m, i + 1],
                                     dt, type(zero)(c.dx), type(zero)(members.gravity_term[m]),
                                     type(zero)(members.friction_term[m]), h_dry)
+    if i == 0:
+        members.wall_changed[m] = wall_cell_changed(h[m, 0], h_new, q_new)
     h[m, i] = h_new
     q[m, i] = q_new
     wp.atomic_max(members.speed_next, m, wp.float64(wave_speed(h_new, q_new, h_dry)))
@@ -359,11 +373,11 @@ def stage_two_kernel(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
 
 
 @wp.kernel(enable_backward=False)
-def finish_step_kernel(q: wp.array2d(dtype=Any), members: Members, c: StepConstants):
+def finish_step_kernel(members: Members, c: StepConstants):
     m = wp.tid()
     if members.status[m] != RUNNING:
         return
-    finish_member_step(members, m, wp.float64(q[m, 0]), c)
+    finish_member_step(members, m, c)
 
 
 KERNELS = (advance_members_serial, interface_flux_kernel, stage_one_kernel, stage_two_kernel,
@@ -386,7 +400,6 @@ def overload_kernels() -> None:
         wp.overload(stage_two_kernel, {"h": a2, "q": a2, "h_stage": a2, "drive_stage": a2,
                                        "f_mass": a2, "f_mom": a2, "members": Members,
                                        "c": StepConstants})
-        wp.overload(finish_step_kernel, {"q": a2, "members": Members, "c": StepConstants})
 
 
 overload_kernels()

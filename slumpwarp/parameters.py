@@ -325,7 +325,7 @@ class MemberParameters:
             object.__setattr__(self, name, a)
         check_range("gravity_term", self.gravity_term, 0.0, None, low_open=False)
         check_range("friction_term", self.friction_term, 0.0, None, low_open=False)
-        check_range("domain_length", self.domain_length, 1.0, None, unit="lock lengths")
+        check_range("domain_length", self.domain_length, 1.0, None, low_open=False, unit="lock lengths")
         check_range("t_max", self.t_max, 0.0, None)
         object.__setattr__(self, "eps3", self.friction_term - self.gravity_term)
 
@@ -351,7 +351,25 @@ class MemberParameters:
 
     @classmethod
     def from_cases(cls, cases: list[SlumpCase], t_max=None) -> "MemberParameters":
-        G = np.array([c.gravity_term for c in cases])
-        F = np.array([c.friction_term for c in cases])
-        L = np.array([c.chute_length / c.lock_length for c in cases])
-        return cls(G, F, L, default_t_max(F - G) if t_max is None else t_max)
+        return cls.from_dimensional(
+            slope_deg=[c.slope_deg for c in cases], lock_length=[c.lock_length for c in cases],
+            lock_height=[c.lock_height for c in cases], delta_deg=[c.delta_deg for c in cases],
+            chute_length=[c.chute_length for c in cases], K=[c.K for c in cases], t_max=t_max)
+
+    @classmethod
+    def from_dimensional(cls, slope_deg, lock_length, lock_height, delta_deg, chute_length, K,
+                         t_max=None) -> "MemberParameters":
+        """Vectorised over members (SI units, degrees). delta <= theta is allowed here: such a
+        member accelerates down the chute and is reported as left_chute, not refused."""
+        slope_deg, lock_length, lock_height, delta_deg, chute_length, K = (
+            np.atleast_1d(np.asarray(a, dtype=float))
+            for a in (slope_deg, lock_length, lock_height, delta_deg, chute_length, K))
+        check_range("slope_deg", slope_deg, 0.0, 90.0, low_open=False, unit="degrees")
+        check_range("delta_deg", delta_deg, 0.0, 90.0, unit="degrees")
+        check_range("lock_length", lock_length, 0.0, None, unit="m")
+        check_range("lock_height", lock_height, 0.0, None, unit="m")
+        check_range("K", K, 0.0, None)
+        check_range("chute_length / lock_length", chute_length / lock_length, 1.0, None, low_open=False)
+        G = lock_length * np.tan(np.radians(slope_deg)) / (K * lock_height)
+        F = lock_length * np.tan(np.radians(delta_deg)) / (K * lock_height)
+        return cls(G, F, chute_length / lock_length, default_t_max(F - G) if t_max is None else t_max)

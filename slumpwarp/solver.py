@@ -90,7 +90,7 @@ class SolveResult:
     ``h_inf``: depth at the back wall x = 0 (see :func:`wall_depth`); ``runout``: far edge of the last cell deeper than
     ``runout_threshold``; ``runout_mass99``: position that holds 99% of the mass
     in the chute; ``t_wall_arrest``: time the back-wall cell last came to rest
-    (NaN if it never moved); ``t_stop``: time the whole layer came to rest
+    (the end of the last step that changed the wall cell's depth or velocity; NaN if none did); ``t_stop``: time the whole layer came to rest
     (NaN if it did not); ``mass_error``: (mass in chute + mass out - initial) / initial;
     ``mass_left``: fraction of the mass that passed the chute end.
     """
@@ -239,6 +239,7 @@ class SlumpSolver:
         ms.was_at_rest = i32(np.all(q0 == 0, axis=1))
         ms.rest_since = f64(zeros)
         ms.wall_moving = i32(q0[:, 0] != 0)
+        ms.wall_changed = i32(zeros)
         ms.t_wall_arrest = f64(np.full(n, np.nan))
         ms.t_stop = f64(np.full(n, np.nan))
         ms.speed_next = f64(zeros)
@@ -271,7 +272,7 @@ class SlumpSolver:
         wp.launch(kernels.stage_two_kernel, dim=(n, n_max),
                   inputs=[self.h, self.q, self.h_stage, self.drive_stage, self.f_mass,
                           self.f_mom, ms, c], device=d)
-        wp.launch(kernels.finish_step_kernel, dim=n, inputs=[self.q, ms, c], device=d)
+        wp.launch(kernels.finish_step_kernel, dim=n, inputs=[ms, c], device=d)
 
     def advance(self, n_steps: int) -> None:
         """Queue up to n_steps steps for every running member (no host synchronisation)."""

@@ -122,7 +122,7 @@ class WallHistory:
 class RescaledRun:
     """Everything one integration produced."""
 
-    arrest: RescaledArrest
+    arrest: RescaledArrest | None  # None when T_end is before the arrest
     profiles: RescaledProfiles
     wall: WallHistory = field(repr=False)
 
@@ -377,12 +377,17 @@ def solve_rescaled(numerics: RescaledNumerics = RescaledNumerics(), profile_time
             stored_V.append(Q / H_hat)
 
     wall = WallHistory(T=np.array(wall_T), H_wall=np.array(wall_H), dVdy_wall=np.array(wall_dV))
-    T_s, H0_s = arrest_from_wall_depth(wall.T, wall.H_wall)
-    arrest = RescaledArrest(T_s=T_s, H0_s=H0_s, h_inf_coefficient=H0_s / T_s, cell_width=dy,
-                            T0=numerics.T0, n_cells=n_cells, domain_length=n_cells * dy, n_steps=n_steps,
-                            T_s_wall_gradient=first_downward_crossing(wall.T, wall.dVdy_wall + 1.0))
-    log.info("dy = %g, T0 = %g: T_s = %.6f, Hh(0,T_s) = %.6f, coefficient = %.6f (%d cells, %d steps)",
-             dy, numerics.T0, T_s, H0_s, H0_s / T_s, n_cells, n_steps)
+    try:
+        T_s, H0_s = arrest_from_wall_depth(wall.T, wall.H_wall)
+    except RuntimeError as why:
+        log.info("no arrest found up to T_end = %g: %s", numerics.T_end, why)
+        arrest = None
+    else:
+        arrest = RescaledArrest(T_s=T_s, H0_s=H0_s, h_inf_coefficient=H0_s / T_s, cell_width=dy,
+                                T0=numerics.T0, n_cells=n_cells, domain_length=n_cells * dy, n_steps=n_steps,
+                                T_s_wall_gradient=first_downward_crossing(wall.T, wall.dVdy_wall + 1.0))
+        log.info("dy = %g, T0 = %g: T_s = %.6f, Hh(0,T_s) = %.6f, coefficient = %.6f (%d cells, %d steps)",
+                 dy, numerics.T0, T_s, H0_s, H0_s / T_s, n_cells, n_steps)
     profiles = RescaledProfiles(y=y, T=np.array(stored_T), H_hat=np.array(stored_H).reshape(len(stored_T), n_cells),
                                 V=np.array(stored_V).reshape(len(stored_T), n_cells))
     return RescaledRun(arrest=arrest, profiles=profiles, wall=wall)
@@ -390,7 +395,10 @@ def solve_rescaled(numerics: RescaledNumerics = RescaledNumerics(), profile_time
 
 def find_arrest(numerics: RescaledNumerics = RescaledNumerics()) -> RescaledArrest:
     """Arrest time and wall depth at one resolution (no profiles kept)."""
-    return solve_rescaled(numerics, profile_times=()).arrest
+    arrest = solve_rescaled(numerics, profile_times=()).arrest
+    if arrest is None:
+        raise RuntimeError(f"no arrest found before T_end = {numerics.T_end}")
+    return arrest
 
 
 def arrest_profiles(numerics: RescaledNumerics = RescaledNumerics(), times=FIG2_TIMES) -> tuple[RescaledArrest, RescaledProfiles]:

@@ -124,7 +124,7 @@ def interface_flux(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), m: int, i
     f_mass = zero
     f_mom = zero
     if q_b == zero and q_c == zero:
-        f_mass, f_mom = rest_flux(h_left, h_right)
+        f_mass, f_mom = rest_flux(h_b, h_c)
     else:
         f_mass, f_mom = hll_flux(h_left, u_left, h_right, u_right, h_dry)
     if i == 0:

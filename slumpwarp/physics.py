@@ -89,13 +89,18 @@ def hll_flux(h_left: Any, u_left: Any, h_right: Any, u_right: Any, h_dry: Any):
 
 
 @wp.func
-def rest_flux(h_left: Any, h_right: Any):
+def rest_flux(h_cell_left: Any, h_cell_right: Any):
     """Flux between two cells that are both exactly at rest: pressure only, no mass.
 
     HLL's upwind term would move mass between resting cells (a static deposit
-    would creep). Between two resting cells friction decides whether anything
-    moves, through the momentum update; no mass crosses until it does."""
-    return type(h_left)(0.0), type(h_left)(0.25) * (h_left * h_left + h_right * h_right)
+    would creep): between resting cells friction decides whether anything
+    moves, through the momentum update, and no mass crosses until it does.
+    The pressure uses the mean of the two *cell* depths, not limited face
+    values: then a linear deposit h = s (x_e - x) feels exactly the force s h
+    in every interior cell (and s h / 2 against the wall), so it stays at rest
+    exactly when the continuum would, whatever the limiter does at the wall."""
+    h_face = type(h_cell_left)(0.5) * (h_cell_left + h_cell_right)
+    return type(h_cell_left)(0.0), type(h_cell_left)(0.5) * h_face * h_face
 
 
 @wp.func

@@ -13,6 +13,7 @@ from .parameters import ParameterError
 
 COMMAND_MODULES = (
     "slumpwarp.cli_solve",
+    "slumpwarp.cli_ensemble",
 )
 
 

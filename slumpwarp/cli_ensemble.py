@@ -1,0 +1,75 @@
+"""``slumpwarp run`` (an ensemble file into a zarr store) and ``slumpwarp status`` (of a store)."""
+
+from __future__ import annotations
+
+import json
+import logging
+import sys
+
+from . import runner, storage
+
+
+def register(sub) -> None:
+    p = sub.add_parser("run", help="run an ensemble file into a zarr store (resumes an interrupted run)",
+                       description="Sample every member's inputs (written first), then solve the "
+                                   "batches on a dask cluster; re-running resumes missing batches.")
+    p.add_argument("ensemble", metavar="ENSEMBLE.toml", help="ensemble file (see docs/ensembles.md)")
+    p.add_argument("--out", required=True, metavar="STORE.zarr", help="output zarr v3 store")
+    p.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto",
+                   help="auto: CUDA if present, else CPU")
+    p.add_argument("--workers", type=int, help="local workers (default: one per core on CPU, one per "
+                                               "GPU on CUDA; 0: no dask, run in this process)")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="use an existing dask scheduler")
+    p.add_argument("--quiet", action="store_true", help="no progress bar or per-batch lines")
+    p.add_argument("--overwrite", action="store_true", help="replace a store holding another ensemble")
+    p.set_defaults(func=run_command)
+
+    s = sub.add_parser("status", help="members done and the count per status of an ensemble store")
+    s.add_argument("store", metavar="STORE.zarr")
+    s.add_argument("--json", action="store_true", help="print one JSON object")
+    s.set_defaults(func=status_command)
+
+
+def run_command(args) -> int:
+    if args.workers is not None and args.workers < 0:
+        raise runner.ParameterError(f"--workers = {args.workers} is outside the allowed range [0, inf)")
+    # dask's scheduler and nannies log every start and stop at INFO: keep only its problems
+    logging.getLogger("distributed").setLevel(logging.ERROR if args.quiet else logging.WARNING)
+    if args.quiet:
+        progress = "none"
+    else:
+        progress = "bar" if sys.stderr.isatty() else "log"
+        logging.getLogger("slumpwarp.runner").setLevel(logging.INFO)
+    try:
+        summary = runner.run_ensemble(args.ensemble, args.out, device=args.device, workers=args.workers,
+                                      scheduler=args.scheduler, progress=progress,
+                                      overwrite=args.overwrite)
+    except KeyboardInterrupt:
+        print(f"slumpwarp run: interrupted; finished batches are saved in {args.out}. "
+              f"Run the same command again to resume.", file=sys.stderr)
+        return 130
+    except runner.EnsembleRunError as err:
+        print(f"slumpwarp run: error: {err}", file=sys.stderr)
+        return 1
+    if not args.quiet:
+        counts = ", ".join(f"{k} {v}" for k, v in summary.status_counts.items() if v)
+        print(f"{args.out}: {summary.members_total} members in {summary.batches_total} batches "
+              f"({summary.batches_run} run now, {summary.batches_skipped} already done) in "
+              f"{summary.wall_s:.1f} s; {counts}", file=sys.stderr)
+    return 0
+
+
+def status_command(args) -> int:
+    info = storage.store_summary(args.store)
+    if args.json:
+        json.dump(info, sys.stdout)
+        sys.stdout.write("\n")
+        return 0
+    print(f"{info['store']}: ensemble {info['ensemble_name']!r} (seed {info['seed']}), "
+          f"{info['precision']} on {info['device']}")
+    print(f"  members done: {info['members_done']}/{info['members_total']} "
+          f"(batches {info['batches_done']}/{info['batches_total']})"
+          f"{'' if info['complete'] else ' - incomplete: run the same command again to resume'}")
+    for name, count in info["status_counts"].items():
+        print(f"  {name:>14}: {count}")
+    return 0

@@ -1,0 +1,540 @@
+"""Ensemble specifications (``ensembles/*.toml``) and their seeded sampling.
+
+    spec = load_spec("ensembles/quickstart.toml")     # validated, frozen
+    samples = sample_members(spec)                    # every member's inputs, (member,) arrays
+    samples.member_parameters()                       # -> MemberParameters for the solver
+
+Reproducibility: member k (its global index in the ensemble) draws its inputs
+from its own stream ``np.random.default_rng([seed, k])``: ``N_UNIFORMS``
+uniforms in (0, 1), one column per uncertain input (see ``COLUMNS``), mapped
+through each distribution's inverse CDF. Batch size, batch order and worker
+count therefore never change a member's inputs, and changing one input's
+distribution leaves the other inputs' draws alone.
+
+The file format is documented in docs/ensembles.md.
+"""
+
+from __future__ import annotations
+
+import difflib
+import hashlib
+import logging
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal, Union
+
+import numpy as np
+from scipy import special
+
+from .parameters import (CHUTE_LENGTH, MATERIALS, EarthPressureMode, MemberParameters, Numerics,
+                         ParameterError, earth_pressure_coefficient, eps_cubed)
+
+log = logging.getLogger(__name__)
+
+# Column of each uncertain input in a member's block of uniforms. Never reorder:
+# stored ensembles are reproduced from these positions. Spare columns keep room
+# for new inputs without changing the draws of existing ones.
+COLUMNS = {"slope_deg": 0, "lock_length": 1, "area": 1, "lock_height": 2, "aspect_ratio": 2,
+           "chute_length": 3, "delta_deg": 4, "phi_deg": 5}
+N_UNIFORMS = 8
+
+
+def _suggest(key: str, allowed) -> str:
+    close = difflib.get_close_matches(key, list(allowed), n=1)
+    return f" (did you mean {close[0]!r}?)" if close else f"; allowed: {', '.join(sorted(allowed))}"
+
+
+def _check_keys(where: str, table: dict, allowed) -> None:
+    for key in table:
+        if key not in allowed:
+            raise ParameterError(f"unknown key {where}{key!r}{_suggest(key, allowed)}")
+
+
+def _number(where: str, value) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ParameterError(f"{where} = {value!r} must be a number")
+    if not math.isfinite(value):
+        raise ParameterError(f"{where} = {value!r} must be finite")
+    return float(value)
+
+
+def _integer(where: str, value, low: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ParameterError(f"{where} = {value!r} must be an integer >= {low}")
+    if value < low:
+        raise ParameterError(f"{where} = {value} is outside the allowed range [{low}, inf)")
+    return value
+
+
+# --------------------------------------------------------------------------- distributions
+
+
+def _normal_ppf(u):
+    return special.ndtri(u)
+
+
+def _normal_cdf(z):
+    return special.ndtr(z)
+
+
+@dataclass(frozen=True)
+class Fixed:
+    """The same value for every member (written in TOML as a bare number)."""
+
+    value: float
+
+    def ppf(self, u):
+        return np.full(np.shape(u), self.value)
+
+    @property
+    def nominal(self) -> float:
+        return self.value
+
+
+@dataclass(frozen=True)
+class Normal:
+    """Normal with mean ``mean`` and standard deviation ``std`` (> 0)."""
+
+    mean: float
+    std: float
+
+    def ppf(self, u):
+        return self.mean + self.std * _normal_ppf(u)
+
+    @property
+    def nominal(self) -> float:
+        return self.mean
+
+
+@dataclass(frozen=True)
+class TruncatedNormal:
+    """Normal(mean, std) restricted to [low, high] (sampled by inverse CDF, no rejection)."""
+
+    mean: float
+    std: float
+    low: float
+    high: float
+
+    def ppf(self, u):
+        a = _normal_cdf((self.low - self.mean) / self.std)
+        b = _normal_cdf((self.high - self.mean) / self.std)
+        x = self.mean + self.std * _normal_ppf(a + np.asarray(u) * (b - a))
+        return np.clip(x, self.low, self.high)  # round-off at the ends
+
+    @property
+    def nominal(self) -> float:
+        return self.mean
+
+
+@dataclass(frozen=True)
+class Uniform:
+    """Uniform on [low, high]."""
+
+    low: float
+    high: float
+
+    def ppf(self, u):
+        return self.low + (self.high - self.low) * np.asarray(u)
+
+    @property
+    def nominal(self) -> float:
+        return 0.5 * (self.low + self.high)
+
+
+@dataclass(frozen=True)
+class LogNormal:
+    """exp(N(log median, sigma)): ``median`` > 0, ``sigma`` > 0 the standard deviation of the log."""
+
+    median: float
+    sigma: float
+
+    def ppf(self, u):
+        return self.median * np.exp(self.sigma * _normal_ppf(u))
+
+    @property
+    def nominal(self) -> float:
+        return self.median
+
+
+Distribution = Union[Fixed, Normal, TruncatedNormal, Uniform, LogNormal]
+
+DISTRIBUTIONS: dict[str, tuple[type, tuple[str, ...]]] = {
+    "fixed": (Fixed, ("value",)),
+    "normal": (Normal, ("mean", "std")),
+    "truncnormal": (TruncatedNormal, ("mean", "std", "low", "high")),
+    "uniform": (Uniform, ("low", "high")),
+    "lognormal": (LogNormal, ("median", "sigma")),
+}
+
+
+def parse_distribution(where: str, value) -> Distribution:
+    """A number (fixed) or a table ``{dist = "normal", mean = ..., std = ...}``; see DISTRIBUTIONS."""
+    if not isinstance(value, dict):
+        return Fixed(_number(where, value))
+    if "dist" not in value:
+        raise ParameterError(f"{where}: a distribution table needs 'dist' "
+                             f"(one of {', '.join(DISTRIBUTIONS)})")
+    kind = value["dist"]
+    if kind not in DISTRIBUTIONS:
+        raise ParameterError(f"{where}.dist = {kind!r} is unknown{_suggest(str(kind), DISTRIBUTIONS)}")
+    cls, fields = DISTRIBUTIONS[kind]
+    _check_keys(f"{where}.", value, ("dist",) + fields)
+    for f in fields:
+        if f not in value:
+            raise ParameterError(f"{where}: dist = {kind!r} needs key {f!r} ({', '.join(fields)})")
+    args = {f: _number(f"{where}.{f}", value[f]) for f in fields}
+    for f in ("std", "sigma", "median"):
+        if f in args and args[f] <= 0:
+            raise ParameterError(f"{where}.{f} = {args[f]:g} is outside the allowed range (0, inf)")
+    if "low" in args and not args["low"] < args["high"]:
+        raise ParameterError(f"{where}.low = {args['low']:g} must be below {where}.high = {args['high']:g}")
+    if kind == "truncnormal":
+        mass = (_normal_cdf((args["high"] - args["mean"]) / args["std"])
+                - _normal_cdf((args["low"] - args["mean"]) / args["std"]))
+        if mass < 1e-6:
+            raise ParameterError(f"{where}: [low, high] holds only {mass:.2g} of the normal's mass")
+    return cls(**args)
+
+
+def table_distribution(value: float, uncertainty: float) -> Distribution:
+    """Table I's "value ± uncertainty": a normal with the uncertainty as one standard deviation."""
+    return Normal(value, uncertainty)
+
+
+# --------------------------------------------------------------------------- the spec
+
+
+@dataclass(frozen=True)
+class CaseSpec:
+    """One experimental configuration; ``members`` realizations of its uncertain inputs.
+
+    The lock is given either as (lock_length x0 [m], lock_height h0 [m]) or as
+    (area = x0 h0 per unit width [m^2], aspect_ratio a = h0/x0); ``lock`` says which.
+    """
+
+    name: str
+    material: str
+    members: int
+    slope_deg: Distribution
+    lock: Literal["lengths", "area"]
+    lock_first: Distribution  # lock_length [m] or area [m^2]
+    lock_second: Distribution  # lock_height [m] or aspect_ratio [-]
+    chute_length: Distribution
+    delta_deg: Distribution
+    phi_deg: Distribution
+
+    def distributions(self) -> dict[str, Distribution]:
+        first, second = ("lock_length", "lock_height") if self.lock == "lengths" else ("area", "aspect_ratio")
+        return {"slope_deg": self.slope_deg, first: self.lock_first, second: self.lock_second,
+                "chute_length": self.chute_length, "delta_deg": self.delta_deg, "phi_deg": self.phi_deg}
+
+    @property
+    def nominal_aspect_ratio(self) -> float:
+        if self.lock == "area":
+            return self.lock_second.nominal
+        return self.lock_second.nominal / self.lock_first.nominal
+
+
+@dataclass(frozen=True)
+class NumericsSpec:
+    """The ``[numerics]`` table: the solver's Numerics plus the K mode (eq. 2.11 or fixed)."""
+
+    numerics: Numerics
+    K_mode: EarthPressureMode = "active"
+    K: float | None = None
+
+
+@dataclass(frozen=True)
+class EnsembleSpec:
+    """A validated ensemble file. ``text`` is the TOML source (stored in the results)."""
+
+    name: str
+    seed: int
+    batch_size: int
+    cases: tuple[CaseSpec, ...]
+    numerics: NumericsSpec
+    store_deposit: bool
+    description: str
+    text: str
+
+    @property
+    def n_members(self) -> int:
+        return sum(c.members for c in self.cases)
+
+    @property
+    def n_batches(self) -> int:
+        return -(-self.n_members // self.batch_size)
+
+    def batch_range(self, batch: int) -> range:
+        """Global member indices of one batch (the last batch may be short)."""
+        start = batch * self.batch_size
+        return range(start, min(start + self.batch_size, self.n_members))
+
+    @property
+    def case_offsets(self) -> np.ndarray:
+        """First member of each case, shape (case + 1,) (the last entry is n_members)."""
+        return np.concatenate([[0], np.cumsum([c.members for c in self.cases])]).astype(np.int64)
+
+    def case_of(self, members) -> np.ndarray:
+        return (np.searchsorted(self.case_offsets, np.asarray(members), side="right") - 1).astype(np.int32)
+
+    @property
+    def fingerprint(self) -> str:
+        """sha256 of the file text: a store belongs to exactly one ensemble text."""
+        return hashlib.sha256(self.text.encode()).hexdigest()
+
+
+TOP_KEYS = ("name", "description", "seed", "members", "batch_size", "numerics", "output",
+            "defaults", "case")
+CASE_KEYS = ("name", "material", "members", "slope_deg", "lock_length", "lock_height", "area",
+             "aspect_ratio", "chute_length", "delta_deg", "phi_deg")
+NUMERICS_KEYS = ("cells_per_lock", "cfl", "precision", "K_mode", "K", "runout_threshold", "h_dry",
+                 "max_steps", "t_max", "steps_per_sync", "kernel_shape")
+OUTPUT_KEYS = ("deposit",)
+
+
+def load_spec(path: str | Path) -> EnsembleSpec:
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as err:
+        raise ParameterError(f"ensemble file {str(path)!r} cannot be read: {err.strerror}") from None
+    return parse_spec(text, source=str(path))
+
+
+def parse_spec(text: str, source: str = "<string>") -> EnsembleSpec:
+    """Validate an ensemble file's text; every problem is a one-line ParameterError."""
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise ParameterError(f"{source}: malformed TOML: {err}") from None
+    _check_keys("", doc, TOP_KEYS)
+    for key in ("name", "seed", "batch_size", "case"):
+        if key not in doc:
+            raise ParameterError(f"{source}: missing key {key!r}")
+    name = doc["name"]
+    if not isinstance(name, str) or not name.strip():
+        raise ParameterError(f"name = {name!r} must be a non-empty string")
+    seed = _integer("seed", doc["seed"], 0)
+    batch_size = _integer("batch_size", doc["batch_size"], 1)
+    numerics = _parse_numerics(doc.get("numerics", {}))
+    output = doc.get("output", {})
+    if not isinstance(output, dict):
+        raise ParameterError("output must be a table")
+    _check_keys("output.", output, OUTPUT_KEYS)
+    store_deposit = output.get("deposit", True)
+    if not isinstance(store_deposit, bool):
+        raise ParameterError(f"output.deposit = {store_deposit!r} must be true or false")
+    defaults = doc.get("defaults", {})
+    if not isinstance(defaults, dict):
+        raise ParameterError("defaults must be a table of case keys")
+    _check_keys("defaults.", defaults, tuple(k for k in CASE_KEYS if k != "name"))
+    raw_cases = doc["case"]
+    if not isinstance(raw_cases, list) or not raw_cases:
+        raise ParameterError("case must be one or more [[case]] tables")
+    cases = tuple(_parse_case(i, {**defaults, **c} if isinstance(c, dict) else c)
+                  for i, c in enumerate(raw_cases))
+    names = [c.name for c in cases]
+    for n in names:
+        if names.count(n) > 1:
+            raise ParameterError(f"case name = {n!r} is used by {names.count(n)} cases; names must be unique")
+    spec = EnsembleSpec(name=name, seed=seed, batch_size=batch_size, cases=cases, numerics=numerics,
+                        store_deposit=store_deposit, description=str(doc.get("description", "")),
+                        text=text)
+    if "members" in doc:
+        total = _integer("members", doc["members"], 1)
+        if total != spec.n_members:
+            raise ParameterError(f"members = {total} differs from the sum over cases ({spec.n_members})")
+    return spec
+
+
+def _parse_numerics(table) -> NumericsSpec:
+    if not isinstance(table, dict):
+        raise ParameterError("numerics must be a table")
+    _check_keys("numerics.", table, NUMERICS_KEYS)
+    kwargs = {k: v for k, v in table.items() if k not in ("K_mode", "K")}
+    for key in ("cells_per_lock", "max_steps", "steps_per_sync"):
+        if key in kwargs:
+            _integer(f"numerics.{key}", kwargs[key], 1)
+    try:
+        numerics = Numerics(**kwargs)
+    except ParameterError as err:
+        raise ParameterError(f"numerics.{err}") from None
+    K_mode = table.get("K_mode", "fixed" if "K" in table else "active")
+    if K_mode not in ("active", "passive", "fixed"):
+        raise ParameterError(f"numerics.K_mode = {K_mode!r} is unknown; allowed: active, passive, fixed")
+    K = table.get("K")
+    if K_mode == "fixed":
+        if K is None:
+            raise ParameterError("numerics.K is required with K_mode = 'fixed' (a value in (0, inf))")
+        if _number("numerics.K", K) <= 0:
+            raise ParameterError(f"numerics.K = {K:g} is outside the allowed range (0, inf)")
+    elif K is not None:
+        raise ParameterError(f"numerics.K = {K!r} is only used with K_mode = 'fixed' (K_mode is {K_mode!r})")
+    return NumericsSpec(numerics=numerics, K_mode=K_mode, K=None if K is None else float(K))
+
+
+def _parse_case(index: int, table) -> CaseSpec:
+    where = f"case[{index}]."
+    if not isinstance(table, dict):
+        raise ParameterError(f"case[{index}] must be a table")
+    _check_keys(where, table, CASE_KEYS)
+    for key in ("material", "members", "slope_deg"):
+        if key not in table:
+            raise ParameterError(f"{where}{key} is required")
+    material = table["material"]
+    if material not in MATERIALS:
+        raise ParameterError(f"{where}material = {material!r} is unknown{_suggest(str(material), MATERIALS)}")
+    mat = MATERIALS[material]
+    members = _integer(f"{where}members", table["members"], 1)
+    dist = lambda key: parse_distribution(where + key, table[key])  # noqa: E731
+    lengths = "lock_length" in table or "lock_height" in table
+    areas = "area" in table or "aspect_ratio" in table
+    if lengths == areas or (lengths and not {"lock_length", "lock_height"} <= table.keys()) or (
+            areas and not {"area", "aspect_ratio"} <= table.keys()):
+        raise ParameterError(f"{where}: give lock_length and lock_height, or area and aspect_ratio")
+    lock = "lengths" if lengths else "area"
+    first, second = ("lock_length", "lock_height") if lengths else ("area", "aspect_ratio")
+    slope = dist("slope_deg")
+    name = table.get("name", f"{material} {slope.nominal:g}deg")
+    if not isinstance(name, str) or not name.strip():
+        raise ParameterError(f"{where}name = {name!r} must be a non-empty string")
+    return CaseSpec(
+        name=name, material=material, members=members, slope_deg=slope, lock=lock,
+        lock_first=dist(first), lock_second=dist(second),
+        chute_length=dist("chute_length") if "chute_length" in table else Fixed(CHUTE_LENGTH),
+        delta_deg=dist("delta_deg") if "delta_deg" in table else
+        table_distribution(mat.delta_deg, mat.delta_uncertainty_deg),
+        phi_deg=dist("phi_deg") if "phi_deg" in table else
+        table_distribution(mat.phi_deg, mat.phi_uncertainty_deg))
+
+
+# --------------------------------------------------------------------------- sampling
+
+
+def member_uniforms(seed: int, members) -> np.ndarray:
+    """Uniforms in the open interval (0, 1), shape (member, N_UNIFORMS), one stream per member."""
+    members = np.asarray(members, dtype=np.int64).reshape(-1)
+    u = np.empty((members.size, N_UNIFORMS))
+    for row, k in enumerate(members):
+        u[row] = np.random.default_rng([seed, int(k)]).random(N_UNIFORMS)
+    return u + 2.0 ** -54  # random() is in [0, 1); the inverse CDFs need (0, 1)
+
+
+@dataclass(frozen=True)
+class Samples:
+    """Every member's dimensional inputs, arrays of shape (member,) (SI units, degrees).
+
+    ``K``: Earth-pressure coefficient (eq. 2.11 with delta capped at phi, or fixed);
+    ``eps``: the real cube root of eps^3 (eq. 2.10), negative where delta < slope.
+    """
+
+    member: np.ndarray
+    case_index: np.ndarray
+    slope_deg: np.ndarray
+    lock_length: np.ndarray
+    lock_height: np.ndarray
+    area: np.ndarray
+    aspect_ratio: np.ndarray
+    chute_length: np.ndarray
+    delta_deg: np.ndarray
+    phi_deg: np.ndarray
+    K: np.ndarray
+    eps: np.ndarray
+
+    FIELDS = ("case_index", "slope_deg", "lock_length", "lock_height", "area", "aspect_ratio",
+              "chute_length", "delta_deg", "phi_deg", "K", "eps")
+
+    @property
+    def n_members(self) -> int:
+        return int(self.member.size)
+
+    def member_parameters(self, t_max=None) -> MemberParameters:
+        return MemberParameters.from_dimensional(self.slope_deg, self.lock_length, self.lock_height,
+                                                 self.delta_deg, self.chute_length, self.K, t_max=t_max)
+
+
+# Allowed range of each sampled input: (low, high, low_open, high_open, unit).
+PHYSICAL_RANGES = {
+    "slope_deg": (0.0, 90.0, False, True, "degrees"),
+    "lock_length": (0.0, None, True, True, "m"), "lock_height": (0.0, None, True, True, "m"),
+    "area": (0.0, None, True, True, "m^2"), "aspect_ratio": (0.0, None, True, True, ""),
+    "chute_length": (0.0, None, True, True, "m"),
+    "delta_deg": (0.0, 90.0, True, True, "degrees"), "phi_deg": (0.0, 90.0, True, True, "degrees"),
+}
+
+
+def _check_samples(case: CaseSpec, key: str, values: np.ndarray) -> None:
+    low, high, low_open, high_open, unit = PHYSICAL_RANGES[key]
+    bad = ~np.isfinite(values)
+    if low is not None:
+        bad |= values <= low if low_open else values < low
+    if high is not None:
+        bad |= values >= high if high_open else values > high
+    if np.any(bad):
+        allowed = (f"{'(' if low_open else '['}{low:g}, {'inf' if high is None else f'{high:g}'}"
+                   f"{')' if high_open else ']'} {unit}").strip()
+        raise ParameterError(
+            f"case {case.name!r}: {key} gives {int(bad.sum())} of {values.size} sampled values outside "
+            f"{allowed} (e.g. {values[bad][0]:g}); narrow it or use truncnormal/lognormal")
+
+
+def sample_members(spec: EnsembleSpec, members=None) -> Samples:
+    """Inputs of the given global member indices (default: all), the same whatever the subset."""
+    members = np.arange(spec.n_members) if members is None else np.asarray(members, dtype=np.int64)
+    if members.size and (members.min() < 0 or members.max() >= spec.n_members):
+        raise ParameterError(f"member index outside [0, {spec.n_members})")
+    u = member_uniforms(spec.seed, members)
+    case_index = spec.case_of(members)
+    out = {k: np.empty(members.size) for k in PHYSICAL_RANGES}
+    for c, case in enumerate(spec.cases):
+        rows = case_index == c
+        if not np.any(rows):
+            continue
+        for key, dist in case.distributions().items():
+            values = np.asarray(dist.ppf(u[rows, COLUMNS[key]]), dtype=float)
+            _check_samples(case, key, values)
+            out[key][rows] = values
+        if case.lock == "lengths":
+            out["area"][rows] = out["lock_length"][rows] * out["lock_height"][rows]
+            out["aspect_ratio"][rows] = out["lock_height"][rows] / out["lock_length"][rows]
+        else:
+            x0 = np.sqrt(out["area"][rows] / out["aspect_ratio"][rows])
+            out["lock_length"][rows] = x0
+            out["lock_height"][rows] = out["aspect_ratio"][rows] * x0
+        short = out["chute_length"][rows] <= out["lock_length"][rows]
+        if np.any(short):
+            raise ParameterError(
+                f"case {case.name!r}: chute_length is not longer than lock_length for {int(short.sum())} "
+                f"of {int(rows.sum())} members (e.g. chute {out['chute_length'][rows][short][0]:g} m, "
+                f"lock {out['lock_length'][rows][short][0]:g} m)")
+    nm = spec.numerics
+    K = np.asarray(earth_pressure_coefficient(out["phi_deg"], out["delta_deg"], nm.K_mode, nm.K,
+                                              warn=False), dtype=float) * np.ones(members.size)
+    eps3 = eps_cubed(out["lock_length"], out["lock_height"], out["delta_deg"], out["slope_deg"], K)
+    return Samples(member=members, case_index=case_index, K=K, eps=np.cbrt(eps3), **out)
+
+
+def friction_warnings(spec: EnsembleSpec, samples: Samples) -> list[str]:
+    """One line per case whose samples have delta <= slope (no arrest on the slope: those members
+    slide off the chute, status left_chute) or delta > phi (eq. 2.11 has no real K: delta is
+    capped at phi inside K). Those members are run and stored like any other."""
+    lines = []
+    for c, case in enumerate(spec.cases):
+        rows = samples.case_index == c
+        n = int(rows.sum())
+        if n == 0:
+            continue
+        slides = int(np.count_nonzero(samples.delta_deg[rows] <= samples.slope_deg[rows]))
+        if slides:
+            lines.append(f"case {case.name!r}: delta_deg <= slope_deg for {slides} of {n} members "
+                         f"({100 * slides / n:.3g}%): they do not arrest on the slope and are stored "
+                         "with status left_chute")
+        capped = int(np.count_nonzero(samples.delta_deg[rows] > samples.phi_deg[rows]))
+        if capped and spec.numerics.K_mode != "fixed":
+            lines.append(f"case {case.name!r}: delta_deg > phi_deg for {capped} of {n} members "
+                         f"({100 * capped / n:.3g}%): eq. 2.11 has no real K there; K uses delta = phi "
+                         "(K = 2 sec^2 phi - 1) and eps the sampled delta")
+    return lines

@@ -1,0 +1,259 @@
+"""Run an ensemble into its zarr store through dask.distributed, one task per batch.
+
+    summary = run_ensemble("ensembles/quickstart.toml", "quickstart.zarr", device="cpu")
+    ds = storage.open_results("quickstart.zarr")
+
+The main process validates the spec, samples every member's inputs and writes
+them (with the metadata template) before any solving, then warms the Warp
+kernel cache so workers load compiled kernels instead of compiling each. Each
+task reads its members' inputs from the store, solves them, writes its own
+chunks and finally its completion flag, so memory is bounded by one batch per
+worker and an interrupted run resumes with only the missing batches.
+
+By default a LocalCluster is started: one worker process per core on CPU
+(``threads_per_worker=1``; Warp's CPU backend is single-threaded) or one per
+GPU on CUDA. ``scheduler=ADDRESS`` uses an existing cluster instead (its
+workers must have slumpwarp installed and see the store path). ``workers=0``
+runs the batches in this process, without dask (for debugging).
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+
+from . import storage
+from .ensemble import EnsembleSpec, friction_warnings, load_spec, parse_spec, sample_members
+from .parameters import ParameterError  # noqa: F401 - re-exported for the CLI
+from .parameters import MemberParameters, ParameterError
+from .solver import Status, resolve_device, solve
+
+log = logging.getLogger(__name__)
+
+Progress = Literal["bar", "log", "none"]
+
+
+class EnsembleRunError(RuntimeError):
+    """Some batches failed; the others are saved and a re-run retries only the missing ones."""
+
+
+@dataclass
+class RunSummary:
+    """What one call of :func:`run_ensemble` did."""
+
+    store: str
+    members_total: int
+    batches_total: int
+    batches_run: int
+    batches_skipped: int  # already done before this call
+    wall_s: float
+    workers: set[str] = field(default_factory=set)  # dask worker addresses that ran batches
+    status_counts: dict[str, int] = field(default_factory=dict)  # over the whole store
+
+
+# --------------------------------------------------------------------------- the task
+
+
+def run_batch(store_path: str, batch: int, device: str) -> dict:
+    """Solve one batch and write it: results, deposit, then (last) its completion flag."""
+    t0 = time.perf_counter()
+    root = storage.reopen(store_path)
+    spec = storage.spec_of(root)
+    rows = storage.batch_slice(root, batch)
+    inputs = storage.read_inputs(root, rows)
+    numerics = spec.numerics.numerics
+    members = MemberParameters.from_dimensional(
+        inputs["slope_deg"], inputs["lock_length"], inputs["lock_height"], inputs["delta_deg"],
+        inputs["chute_length"], inputs["K"], t_max=numerics.t_max)
+    result = solve(members, numerics, device=_worker_device(device))
+    storage.write_batch(root, batch, result)
+    return {"batch": batch, "members": rows.stop - rows.start, "seconds": time.perf_counter() - t0,
+            "worker": _worker_address(), "status": np.bincount(result.status, minlength=len(Status)).tolist()}
+
+
+def _worker_device(device: str) -> str:
+    """On CUDA, LocalCluster worker i (named i) takes GPU i modulo the GPU count."""
+    if device != "cuda":
+        return device
+    import warp as wp
+    try:
+        from distributed import get_worker
+        name = get_worker().name
+    except (ImportError, ValueError):
+        return "cuda:0"
+    count = max(wp.get_cuda_device_count(), 1)
+    return f"cuda:{int(name) % count}" if isinstance(name, int) or str(name).isdigit() else "cuda:0"
+
+
+def _worker_address() -> str:
+    try:
+        from distributed import get_worker
+        return get_worker().address
+    except (ImportError, ValueError):
+        return "main"
+
+
+# --------------------------------------------------------------------------- orchestration
+
+
+def default_workers(device: str) -> int:
+    if device.startswith("cuda"):
+        import warp as wp
+        return max(wp.get_cuda_device_count(), 1)
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:
+        return os.cpu_count() or 1
+
+
+def warm_kernel_cache(spec: EnsembleSpec, device: str) -> None:
+    """Compile (or load) the solver's kernels for this precision and device once, here, so
+    worker processes sharing the kernel cache only load them."""
+    t0 = time.perf_counter()
+    probe = MemberParameters.from_eps([1.0], domain_length=1.5, t_max=0.01)
+    solve(probe, spec.numerics.numerics, device=device)
+    log.debug("kernel cache warm in %.2f s", time.perf_counter() - t0)
+
+
+def _as_spec(spec_or_path) -> EnsembleSpec:
+    if isinstance(spec_or_path, EnsembleSpec):
+        return spec_or_path
+    if isinstance(spec_or_path, (str, Path)) and Path(spec_or_path).suffix == ".toml":
+        return load_spec(spec_or_path)
+    if isinstance(spec_or_path, str) and "\n" in spec_or_path:
+        return parse_spec(spec_or_path)
+    return load_spec(spec_or_path)
+
+
+def run_ensemble(spec_or_path, store_path, *, device: str | None = "auto", workers: int | None = None,
+                 scheduler: str | None = None, progress: Progress | None = None,
+                 overwrite: bool = False) -> RunSummary:
+    """Run every batch of the ensemble that the store at ``store_path`` does not yet hold.
+
+    ``spec_or_path``: an EnsembleSpec, a path to a TOML file, or TOML text. ``device``:
+    auto, cpu or cuda. ``workers``: LocalCluster size (default one per core / GPU; 0: no
+    dask, batches run here). ``scheduler``: address of an existing dask scheduler.
+    ``progress``: "bar" (tqdm), "log" (a line per batch), "none"; default a bar on a
+    terminal, else log lines. Ctrl-C keeps every finished batch and raises KeyboardInterrupt.
+    """
+    t_start = time.perf_counter()
+    spec = _as_spec(spec_or_path)
+    device = resolve_device(device)
+    device_kind = "cuda" if device.startswith("cuda") else "cpu"
+    store_path = str(store_path)
+
+    def sample():
+        samples = sample_members(spec)
+        return samples, friction_warnings(spec, samples)
+
+    root = storage.open_store(store_path, spec, sample, device, overwrite=overwrite)
+    for line in root.attrs.get("sampling_warnings", []):
+        log.warning("%s", line)
+    done = storage.done_batches(root)
+    todo = [int(b) for b in np.flatnonzero(~done)]
+    summary = RunSummary(store=store_path, members_total=spec.n_members, batches_total=spec.n_batches,
+                         batches_run=0, batches_skipped=int(done.sum()), wall_s=0.0)
+    if progress is None:
+        progress = "bar" if sys.stderr.isatty() else "log"
+    if todo:
+        if summary.batches_skipped:
+            log.info("resuming %s: %d of %d batches already done", store_path, summary.batches_skipped,
+                     spec.n_batches)
+        warm_kernel_cache(spec, device)
+        members_done = int(sum(len(spec.batch_range(b)) for b in np.flatnonzero(done)))
+        tracker = _Tracker(spec, members_done, progress)
+        try:
+            if workers == 0 and scheduler is None:
+                for b in todo:
+                    tracker.update(run_batch(store_path, b, device_kind), summary)
+            else:
+                _run_distributed(spec, store_path, todo, device_kind, workers, scheduler, tracker, summary)
+        except KeyboardInterrupt:
+            tracker.close()
+            left = spec.n_batches - int(storage.done_batches(storage.reopen(store_path)).sum())
+            log.warning("interrupted: %d of %d batches saved in %s; run the same command again to "
+                        "resume (%d batches left)", spec.n_batches - left, spec.n_batches, store_path, left)
+            raise
+        tracker.close()
+    summary.wall_s = time.perf_counter() - t_start
+    summary.status_counts = storage.store_summary(store_path)["status_counts"]
+    return summary
+
+
+def _run_distributed(spec, store_path, todo, device_kind, workers, scheduler, tracker, summary) -> None:
+    from distributed import Client, LocalCluster, as_completed
+
+    cluster = None
+    if scheduler is None:
+        n = workers if workers is not None else default_workers(device_kind)
+        if n < 1:
+            raise ParameterError(f"workers = {n} is outside the allowed range [1, inf) (0: no dask)")
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                               dashboard_address=None, silence_logs=logging.ERROR)
+        client = Client(cluster)
+    else:
+        client = Client(scheduler)
+    failures = []
+    futures = []
+    try:
+        futures = [client.submit(run_batch, store_path, b, device_kind, pure=False, key=f"batch-{b}")
+                   for b in todo]
+        for future in as_completed(futures):
+            if future.status == "error":
+                err = future.exception()
+                failures.append((future.key, err))
+                log.error("%s failed: %s: %s", future.key, type(err).__name__, err)
+                continue
+            tracker.update(future.result(), summary)
+    finally:
+        for f in futures:
+            if not f.done():
+                f.cancel()
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    if failures:
+        key, err = failures[0]
+        raise EnsembleRunError(f"{len(failures)} of {len(todo)} batches failed (first: {key}: "
+                               f"{type(err).__name__}: {err}); the others are saved, run again to retry")
+
+
+class _Tracker:
+    """Progress: a tqdm bar (members done, rate, time left) or a log line per batch."""
+
+    def __init__(self, spec: EnsembleSpec, members_done: int, mode: Progress):
+        self.spec, self.mode = spec, mode
+        self.done = members_done
+        self.start_done = members_done
+        self.t0 = time.perf_counter()
+        self.bar = None
+        if mode == "bar":
+            from tqdm import tqdm
+            self.bar = tqdm(total=spec.n_members, initial=members_done, unit="member", desc=spec.name,
+                            dynamic_ncols=True, smoothing=0.1)
+
+    def update(self, info: dict, summary: RunSummary) -> None:
+        summary.batches_run += 1
+        summary.workers.add(info["worker"])
+        self.done += info["members"]
+        if self.bar is not None:
+            self.bar.update(info["members"])
+        elif self.mode == "log":
+            elapsed = time.perf_counter() - self.t0
+            rate = (self.done - self.start_done) / elapsed if elapsed > 0 else float("nan")
+            left = (self.spec.n_members - self.done) / rate if rate > 0 else float("nan")
+            log.info("batch %d done (%d members, %.2f s on %s): %d/%d members, %.1f members/s, "
+                     "%.0f s left", info["batch"], info["members"], info["seconds"], info["worker"],
+                     self.done, self.spec.n_members, rate, left)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None

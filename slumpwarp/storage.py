@@ -1,0 +1,297 @@
+"""The zarr v3 results store of an ensemble: schema, template, region writes, resume.
+
+Layout (documented in full in docs/ensembles.md):
+
+* dimensions ``member`` (one per realization), ``x`` (the common dimensionless
+  grid x/x0: cell centres (i + 1/2)/cells_per_lock, long enough for the
+  longest chute of the ensemble), ``case`` and ``batch``;
+* inputs (member,), written by the main process before any solving;
+* results (member,) and ``deposit`` (member, x), written by the batch that
+  owns those members: chunks along ``member`` are exactly the batches, so a
+  batch writes only its own chunks;
+* ``batch_done`` (batch,), one chunk per batch, set to 1 after every other
+  array of that batch is written. A batch without its flag is redone on resume
+  (chunk existence proves nothing: all-fill chunks are never stored).
+
+Writing order: metadata-only template (every array, no data), then the
+coordinates and inputs, then root attr ``inputs_complete = true``; then batches.
+"""
+
+from __future__ import annotations
+
+import datetime
+import logging
+import platform
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import zarr
+
+from .ensemble import EnsembleSpec, Samples, parse_spec
+from .parameters import ParameterError
+from .solver import Reason, SolveResult, Status
+
+log = logging.getLogger(__name__)
+
+SCHEMA = "slumpwarp-ensemble"
+SCHEMA_VERSION = 1
+
+# name: (dtype, units, long name). All (member,), chunked by batch.
+INPUTS = {
+    "case_index": ("int32", "1", "index of the member's case along dimension case"),
+    "slope_deg": ("float64", "degree", "slope angle theta"),
+    "lock_length": ("float64", "m", "lock length x0"),
+    "lock_height": ("float64", "m", "lock height h0"),
+    "area": ("float64", "m2", "lock area per unit width x0 h0"),
+    "aspect_ratio": ("float64", "1", "lock aspect ratio a = h0/x0"),
+    "chute_length": ("float64", "m", "chute length from the back wall"),
+    "delta_deg": ("float64", "degree", "bed friction angle delta"),
+    "phi_deg": ("float64", "degree", "internal friction angle phi"),
+    "K": ("float64", "1", "Earth-pressure coefficient (eq. 2.11, delta capped at phi, or fixed)"),
+    "eps": ("float64", "1", "friction number eps, real cube root of eq. 2.10 (< 0 where delta < theta)"),
+}
+
+# name: (dtype, fill value, units, long name). All (member,), chunked by batch; dimensionless units
+# of the paper: lengths / x0, depths / h0, times / (x0 / sqrt(K g cos(theta) h0)).
+RESULTS = {
+    "eps3": ("float64", np.nan, "1", "eps^3 as used by the solver (friction_term - gravity_term)"),
+    "h_inf": ("float64", np.nan, "h0", "deposit depth at the back wall x = 0"),
+    "runout": ("float64", np.nan, "x0", "far edge of the last cell deeper than runout_threshold"),
+    "runout_mass99": ("float64", np.nan, "x0", "position holding 99% of the mass in the chute"),
+    "t_wall_arrest": ("float64", np.nan, "x0/sqrt(K g cos(theta) h0)",
+                      "time the back-wall cell last came to rest (NaN: it never moved)"),
+    "t_stop": ("float64", np.nan, "x0/sqrt(K g cos(theta) h0)",
+               "time the whole layer came to rest (NaN: it did not)"),
+    "mass_error": ("float64", np.nan, "1", "(mass in chute + mass out - initial) / initial"),
+    "mass_left": ("float64", np.nan, "1", "fraction of the mass that passed the chute end"),
+    "steps": ("int64", -1, "1", "time steps taken (-1: not run)"),
+    "status": ("int8", -1, "1", "solver status (-1: not run)"),
+    "reason": ("int8", -1, "1", "why the member stopped (-1: not run)"),
+}
+
+CASE_ARRAYS = ("case_name", "case_material", "case_slope_deg", "case_aspect_ratio",
+               "case_members", "case_first_member")
+
+
+@dataclass(frozen=True)
+class Grid:
+    """The common deposit grid: ``n_x`` cell centres x/x0 = (i + 1/2) / cells_per_lock."""
+
+    cells_per_lock: int
+    n_x: int
+
+    @property
+    def x(self) -> np.ndarray:
+        return (np.arange(self.n_x) + 0.5) / self.cells_per_lock
+
+    @classmethod
+    def of(cls, spec: EnsembleSpec, samples: Samples) -> "Grid":
+        """As many cells as the solver gives the longest chute (in lock lengths) of the ensemble."""
+        cpl = spec.numerics.numerics.cells_per_lock
+        cells = np.maximum(np.rint(samples.chute_length / samples.lock_length * cpl), cpl)
+        return cls(cpl, int(cells.max()))
+
+
+def _array(group, name, shape, chunks, dtype, fill, dims, attrs):
+    return group.create_array(name, shape=shape, chunks=chunks, dtype=dtype, fill_value=fill,
+                              dimension_names=dims, attributes=attrs)
+
+
+def provenance(spec: EnsembleSpec, device: str) -> dict:
+    from . import __version__
+    import warp
+    return {
+        "schema": SCHEMA, "schema_version": SCHEMA_VERSION,
+        "ensemble_name": spec.name, "ensemble_description": spec.description,
+        "ensemble_text": spec.text, "ensemble_sha256": spec.fingerprint, "seed": spec.seed,
+        "n_members": spec.n_members, "batch_size": spec.batch_size, "n_batches": spec.n_batches,
+        "case_names": [c.name for c in spec.cases],
+        "precision": spec.numerics.numerics.precision,
+        "cells_per_lock": spec.numerics.numerics.cells_per_lock,
+        "K_mode": spec.numerics.K_mode,
+        "device": device, "package_version": __version__, "warp_version": warp.__version__,
+        "numpy_version": np.__version__, "zarr_version": zarr.__version__,
+        "python_version": platform.python_version(), "host": platform.node(),
+        "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "units": "results in the paper's dimensionless units; inputs SI and degrees",
+        "status_values": {s.name.lower(): int(s) for s in Status},
+        "reason_values": {r.name.lower(): int(r) for r in Reason},
+        "inputs_complete": False,
+    }
+
+
+def create_template(path: str | Path, spec: EnsembleSpec, samples: Samples, grid: Grid,
+                    device: str, warnings: list[str] = ()) -> zarr.Group:
+    """Metadata-only store: every array, no data. Then :func:`write_inputs` fills the inputs."""
+    root = zarr.open_group(str(path), mode="w", zarr_format=3)
+    attrs = provenance(spec, device)
+    attrs["sampling_warnings"] = list(warnings)
+    root.attrs.update(attrs)
+    n, b = spec.n_members, spec.batch_size
+    _array(root, "member", (n,), (b,), "int64", 0, ["member"],
+           {"long_name": "global member index (the sampling stream is (seed, member))", "units": "1"})
+    _array(root, "x", (grid.n_x,), (grid.n_x,), "float64", np.nan, ["x"],
+           {"long_name": "cell centre x/x0 of the deposit grid", "units": "x0",
+            "cells_per_lock": grid.cells_per_lock})
+    n_case = len(spec.cases)
+    _array(root, "case", (n_case,), (n_case,), "int32", 0, ["case"], {"long_name": "case index", "units": "1"})
+    _array(root, "case_name", (n_case,), (n_case,), str, "", ["case"], {"long_name": "case name"})
+    _array(root, "case_material", (n_case,), (n_case,), str, "", ["case"],
+           {"long_name": "Table I material key"})
+    _array(root, "case_slope_deg", (n_case,), (n_case,), "float64", np.nan, ["case"],
+           {"long_name": "nominal slope (centre of its distribution)", "units": "degree"})
+    _array(root, "case_aspect_ratio", (n_case,), (n_case,), "float64", np.nan, ["case"],
+           {"long_name": "nominal aspect ratio h0/x0 (from the centres of the lock distributions)",
+            "units": "1"})
+    _array(root, "case_members", (n_case,), (n_case,), "int64", 0, ["case"],
+           {"long_name": "members of the case", "units": "1"})
+    _array(root, "case_first_member", (n_case,), (n_case,), "int64", 0, ["case"],
+           {"long_name": "first member of the case (members are contiguous per case)", "units": "1"})
+    for name, (dtype, units, long_name) in INPUTS.items():
+        fill = -1 if dtype.startswith("int") else np.nan
+        _array(root, name, (n,), (b,), dtype, fill, ["member"],
+               {"long_name": long_name, "units": units, "role": "input"})
+    for name, (dtype, fill, units, long_name) in RESULTS.items():
+        attrs = {"long_name": long_name, "units": units, "role": "result"}
+        if name in ("status", "reason"):
+            enum = Status if name == "status" else Reason
+            attrs["flag_values"] = [int(e) for e in enum]
+            attrs["flag_meanings"] = " ".join(e.name.lower() for e in enum)
+        _array(root, name, (n,), (b,), dtype, fill, ["member"], attrs)
+    if spec.store_deposit:
+        dtype = spec.numerics.numerics.precision
+        _array(root, "deposit", (n, grid.n_x), (b, grid.n_x), dtype, np.nan, ["member", "x"],
+               {"long_name": "final depth h/h0 on x (NaN beyond the member's chute end)",
+                "units": "h0", "role": "result"})
+    _array(root, "batch_done", (spec.n_batches,), (1,), "uint8", 0, ["batch"],
+           {"long_name": "1 once every array of the batch is written (written last)", "units": "1",
+            "batch_size": b})
+    return root
+
+
+def write_inputs(root: zarr.Group, spec: EnsembleSpec, samples: Samples, grid: Grid) -> None:
+    root["member"][:] = samples.member
+    root["x"][:] = grid.x
+    offsets = spec.case_offsets
+    root["case"][:] = np.arange(len(spec.cases), dtype=np.int32)
+    root["case_name"][:] = np.array([c.name for c in spec.cases])
+    root["case_material"][:] = np.array([c.material for c in spec.cases])
+    root["case_slope_deg"][:] = np.array([c.slope_deg.nominal for c in spec.cases])
+    root["case_aspect_ratio"][:] = np.array([c.nominal_aspect_ratio for c in spec.cases])
+    root["case_members"][:] = np.diff(offsets)
+    root["case_first_member"][:] = offsets[:-1]
+    for name in INPUTS:
+        root[name][:] = getattr(samples, name)
+    root.attrs["inputs_complete"] = True
+
+
+def open_store(path: str | Path, spec: EnsembleSpec, samples_factory, device: str,
+               overwrite: bool = False) -> zarr.Group:
+    """The store for ``spec`` at ``path``: reopened for resume when it holds the same ensemble
+    text, created otherwise. ``samples_factory()`` -> (Samples, warnings) is called only when
+    the inputs must be written. Refuses a path holding anything else unless ``overwrite``."""
+    path = Path(path)
+    if path.exists():
+        root = _existing_store(path)
+        ours = root is not None and root.attrs.get("schema") == SCHEMA
+        same = ours and root.attrs.get("ensemble_sha256") == spec.fingerprint
+        if same and not overwrite and root.attrs.get("inputs_complete", False):
+            _note_device(root, device)
+            return root
+        if not same and not overwrite:
+            what = (f"ensemble {root.attrs.get('ensemble_name')!r} from another ensemble text" if ours
+                    else "something other than a slumpwarp ensemble store")
+            raise ParameterError(f"output {str(path)!r} holds {what}; pass --overwrite to replace it")
+        if root is None and path.is_dir() and any(path.iterdir()):
+            raise ParameterError(f"output {str(path)!r} is a non-empty directory that is not a zarr store; "
+                                 "not deleting it, even with --overwrite")
+        if path.is_dir():
+            shutil.rmtree(path)
+        else:
+            path.unlink()
+    samples, warnings = samples_factory()
+    grid = Grid.of(spec, samples)
+    root = create_template(path, spec, samples, grid, device, warnings)
+    write_inputs(root, spec, samples, grid)
+    return root
+
+
+def _note_device(root: zarr.Group, device: str) -> None:
+    if root.attrs.get("device") != device:
+        log.warning("store was started on %s; resuming on %s", root.attrs.get("device"), device)
+        used = set(root.attrs.get("devices_used", [root.attrs.get("device")]))
+        root.attrs["devices_used"] = sorted(used | {device})
+
+
+def _existing_store(path: Path) -> zarr.Group | None:
+    if not (path / "zarr.json").is_file():
+        return None
+    try:
+        return zarr.open_group(str(path), mode="r+", zarr_format=3)
+    except Exception:  # noqa: BLE001 - any unreadable store is "not ours"
+        return None
+
+
+def done_batches(root: zarr.Group) -> np.ndarray:
+    """Flags, shape (batch,): True where the batch finished (every chunk written)."""
+    return root["batch_done"][:].astype(bool)
+
+
+def batch_slice(root: zarr.Group, batch: int) -> slice:
+    b, n = int(root.attrs["batch_size"]), int(root.attrs["n_members"])
+    return slice(batch * b, min((batch + 1) * b, n))
+
+
+def read_inputs(root: zarr.Group, rows: slice) -> dict[str, np.ndarray]:
+    return {name: root[name][rows] for name in INPUTS}
+
+
+def write_batch(root: zarr.Group, batch: int, result: SolveResult) -> None:
+    """Write one batch's results into its own chunks, then (last) its completion flag."""
+    rows = batch_slice(root, batch)
+    for name in RESULTS:
+        root[name][rows] = np.asarray(getattr(result, name)).astype(RESULTS[name][0])
+    if "deposit" in root:
+        arr = root["deposit"]
+        n_x = arr.shape[1]
+        if result.deposit.shape[1] > n_x:
+            raise RuntimeError(f"batch {batch}: deposit has {result.deposit.shape[1]} cells, store grid {n_x}")
+        padded = np.full((result.deposit.shape[0], n_x), np.nan, dtype=arr.dtype)
+        padded[:, : result.deposit.shape[1]] = result.deposit
+        arr[rows, :] = padded
+    root["batch_done"][batch] = 1
+
+
+def open_results(path: str | Path):
+    """The store as an xarray Dataset (lazy dask arrays; ``consolidated=False``)."""
+    import xarray as xr
+    return xr.open_zarr(str(path), consolidated=False)
+
+
+def store_summary(path: str | Path) -> dict:
+    """Members and batches done, and the count per status among done members."""
+    path = Path(path)
+    root = _existing_store(path)
+    if root is None or root.attrs.get("schema") != SCHEMA:
+        raise ParameterError(f"store {str(path)!r} is not a slumpwarp ensemble store")
+    done = done_batches(root)
+    b, n = int(root.attrs["batch_size"]), int(root.attrs["n_members"])
+    member_done = np.repeat(done, b)[:n]
+    status = root["status"][:][member_done]
+    counts = {s.name.lower(): int(np.count_nonzero(status == s)) for s in Status}
+    return {"store": str(path), "ensemble_name": root.attrs["ensemble_name"], "seed": root.attrs["seed"],
+            "members_done": int(member_done.sum()), "members_total": n,
+            "batches_done": int(done.sum()), "batches_total": int(done.size),
+            "complete": bool(done.all()), "status_counts": counts,
+            "precision": root.attrs["precision"], "device": root.attrs["device"]}
+
+
+def reopen(path: str | Path) -> zarr.Group:
+    """The store for writing batches (workers call this)."""
+    return zarr.open_group(str(path), mode="r+", zarr_format=3)
+
+
+def spec_of(root: zarr.Group) -> EnsembleSpec:
+    return parse_spec(root.attrs["ensemble_text"], source="store attrs")

@@ -84,7 +84,8 @@ def plot_profiles(profiles: rs.RescaledProfiles, arrest: rs.RescaledArrest, y_ma
         label = f"T = T_s = {T:.4f}" if final else f"T = {T:.1f}"
         ax_h.plot(profiles.y[shown], profiles.H_hat[k, shown], label=label, **style)
         ax_v.plot(profiles.y[shown], profiles.V[k, shown], **style)
-    ax_v.plot(profiles.y[shown], -profiles.y[shown], "k:", lw=1, label="V = -y (U = 0)")
+    near_wall = profiles.y <= 1.0
+    ax_v.plot(profiles.y[near_wall], -profiles.y[near_wall], "k:", lw=1, label="V = -y (U = 0)")
     ax_h.set(xlabel="y = X/T", ylabel="Ĥ = T H", title="rescaled depth")
     ax_v.set(xlabel="y = X/T", ylabel="V = Q/Ĥ = U - y", title="rescaled relative velocity")
     ax_h.legend(fontsize=8)
@@ -209,7 +210,7 @@ T0 error bar (the same, for the T0 refinement).
 
 The run starts at T0 from the exact outer state Ĥ = 2/π, V = −T0/2, which
 misses the wall layer of size O(T0^(3/2)) that builds up for T < T0; the
-results converge like T0^(3/2) (observed orders in the table above) and the
+results converge like T0^(3/2) (observed orders p in the first table) and the
 extrapolated T0 -> 0 correction is applied.
 
 {format_table(start_rows, ["T0", "dy", "domain Y", "T_s", "Ĥ(0,T_s)", "Ĥ(0,T_s)/T_s"])}

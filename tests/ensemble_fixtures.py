@@ -1,0 +1,34 @@
+"""Tiny ensembles shared by the ensemble, storage and runner tests."""
+
+TINY = """
+name = "tiny"
+seed = 7
+batch_size = {batch_size}
+
+[numerics]
+cells_per_lock = 20
+precision = "float64"
+
+[defaults]
+chute_length = 1.0
+
+[[case]]
+name = "b100 12deg"
+material = "ballotini-100"
+members = 10
+slope_deg = 12.0
+lock_length = 0.1
+lock_height = {{ dist = "uniform", low = 0.08, high = 0.12 }}
+
+[[case]]
+name = "mustard 15deg a=2"
+material = "mustard-1500"
+members = 9
+slope_deg = {{ dist = "truncnormal", mean = 15.0, std = 1.0, low = 13.0, high = 17.0 }}
+area = {{ dist = "lognormal", median = 0.006, sigma = 0.2 }}
+aspect_ratio = 2.0
+"""
+
+
+def tiny_text(batch_size: int = 4) -> str:
+    return TINY.format(batch_size=batch_size)

@@ -1,0 +1,140 @@
+"""The zarr store: template and inputs before solving, round trip, refusal, equality with solve."""
+
+import json
+import subprocess
+import sys
+
+import dask.array as da
+import numpy as np
+import pytest
+import zarr
+
+from slumpwarp import storage
+from slumpwarp.ensemble import parse_spec, sample_members
+from slumpwarp.parameters import MemberParameters, ParameterError
+from slumpwarp.runner import run_ensemble
+from slumpwarp.solver import solve
+
+from ensemble_fixtures import tiny_text
+
+
+@pytest.fixture(scope="module")
+def spec():
+    return parse_spec(tiny_text(4))
+
+
+@pytest.fixture(scope="module")
+def store(tmp_path_factory, spec):
+    path = tmp_path_factory.mktemp("store") / "tiny.zarr"
+    run_ensemble(spec, path, device="cpu", workers=0, progress="none")
+    return path
+
+
+def _sample(spec):
+    return lambda: (sample_members(spec), [])
+
+
+def test_template_and_inputs_come_before_any_solving(tmp_path, spec):
+    root = storage.open_store(tmp_path / "t.zarr", spec, _sample(spec), "cpu")
+    assert root.attrs["inputs_complete"] is True
+    assert not storage.done_batches(root).any()
+    s = sample_members(spec)
+    np.testing.assert_array_equal(root["delta_deg"][:], s.delta_deg)
+    np.testing.assert_array_equal(root["case_index"][:], s.case_index)
+    assert np.all(np.isnan(root["h_inf"][:])) and np.all(root["status"][:] == -1)
+    # only input chunks exist: no result was written
+    assert not list((tmp_path / "t.zarr" / "h_inf").glob("c/*"))
+
+
+def test_round_trip_dims_coords_attrs_units(store, spec):
+    ds = storage.open_results(store)
+    assert dict(ds.sizes) == {"member": 19, "x": ds.sizes["x"], "case": 2, "batch": 5}
+    np.testing.assert_array_equal(ds.member.values, np.arange(19))
+    np.testing.assert_allclose(ds.x.values, (np.arange(ds.sizes["x"]) + 0.5) / 20)
+    assert ds.sizes["x"] == int(np.rint(1.0 / sample_members(spec).lock_length.min() * 20))
+    assert ds.attrs["ensemble_text"] == spec.text and ds.attrs["seed"] == 7
+    assert ds.attrs["precision"] == "float64" and ds.attrs["device"] == "cpu"
+    assert {"package_version", "warp_version", "ensemble_sha256"} <= ds.attrs.keys()
+    assert list(ds.case_name.values) == ["b100 12deg", "mustard 15deg a=2"]
+    assert list(ds.case_material.values) == ["ballotini-100", "mustard-1500"]
+    np.testing.assert_array_equal(ds.case_slope_deg.values, [12.0, 15.0])
+    np.testing.assert_allclose(ds.case_aspect_ratio.values, [1.0, 2.0])
+    for name in list(storage.INPUTS) + list(storage.RESULTS) + ["deposit"]:
+        assert "units" in ds[name].attrs, name
+        assert ds[name].dims[0] == "member"
+        assert ds[name].encoding["chunks"][0] == spec.batch_size, name
+    assert ds.deposit.dims == ("member", "x") and ds.deposit.attrs["units"] == "h0"
+    assert ds.status.dtype == np.int8 and set(ds.status.values) <= {1, 2}
+    assert ds.batch_done.values.tolist() == [1] * 5
+    np.testing.assert_array_equal(da.from_zarr(str(store), component="h_inf").compute(), ds.h_inf.values)
+    for name, arr in zarr.open_group(str(store), mode="r").arrays():
+        assert arr.metadata.dimension_names is not None, name
+
+
+def test_member_in_store_equals_solve_of_its_inputs(store, spec):
+    ds = storage.open_results(store).load()
+    s = sample_members(spec)
+    for k in (0, 13):
+        one = MemberParameters.from_dimensional(s.slope_deg[k], s.lock_length[k], s.lock_height[k],
+                                                s.delta_deg[k], s.chute_length[k], s.K[k])
+        r = solve(one, spec.numerics.numerics, device="cpu")
+        for name in storage.RESULTS:
+            if name == "mass_error":  # summed over the batch's padded row: round-off only
+                np.testing.assert_allclose(ds[name].values[k], r.mass_error[0], rtol=0, atol=1e-15)
+            else:
+                np.testing.assert_array_equal(ds[name].values[k], getattr(r, name)[0], err_msg=name)
+        n = r.deposit.shape[1]
+        np.testing.assert_array_equal(ds.deposit.values[k, :n], r.deposit[0])
+        assert np.all(np.isnan(ds.deposit.values[k, n:]))
+
+
+def test_member_in_store_equals_the_solve_command(store):
+    ds = storage.open_results(store).load()
+    k = 3
+    v = {name: float(ds[name].values[k]) for name in ("slope_deg", "lock_length", "lock_height",
+                                                       "delta_deg", "phi_deg", "chute_length")}
+    cmd = [sys.executable, "-m", "slumpwarp.cli", "solve", "--material", "ballotini-100",
+           "--slope-deg", repr(v["slope_deg"]), "--lock-length", repr(v["lock_length"]),
+           "--lock-height", repr(v["lock_height"]), "--delta-deg", repr(v["delta_deg"]),
+           "--phi-deg", repr(v["phi_deg"]), "--chute-length", repr(v["chute_length"]),
+           "--cells-per-lock", "20", "--precision", "float64", "--device", "cpu", "--json", "--no-deposit"]
+    out = subprocess.run(cmd, capture_output=True, text=True, check=True)
+    rec = json.loads(out.stdout)["members"][0]
+    x0, h0 = v["lock_length"], v["lock_height"]
+    assert rec["status"] == "arrested" and ds.status.values[k] == 1
+    np.testing.assert_allclose(rec["K"], ds.K.values[k], rtol=1e-14)
+    np.testing.assert_allclose(rec["h_inf"], ds.h_inf.values[k] * h0, rtol=1e-13)
+    np.testing.assert_allclose(rec["runout"], ds.runout.values[k] * x0, rtol=1e-13)
+    np.testing.assert_allclose(rec["runout_mass99"], ds.runout_mass99.values[k] * x0, rtol=1e-13)
+    assert rec["steps"] == ds.steps.values[k]
+
+
+def test_another_ensemble_is_refused_unless_overwrite(tmp_path, spec):
+    path = tmp_path / "s.zarr"
+    storage.open_store(path, spec, _sample(spec), "cpu")
+    other = parse_spec(tiny_text(4).replace("seed = 7", "seed = 8"))
+    with pytest.raises(ParameterError, match=r"holds ensemble 'tiny' from another ensemble text; pass --overwrite"):
+        storage.open_store(path, other, _sample(other), "cpu")
+    root = storage.open_store(path, other, _sample(other), "cpu", overwrite=True)
+    assert root.attrs["seed"] == 8
+    same = storage.open_store(path, other, _sample(other), "cpu")  # resume: reopened, not rebuilt
+    assert same.attrs["created"] == root.attrs["created"]
+
+
+def test_a_directory_that_is_not_a_store_is_never_deleted(tmp_path, spec):
+    path = tmp_path / "data"
+    path.mkdir()
+    (path / "notes.txt").write_text("keep me")
+    for overwrite in (False, True):
+        with pytest.raises(ParameterError, match="output"):
+            storage.open_store(path, spec, _sample(spec), "cpu", overwrite=overwrite)
+    assert (path / "notes.txt").read_text() == "keep me"
+
+
+def test_summary_counts_only_done_batches(tmp_path, store, spec):
+    info = storage.store_summary(store)
+    assert info["members_done"] == 19 and info["complete"]
+    assert sum(info["status_counts"].values()) == 19
+    zarr.open_array(str(store / "batch_done"), mode="r+")  # readable on its own
+    with pytest.raises(ParameterError, match="not a slumpwarp ensemble store"):
+        storage.store_summary(tmp_path)

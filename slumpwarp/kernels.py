@@ -10,9 +10,13 @@ Two launch shapes share every @wp.func below:
 * ``advance_members_serial`` -- one thread per member looping over its cells
   and over many steps per launch (fluxes carried from cell to cell). Fastest on
   the single-threaded CPU backend (see TOOLCHAIN.md, and docs/performance.md).
-* ``interface_flux_kernel`` / ``stage_one_kernel`` / ``stage_two_kernel`` /
-  ``finish_step_kernel`` -- one thread per interface or cell, one step per
-  four launches, no host synchronisation; for CUDA (recordable in a graph).
+* ``fused_stage_one_kernel`` / ``fused_stage_two_kernel`` / ``finish_step_kernel``
+  -- one thread per cell, each computing its own two interface fluxes (shape
+  "cell"); three launches a step, no host synchronisation, recordable in a
+  CUDA graph. For CUDA.
+* ``interface_flux_kernel`` + ``stage_one_kernel`` / ``stage_two_kernel`` --
+  the same with fluxes computed once per interface and stored (shape
+  "cell_split"); kept to measure what the fusion gains.
 
 Per-member reductions (largest wave speed, largest |q|, last wet cell) use
 atomic max/min, whose result does not depend on thread order.
@@ -356,20 +360,77 @@ def stage_two_kernel(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
                                     f_mass[m, i], f_mom[m, i], f_mass[m, i + 1], f_mom[m, i + 1],
                                     dt, type(zero)(c.dx), type(zero)(members.gravity_term[m]),
                                     type(zero)(members.friction_term[m]), h_dry)
-    if i == 0:
-        members.wall_changed[m] = wall_cell_changed(h[m, 0], h_new, q_new)
+    record_cell_update(members, m, i, members.n_cells[m], h[m, i], h_new, q_new, h_dry,
+                       wp.float64(f_mass[m, i + 1]))
     h[m, i] = h_new
     q[m, i] = q_new
+
+
+@wp.kernel(enable_backward=False)
+def fused_stage_one_kernel(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
+                           h_stage: wp.array2d(dtype=Any), q_stage: wp.array2d(dtype=Any),
+                           drive_stage: wp.array2d(dtype=Any), members: Members, c: StepConstants):
+    """Stage one with the cell's two interface fluxes computed in place (each interface
+    twice, by its two cells): no flux arrays in global memory."""
+    m, i = wp.tid()
+    if members.status[m] != RUNNING or i >= active_cells(members, m):
+        return
+    zero = h[m, i] - h[m, i]
+    h_dry = type(zero)(c.h_dry)
+    n = members.n_cells[m]
+    f_mass_left, f_mom_left = interface_flux(h, q, m, i, n, h_dry)
+    f_mass_right, f_mom_right = interface_flux(h, q, m, i + 1, n, h_dry)
+    h1, q1, drive = stage_one_update(h[m, i], q[m, i], f_mass_left, f_mom_left, f_mass_right,
+                                     f_mom_right, type(zero)(members.dt[m]), type(zero)(c.dx),
+                                     type(zero)(members.gravity_term[m]),
+                                     type(zero)(members.friction_term[m]), h_dry)
+    h_stage[m, i] = h1
+    q_stage[m, i] = q1
+    drive_stage[m, i] = drive
+    if i == n - 1:
+        members.outflow_step[m] = wp.float64(f_mass_right)
+
+
+@wp.kernel(enable_backward=False)
+def fused_stage_two_kernel(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
+                           h_stage: wp.array2d(dtype=Any), q_stage: wp.array2d(dtype=Any),
+                           drive_stage: wp.array2d(dtype=Any), members: Members, c: StepConstants):
+    """Stage two, fluxes in place; writes h, q of its own cell only (neighbours are read
+    from the stage arrays), so the update is safe in place."""
+    m, i = wp.tid()
+    if members.status[m] != RUNNING or i >= active_cells(members, m):
+        return
+    zero = h[m, i] - h[m, i]
+    h_dry = type(zero)(c.h_dry)
+    n = members.n_cells[m]
+    f_mass_left, f_mom_left = interface_flux(h_stage, q_stage, m, i, n, h_dry)
+    f_mass_right, f_mom_right = interface_flux(h_stage, q_stage, m, i + 1, n, h_dry)
+    h_new, q_new = stage_two_update(h[m, i], q[m, i], h_stage[m, i], drive_stage[m, i],
+                                    f_mass_left, f_mom_left, f_mass_right, f_mom_right,
+                                    type(zero)(members.dt[m]), type(zero)(c.dx),
+                                    type(zero)(members.gravity_term[m]),
+                                    type(zero)(members.friction_term[m]), h_dry)
+    record_cell_update(members, m, i, n, h[m, i], h_new, q_new, h_dry, wp.float64(f_mass_right))
+    h[m, i] = h_new
+    q[m, i] = q_new
+
+
+@wp.func
+def record_cell_update(members: Members, m: int, i: int, n: int, h_old: Any, h_new: Any,
+                       q_new: Any, h_dry: Any, outflow_stage_two: wp.float64):
+    """Per-member reductions of a stage-two cell update (order-independent atomics)."""
     wp.atomic_max(members.speed_next, m, wp.float64(wave_speed(h_new, q_new, h_dry)))
     wp.atomic_max(members.q_abs_max, m, wp.float64(wp.abs(q_new)))
-    if h_new < zero or not wp.isfinite(h_new):
+    if h_new < type(h_new)(0.0) or not wp.isfinite(h_new):
         wp.atomic_min(members.h_min, m, wp.float64(h_new))
     if h_new > h_dry:
         wp.atomic_max(members.wet_next, m, i)
-    if i == members.n_cells[m] - 1:
+    if i == 0:
+        members.wall_changed[m] = wall_cell_changed(h_old, h_new, q_new)
+    if i == n - 1:
         # only this thread touches the member's outflow: no race
         members.outflow_step[m] = wp.float64(0.5) * members.dt[m] * (
-            members.outflow_step[m] + wp.float64(f_mass[m, i + 1]))
+            members.outflow_step[m] + outflow_stage_two)
 
 
 @wp.kernel(enable_backward=False)
@@ -381,7 +442,7 @@ def finish_step_kernel(members: Members, c: StepConstants):
 
 
 KERNELS = (advance_members_serial, interface_flux_kernel, stage_one_kernel, stage_two_kernel,
-           finish_step_kernel)
+           fused_stage_one_kernel, fused_stage_two_kernel, finish_step_kernel)
 
 
 def overload_kernels() -> None:
@@ -400,6 +461,9 @@ def overload_kernels() -> None:
         wp.overload(stage_two_kernel, {"h": a2, "q": a2, "h_stage": a2, "drive_stage": a2,
                                        "f_mass": a2, "f_mom": a2, "members": Members,
                                        "c": StepConstants})
+        for fused in (fused_stage_one_kernel, fused_stage_two_kernel):
+            wp.overload(fused, {"h": a2, "q": a2, "h_stage": a2, "q_stage": a2,
+                                "drive_stage": a2, "members": Members, "c": StepConstants})
 
 
 overload_kernels()

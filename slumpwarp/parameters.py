@@ -28,7 +28,7 @@ CHUTE_LENGTH = 3.0  # m, the experiments' chute (Sec. III A)
 
 EarthPressureMode = Literal["active", "passive", "fixed"]
 Precision = Literal["float32", "float64"]
-KernelShape = Literal["auto", "member", "cell"]
+KernelShape = Literal["auto", "member", "cell", "cell_split"]
 
 
 class ParameterError(ValueError):
@@ -267,8 +267,9 @@ class Numerics:
         check_range("cfl", self.cfl, 0.0, 0.5, high_open=False)
         if self.precision not in ("float32", "float64"):
             raise ParameterError(f"precision = {self.precision!r} is unknown; allowed: float32, float64")
-        if self.kernel_shape not in ("auto", "member", "cell"):
-            raise ParameterError(f"kernel_shape = {self.kernel_shape!r} is unknown; allowed: auto, member, cell")
+        if self.kernel_shape not in ("auto", "member", "cell", "cell_split"):
+            raise ParameterError(f"kernel_shape = {self.kernel_shape!r} is unknown; "
+                                 "allowed: auto, member, cell, cell_split")
         check_range("runout_threshold", self.runout_threshold, 0.0, 1.0)
         check_range("max_steps", self.max_steps, 0, None)
         check_range("steps_per_sync", self.steps_per_sync, 0, None)

@@ -215,7 +215,7 @@ class SlumpSolver:
         self.h_stage = wp.zeros_like(self.h)
         self.q_stage = wp.zeros_like(self.h)
         self.drive_stage = wp.zeros_like(self.h)
-        if shape == "cell":
+        if shape == "cell_split":
             self.f_mass = wp.zeros((n, n_max + 1), dtype=self.dtype, device=d)
             self.f_mom = wp.zeros((n, n_max + 1), dtype=self.dtype, device=d)
 
@@ -262,6 +262,12 @@ class SlumpSolver:
     def _launch_cell_step(self) -> None:
         n, n_max = self.h.shape
         ms, c, d = self.member_state, self.constants, self.device
+        if self.kernel_shape == "cell":
+            stage = [self.h, self.q, self.h_stage, self.q_stage, self.drive_stage, ms, c]
+            wp.launch(kernels.fused_stage_one_kernel, dim=(n, n_max), inputs=stage, device=d)
+            wp.launch(kernels.fused_stage_two_kernel, dim=(n, n_max), inputs=stage, device=d)
+            wp.launch(kernels.finish_step_kernel, dim=n, inputs=[ms, c], device=d)
+            return
         for h, q in ((self.h, self.q), (self.h_stage, self.q_stage)):
             wp.launch(kernels.interface_flux_kernel, dim=(n, n_max + 1),
                       inputs=[h, q, self.f_mass, self.f_mom, ms, c], device=d)

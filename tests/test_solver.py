@@ -127,9 +127,10 @@ def test_kernel_shapes_agree_exactly():
     """One thread per member and one thread per cell run the same physics functions."""
     members = MemberParameters.from_eps([0.5, 0.9])
     out = [solve(members, Numerics(cells_per_lock=30, kernel_shape=s), device="cpu")
-           for s in ("member", "cell")]
-    for name in ("h_inf", "runout", "t_wall_arrest", "t_stop", "steps", "deposit"):
-        np.testing.assert_array_equal(getattr(out[0], name), getattr(out[1], name), err_msg=name)
+           for s in ("member", "cell", "cell_split")]
+    for other in out[1:]:
+        for name in ("h_inf", "runout", "t_wall_arrest", "t_stop", "steps", "deposit", "mass_error"):
+            np.testing.assert_array_equal(getattr(out[0], name), getattr(other, name), err_msg=name)
 
 
 def test_h_inf_observed_order_of_convergence():

@@ -34,6 +34,8 @@ def run_command(args) -> int:
     if args.workers is not None and args.workers < 0:
         raise runner.ParameterError(f"--workers = {args.workers} is outside the allowed range [0, inf)")
     # dask's scheduler and nannies log every start and stop at INFO: keep only its problems
+    # (after importing distributed, which sets its loggers' levels on import)
+    import distributed  # noqa: F401
     logging.getLogger("distributed").setLevel(logging.ERROR if args.quiet else logging.WARNING)
     if args.quiet:
         progress = "none"

@@ -14,6 +14,7 @@ from .parameters import ParameterError
 COMMAND_MODULES = (
     "slumpwarp.cli_solve",
     "slumpwarp.cli_ensemble",
+    "slumpwarp.cli_analysis",
 )
 
 

@@ -1,0 +1,122 @@
+"""``slumpwarp summarize`` (statistics of a store) and ``slumpwarp figures`` (every figure the
+store's contents allow). See docs/analysis.md."""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import sys
+import time
+from pathlib import Path
+
+from . import storage
+from .cli import UsageError
+
+log = logging.getLogger(__name__)
+
+TEXT_QUANTITIES = ("h_inf", "h_inf_over_h0", "runout", "runout_eps3", "t_stop", "eps")
+
+
+def register(sub) -> None:
+    p = sub.add_parser("summarize", help="statistics of an ensemble store, per case and overall",
+                       description="Count, mean, standard deviation, quantiles and status counts of "
+                                   "h_inf, runout, t_stop and eps (SI units), and which input explains "
+                                   "the variance of h_inf and runout. Lazy dask reductions.")
+    p.add_argument("store", metavar="STORE.zarr")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--histograms", action="store_true", help="with --json: include the histograms")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="reduce on an existing dask cluster")
+    p.set_defaults(func=summarize_command)
+
+    f = sub.add_parser("figures", help="write every figure the store's contents allow (PNG and PDF)",
+                       description="Figs. 4 and 5 with the theory, histograms of h_inf and runout, "
+                                   "and deposit profiles per (material, slope) group (Figs. 3, 6).")
+    f.add_argument("store", metavar="STORE.zarr")
+    f.add_argument("--outdir", required=True, metavar="DIR")
+    f.add_argument("--no-full-model", action="store_true",
+                   help="skip the full-model curve (deterministic solves, about a second on a CPU)")
+    f.add_argument("--theory", action="store_true", help="also Fig. 2 (the rescaled problem)")
+    f.add_argument("--scheduler", metavar="ADDRESS", help="reduce on an existing dask cluster")
+    f.set_defaults(func=figures_command)
+
+
+def _open(path: str):
+    if not (Path(path) / "zarr.json").is_file():
+        raise UsageError(f"store {path!r} is not a zarr store (no zarr.json)")
+    info = storage.store_summary(path)  # raises ParameterError for a store that is not ours
+    if not info["complete"]:
+        log.warning("%s is incomplete: %d of %d members done; not-run members are counted as not_run",
+                    path, info["members_done"], info["members_total"])
+    return storage.open_results(path)
+
+
+def _client(address: str | None):
+    if address is None:
+        return None
+    from distributed import Client
+    return Client(address)
+
+
+def summarize_command(args) -> int:
+    from .analysis import statistics
+    ds = _open(args.store)
+    client = _client(args.scheduler)
+    try:
+        summary = statistics.summarize(ds, store=args.store)
+    finally:
+        if client is not None:
+            client.close()
+    if args.json:
+        json.dump(summary.to_dict(histogram=args.histograms), sys.stdout)
+        sys.stdout.write("\n")
+        return 0
+    sys.stdout.write(format_summary(summary))
+    return 0
+
+
+def _fmt(v) -> str:
+    return "-" if v is None or not math.isfinite(v) else f"{v:.4g}"
+
+
+def format_summary(summary) -> str:
+    """Plain-text table: one block per case and one for all members."""
+    from .analysis.statistics import QUANTITIES
+    lines = [f"ensemble {summary.ensemble_name!r}: {summary.all.members} members in {len(summary.cases)} cases "
+             f"(quantiles: {summary.all.quantile_method}; std with ddof = 1)"]
+    for group in list(summary.cases) + [summary.all]:
+        counts = ", ".join(f"{k} {v}" for k, v in group.status_counts.items() if v)
+        lines.append(f"\n{group.case}: {group.members} members ({counts})")
+        lines.append(f"  {'':<14} {'units':>5} {'n':>6} {'mean':>10} {'std':>10} {'q05':>10} "
+                     f"{'q50':>10} {'q95':>10}")
+        for name in TEXT_QUANTITIES:
+            q = group[name]
+            lines.append(f"  {name:<14} {QUANTITIES[name].units:>5} {q.count:>6} {_fmt(q.mean):>10} "
+                         f"{_fmt(q.std):>10} {_fmt(q.q(0.05)):>10} {_fmt(q.q(0.5)):>10} {_fmt(q.q(0.95)):>10}")
+        for target, per in group.sensitivity.items():
+            if per:
+                ranked = sorted(per.items(), key=lambda kv: -(kv[1].S1 if math.isfinite(kv[1].S1) else -1))
+                text = ", ".join(f"{k} {_fmt(s.S1)} (r2 {_fmt(s.r2)})" for k, s in ranked[:3])
+                lines.append(f"  variance of {target} explained (S1): {text}")
+    lines.append("\nh_inf, runout, t_stop: arrested members only; eps: every member run.")
+    return "\n".join(lines) + "\n"
+
+
+def figures_command(args) -> int:
+    from .analysis import report
+    ds = _open(args.store)
+    t0 = time.perf_counter()
+    client = _client(args.scheduler)
+    try:
+        rep = report.write_store_figures(ds, args.outdir, full_model=not args.no_full_model)
+    finally:
+        if client is not None:
+            client.close()
+    if args.theory:
+        rep.written += report.write_theory_figures(args.outdir).written
+    for stem in rep.written:
+        print(f"{stem}.png, .pdf")
+    for name, why in rep.skipped.items():
+        print(f"skipped {name}: {why}", file=sys.stderr)
+    log.info("figures in %.1f s", time.perf_counter() - t0)
+    return 0

@@ -29,6 +29,7 @@ CHUTE_LENGTH = 3.0  # m, the experiments' chute (Sec. III A)
 EarthPressureMode = Literal["active", "passive", "fixed"]
 Precision = Literal["float32", "float64"]
 KernelShape = Literal["auto", "member", "cell", "cell_split"]
+Geometry = Literal["planar", "axisymmetric"]
 
 
 class ParameterError(ValueError):
@@ -258,6 +259,7 @@ class Numerics:
     steps_per_sync: int = 256
     kernel_shape: KernelShape = "auto"
     velocity_blowup: float = 1e6
+    geometry: Geometry = "planar"  # "axisymmetric": radial slump over a horizontal plane (2.21)
 
     def __post_init__(self):
         if not isinstance(self.cells_per_lock, (int, np.integer)):
@@ -270,6 +272,8 @@ class Numerics:
         if self.kernel_shape not in ("auto", "member", "cell", "cell_split"):
             raise ParameterError(f"kernel_shape = {self.kernel_shape!r} is unknown; "
                                  "allowed: auto, member, cell, cell_split")
+        if self.geometry not in ("planar", "axisymmetric"):
+            raise ParameterError(f"geometry = {self.geometry!r} is unknown; allowed: planar, axisymmetric")
         check_range("runout_threshold", self.runout_threshold, 0.0, 1.0)
         check_range("max_steps", self.max_steps, 0, None)
         check_range("steps_per_sync", self.steps_per_sync, 0, None)
@@ -349,6 +353,18 @@ class MemberParameters:
             domain_length = 1.1 * (1.0 + 2.0 / eps3) + 0.5
         return cls(np.zeros_like(eps), eps3, domain_length,
                    default_t_max(eps3) if t_max is None else t_max)
+
+    @classmethod
+    def from_aspect_parameter(cls, A, domain_length=None, t_max=None) -> "MemberParameters":
+        """Axisymmetric slumps over a horizontal plane (eq. 2.21): friction 1/A with
+        A = K h0 / (x0 tan delta), no slope. The default domain holds 1 + 2A, the runout
+        of the front's characteristic without the (retarding) spreading term."""
+        A = np.atleast_1d(np.asarray(A, dtype=float))
+        check_range("A", A, 0.0, None)
+        if domain_length is None:
+            domain_length = 1.05 * (1.0 + 2.0 * A) + 0.5
+        return cls(np.zeros_like(A), 1.0 / A, domain_length,
+                   default_t_max(1.0 / A) if t_max is None else t_max)
 
     @classmethod
     def from_cases(cls, cases: list[SlumpCase], t_max=None) -> "MemberParameters":

@@ -111,6 +111,8 @@ class SolveResult:
     precision: str
     device: str
     runout_threshold: float = field(default=1e-3)
+    geometry: str = "planar"
+    snapshots: "Snapshots | None" = None
 
     @property
     def eps(self) -> np.ndarray:
@@ -155,6 +157,34 @@ class SolveResult:
         return out
 
 
+@dataclass
+class Snapshots:
+    """Profiles at requested times (dimensionless). ``h``, ``u``: (member, time, cell),
+    NaN beyond a member's chute and at times it did not reach (limit or failure);
+    ``front``: threshold front (same threshold as ``runout``), ``tip``: far edge of the
+    wetted region (h > h_dry); both (member, time)."""
+
+    times: np.ndarray
+    x: np.ndarray
+    h: np.ndarray
+    u: np.ndarray
+    front: np.ndarray
+    tip: np.ndarray
+
+    def records(self, k: int, length: float = 1.0, depth: float = 1.0, velocity: float = 1.0,
+                time: float = 1.0) -> list[dict]:
+        out = []
+        for j, t in enumerate(self.times):
+            inside = np.isfinite(self.h[k, j])
+            out.append({"t": float(t) * time,
+                        "x": (self.x[inside] * length).tolist(),
+                        "h": (self.h[k, j][inside] * depth).tolist(),
+                        "u": (self.u[k, j][inside] * velocity).tolist(),
+                        "front": _json_float(self.front[k, j] * length),
+                        "tip": _json_float(self.tip[k, j] * length)})
+        return out
+
+
 def _json_float(v) -> float | None:
     v = float(v)
     return v if math.isfinite(v) else None
@@ -168,11 +198,17 @@ class SlumpSolver:
 
     ``initial_depth`` / ``initial_discharge``: optional (cell,) or (member, cell)
     dimensionless profiles replacing the dam-break lock (h = 1 on 0 < x < 1).
+    ``snapshot_times``: dimensionless times (>= 0) at which every member's h and u
+    are recorded; steps are shortened to land on them exactly.
     """
 
     def __init__(self, members: MemberParameters, numerics: Numerics = Numerics(),
-                 device: str | None = None, initial_depth=None, initial_discharge=None):
+                 device: str | None = None, initial_depth=None, initial_discharge=None,
+                 snapshot_times=None):
         init_warp()
+        if numerics.t_max is not None:
+            members = MemberParameters(members.gravity_term, members.friction_term,
+                                       members.domain_length, np.minimum(members.t_max, numerics.t_max))
         self.members = members
         self.numerics = numerics
         self.device = resolve_device(device)
@@ -205,7 +241,8 @@ class SlumpSolver:
         h_dry = numerics.dry_depth
         wet = h0 > h_dry
         wet_end = np.where(wet.any(axis=1), n_max - 1 - np.argmax(wet[:, ::-1], axis=1), 0)
-        self.lock_mass = h0.astype(np.float64).sum(axis=1) * dx
+        self.cell_volume = cell_volumes(self.x, dx, numerics.geometry)
+        self.lock_mass = layer_mass(h0.astype(np.float64), self.cell_volume, dx)
         speed0 = (np.abs(np.divide(q0, h0, out=np.zeros_like(q0), where=wet)) + np.sqrt(h0)).max(axis=1)
 
         d = self.device
@@ -246,6 +283,31 @@ class SlumpSolver:
         ms.q_abs_max = f64(zeros)
         ms.h_min = f64(zeros)
         ms.wet_next = i32(zeros)
+
+        times = np.sort(np.atleast_1d(np.asarray([] if snapshot_times is None else snapshot_times,
+                                                 dtype=np.float64)))
+        if times.size and (not np.all(np.isfinite(times)) or times[0] < 0):
+            raise ParameterError("snapshot_times must be finite and >= 0")
+        self.snapshot_times = times
+        n_snap = times.size
+        shape3 = (n, max(n_snap, 1), n_max if n_snap else 1)
+        self.snapshot_h = wp.full(shape3, np.nan, dtype=self.dtype, device=d)
+        self.snapshot_q = wp.full(shape3, np.nan, dtype=self.dtype, device=d)
+        initial = np.count_nonzero(times == 0.0)  # t = 0: the initial state, copied here
+        if initial:
+            start = np.full(shape3, np.nan, dtype=npdt)
+            start[:, :initial, :] = h0[:, None, :]
+            self.snapshot_h = arr(start, self.dtype)
+            start[:, :initial, :] = q0[:, None, :]
+            self.snapshot_q = arr(start, self.dtype)
+        ms.next_snapshot = i32(np.full(n, initial))
+        ms.landing = i32(zeros)
+        ms.snapshot_pending = i32(np.full(n, -1))
+        if initial < n_snap:  # the first step may already have to land on a snapshot
+            first_dt = ms.dt.numpy()
+            land = first_dt >= times[initial]
+            ms.dt = f64(np.where(land, times[initial], first_dt))
+            ms.landing = i32(land)
         self.member_state = ms
 
         c = kernels.StepConstants()
@@ -254,6 +316,9 @@ class SlumpSolver:
         c.h_dry = h_dry
         c.max_steps = min(int(numerics.max_steps), 2**31 - 1)
         c.velocity_blowup = numerics.velocity_blowup
+        c.axisymmetric = int(numerics.geometry == "axisymmetric")
+        c.n_snapshots = n_snap
+        c.snapshot_times = f64(times if n_snap else np.zeros(1))
         self.constants = c
         self._graph = None
 
@@ -267,6 +332,7 @@ class SlumpSolver:
             wp.launch(kernels.fused_stage_one_kernel, dim=(n, n_max), inputs=stage, device=d)
             wp.launch(kernels.fused_stage_two_kernel, dim=(n, n_max), inputs=stage, device=d)
             wp.launch(kernels.finish_step_kernel, dim=n, inputs=[ms, c], device=d)
+            self._launch_snapshot_copy()
             return
         for h, q in ((self.h, self.q), (self.h_stage, self.q_stage)):
             wp.launch(kernels.interface_flux_kernel, dim=(n, n_max + 1),
@@ -279,13 +345,21 @@ class SlumpSolver:
                   inputs=[self.h, self.q, self.h_stage, self.drive_stage, self.f_mass,
                           self.f_mom, ms, c], device=d)
         wp.launch(kernels.finish_step_kernel, dim=n, inputs=[ms, c], device=d)
+        self._launch_snapshot_copy()
+
+    def _launch_snapshot_copy(self) -> None:
+        if self.constants.n_snapshots:
+            wp.launch(kernels.snapshot_kernel, dim=self.h.shape,
+                      inputs=[self.h, self.q, self.snapshot_h, self.snapshot_q, self.member_state],
+                      device=self.device)
 
     def advance(self, n_steps: int) -> None:
         """Queue up to n_steps steps for every running member (no host synchronisation)."""
         if self.kernel_shape == "member":
             wp.launch(kernels.advance_members_serial, dim=self.h.shape[0],
                       inputs=[self.h, self.q, self.h_stage, self.q_stage, self.drive_stage,
-                              self.member_state, self.constants, int(n_steps)],
+                              self.snapshot_h, self.snapshot_q, self.member_state,
+                              self.constants, int(n_steps)],
                       device=self.device)
             return
         if self.device.startswith("cuda") and n_steps == self.numerics.steps_per_sync:
@@ -325,17 +399,18 @@ class SlumpSolver:
         reason = ms.reason.numpy().copy()
         mass_out = ms.mass_out.numpy()
         inside = np.arange(h.shape[1])[None, :] < self.n_cells[:, None]
-        deposit = np.where(inside, h, np.nan)
-        mass_in = np.where(inside, h, 0.0).sum(axis=1) * dx
+        h_inside = np.where(inside, h, 0.0)
+        mass_in = layer_mass(h_inside, self.cell_volume, dx)
         mass_left = mass_out / self.lock_mass
         partly = (status == Status.ARRESTED) & (mass_left > 1e-9)
         status[partly] = Status.LEFT_CHUTE
         reason[partly] = Reason.PART_OF_MASS_LEFT
+        wall_moved = np.isfinite(ms.t_wall_arrest.numpy()) | (ms.wall_moving.numpy() == 1)
         return SolveResult(
             eps3=self.members.eps3.copy(),
-            h_inf=wall_depth(h, np.isfinite(ms.t_wall_arrest.numpy()) | (ms.wall_moving.numpy() == 1)),
+            h_inf=wall_depth(h, wall_moved, self.numerics.geometry),
             runout=threshold_runout(h, dx, num.runout_threshold),
-            runout_mass99=mass_quantile_position(np.where(inside, h, 0.0), dx, 0.99),
+            runout_mass99=mass_quantile_position(h_inside * self.cell_volume, dx, 0.99),
             t_wall_arrest=ms.t_wall_arrest.numpy().copy(),
             t_stop=ms.t_stop.numpy().copy(),
             mass_error=(mass_in + mass_out - self.lock_mass) / self.lock_mass,
@@ -344,19 +419,59 @@ class SlumpSolver:
             status=status,
             reason=reason,
             x=self.x.copy(),
-            deposit=deposit,
+            deposit=np.where(inside, h, np.nan),
             precision=num.precision,
             device=self.device,
             runout_threshold=num.runout_threshold,
+            geometry=num.geometry,
+            snapshots=self._snapshots(status, h, inside),
         )
 
+    def _snapshots(self, status, h_final, inside) -> "Snapshots | None":
+        times = self.snapshot_times
+        if times.size == 0:
+            return None
+        h = self.snapshot_h.numpy().astype(np.float64)
+        q = self.snapshot_q.numpy().astype(np.float64)
+        # a member that arrested before a snapshot time is at rest there: its final state
+        arrested = np.isin(status, (Status.ARRESTED, Status.LEFT_CHUTE))
+        missing = np.isnan(h[:, :, 0]) & arrested[:, None]
+        h = np.where(missing[:, :, None], h_final[:, None, :], h)
+        q = np.where(missing[:, :, None], 0.0, q)
+        h = np.where(inside[:, None, :], h, np.nan)
+        h_dry = self.numerics.dry_depth
+        u = np.where(h > h_dry, q / np.where(h > h_dry, h, 1.0), 0.0)
+        u = np.where(np.isnan(h), np.nan, u)
+        dx = self.numerics.dx
+        flat = np.nan_to_num(h).reshape(-1, h.shape[2])
+        front = threshold_runout(flat, dx, self.numerics.runout_threshold).reshape(h.shape[:2])
+        tip = threshold_runout(flat, dx, h_dry).reshape(h.shape[:2])
+        unknown = np.isnan(h[:, :, 0])
+        return Snapshots(times=times.copy(), x=self.x.copy(), h=h, u=u,
+                         front=np.where(unknown, np.nan, front), tip=np.where(unknown, np.nan, tip))
 
-def wall_depth(h: np.ndarray, wall_moved: np.ndarray) -> np.ndarray:
-    """Depth at x = 0, shape (member,): linear extrapolation from the two wall cells
-    where the wall material moved (the deposit is smooth there); the cell value where
-    it never moved (the edge of the moving region may sit one cell away: a kink)."""
-    extrapolated = np.maximum(1.5 * h[:, 0] - 0.5 * h[:, 1], 0.0)
-    return np.where(wall_moved, extrapolated, h[:, 0])
+
+def cell_volumes(x: np.ndarray, dx: float, geometry: str) -> np.ndarray:
+    """Volume of each cell per unit width (planar) or per radian (axisymmetric), over dx."""
+    return np.ones_like(x) if geometry == "planar" else x.copy()
+
+
+def layer_mass(h: np.ndarray, cell_volume: np.ndarray, dx: float) -> np.ndarray:
+    """Mass of each member's layer, shape (member,). A sequential sum, so trailing empty
+    cells (the padding of shorter members in a batch) never change the result."""
+    return np.cumsum(h * cell_volume, axis=1)[:, -1] * dx
+
+
+def wall_depth(h: np.ndarray, wall_moved: np.ndarray, geometry: str = "planar") -> np.ndarray:
+    """Depth at x = 0, shape (member,): extrapolated from the two wall cells where the wall
+    material moved (the deposit is smooth there: linear in x against a wall, even in r on
+    the axis); the cell value where it never moved (the edge of the moving region may sit
+    one cell away: a kink)."""
+    if geometry == "planar":
+        extrapolated = 1.5 * h[:, 0] - 0.5 * h[:, 1]
+    else:
+        extrapolated = (9.0 * h[:, 0] - h[:, 1]) / 8.0  # h = a + b r^2 through both cells
+    return np.where(wall_moved, np.maximum(extrapolated, 0.0), h[:, 0])
 
 
 def threshold_runout(h: np.ndarray, dx: float, threshold: float) -> np.ndarray:

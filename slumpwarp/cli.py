@@ -15,6 +15,7 @@ COMMAND_MODULES = (
     "slumpwarp.cli_solve",
     "slumpwarp.cli_ensemble",
     "slumpwarp.cli_analysis",
+    "slumpwarp.cli_bench",
 )
 
 

@@ -1,0 +1,216 @@
+"""Benchmark workloads: how fast the solver is, and how close to the memory-bandwidth limit.
+
+Workload "steps" (a): every member-cell of a (member, cell) grid is wet and
+active (a resting film ahead of the lock) and the batch advances a fixed number
+of Heun steps. Sizes: CUDA 4096 members x 2048 cells, 100 steps; CPU 128 x 1024,
+40 steps (documented so numbers can be compared across runs).
+
+Workload "fig4" (b): the ensembles/fig4.toml ensemble end to end (sampling,
+solving, zarr writes) through the runner, in-process on one device.
+
+Throughput is counted in member-cell updates per second: one update = one cell
+advanced by one whole time step (both Heun stages, all launches).
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import platform
+import tempfile
+import threading
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import warp as wp
+
+from ..parameters import MemberParameters, Numerics
+from ..solver import SlumpSolver, init_warp, resolve_device
+from . import numpy_baseline
+
+log = logging.getLogger(__name__)
+
+STEPS_SIZES = {"cuda": (4096, 2048, 100), "cpu": (128, 1024, 40)}
+CELLS_PER_LOCK = 64
+
+# Words of global memory each member-cell update moves at least (reads + writes of
+# the state, stage and flux arrays; neighbours assumed cached), per kernel shape.
+# "cell"/"member": stage one reads h, q and writes h1, q1, drive (5); stage two reads
+# h1, q1, h, q, drive and writes h, q (7). "cell_split" adds the two flux arrays,
+# written and read back in each stage (23 in all).
+WORDS_PER_UPDATE = {"cell": 12, "member": 12, "cell_split": 23}
+
+
+@dataclass
+class Measurement:
+    name: str
+    device: str
+    precision: str
+    workload: str
+    member_cell_updates_per_s: float
+    members_per_s: float
+    wall_s: float
+    bytes_per_update: float | None = None
+    fraction_of_bandwidth_limit: float | None = None
+    extra: dict = field(default_factory=dict)
+
+
+def steps_members(n_members: int, n_cells: int) -> tuple[MemberParameters, np.ndarray]:
+    rng = np.random.default_rng(1)
+    eps = rng.uniform(0.3, 1.0, n_members)
+    members = MemberParameters(np.full(n_members, 0.1), eps ** 3 + 0.1, n_cells / CELLS_PER_LOCK, 1e9)
+    x = (np.arange(n_cells) + 0.5) / CELLS_PER_LOCK
+    return members, np.where(x < 1.0, 1.0, 0.05)  # a resting film keeps every cell active
+
+
+def copy_bandwidth(device: str, n_bytes: int) -> float:
+    """Device copy bandwidth in bytes/s (read + write counted)."""
+    n = n_bytes // 4
+    src = wp.zeros(n, dtype=wp.float32, device=device)
+    dst = wp.zeros(n, dtype=wp.float32, device=device)
+    wp.copy(dst, src)
+    wp.synchronize_device(device)
+    repeats = 20 if device.startswith("cuda") else 3
+    t0 = time.perf_counter()
+    for _ in range(repeats):
+        wp.copy(dst, src)
+    wp.synchronize_device(device)
+    return 2.0 * n * 4 * repeats / (time.perf_counter() - t0)
+
+
+def time_solver_steps(device: str, shape: str, precision: str, sizes, use_graph: bool = True,
+                      threads: int = 1) -> tuple[float, list[SlumpSolver]]:
+    """Wall time of ``steps`` steps of the steps workload (after a warm-up), and the solvers."""
+    n_members, n_cells, steps = sizes
+    members, h0 = steps_members(n_members, n_cells)
+    parts = np.array_split(np.arange(n_members), threads)
+    numerics = Numerics(cells_per_lock=CELLS_PER_LOCK, precision=precision, kernel_shape=shape,
+                        steps_per_sync=steps if use_graph else steps + 1)
+    solvers = [SlumpSolver(members.subset(p), numerics, device, initial_depth=h0) for p in parts]
+    for s in solvers:
+        s.advance(steps)  # warm-up: compile, load, record the graph
+    wp.synchronize_device(device)
+
+    def advance(s):
+        s.advance(steps)
+
+    t0 = time.perf_counter()
+    if threads == 1:
+        advance(solvers[0])
+    else:  # CPU launches release the GIL: one thread per slice of members
+        pool = [threading.Thread(target=advance, args=(s,)) for s in solvers]
+        for th in pool:
+            th.start()
+        for th in pool:
+            th.join()
+    wp.synchronize_device(device)
+    wall = time.perf_counter() - t0
+    for s in solvers:
+        if not np.all(s.member_state.step.numpy() == 2 * steps):
+            raise RuntimeError("a member stopped during the throughput run")
+    return wall, solvers
+
+
+def steps_workload(device: str, precisions=("float32", "float64"), shapes=None) -> list[Measurement]:
+    kind = "cuda" if device.startswith("cuda") else "cpu"
+    sizes = STEPS_SIZES[kind]
+    n_members, n_cells, steps = sizes
+    updates = n_members * n_cells * steps
+    bandwidth = copy_bandwidth(device, 1 << 30 if kind == "cuda" else 1 << 27)
+    shapes = shapes or (("cell", "cell_split", "member") if kind == "cuda" else ("member", "cell"))
+    out = []
+    for precision in precisions:
+        itemsize = 4 if precision == "float32" else 8
+        variants = [(s, True, 1) for s in shapes]
+        if kind == "cuda":
+            variants.append(("cell", False, 1))  # the same launches without graph replay
+        else:
+            variants.append(("member", True, 2))  # two threads, one slice each
+        for shape, graph, threads in variants:
+            wall, _ = time_solver_steps(device, shape, precision, sizes, use_graph=graph, threads=threads)
+            rate = updates / wall
+            name = shape + ("" if graph or kind == "cpu" else "-no-graph") + (f"-{threads}threads" if threads > 1 else "")
+            bytes_per = WORDS_PER_UPDATE[shape] * itemsize
+            out.append(Measurement(name=name, device=device, precision=precision, workload="steps",
+                                   member_cell_updates_per_s=rate, members_per_s=n_members * steps / wall / steps,
+                                   wall_s=wall, bytes_per_update=bytes_per,
+                                   fraction_of_bandwidth_limit=rate * bytes_per / bandwidth,
+                                   extra={"members": n_members, "cells": n_cells, "steps": steps,
+                                          "copy_bandwidth_bytes_per_s": bandwidth}))
+            log.info("%s %s %s: %.3g member-cell updates/s", device, precision, name, rate)
+        if kind == "cpu":
+            out[-len(variants)].extra.update(numpy_comparison(precision, sizes, out[-len(variants)]))
+    return out
+
+
+def numpy_comparison(precision: str, sizes, warp_measurement: Measurement) -> dict:
+    """Time the NumPy baseline on the same workload (one core) and check it agrees."""
+    n_members, n_cells, steps = sizes
+    members, h0 = steps_members(n_members, n_cells)
+    dtype = np.float32 if precision == "float32" else np.float64
+    h = np.broadcast_to(h0.astype(dtype), (n_members, n_cells)).copy()
+    q = np.zeros_like(h)
+    numerics = Numerics(cells_per_lock=CELLS_PER_LOCK, precision=precision)
+    t0 = time.perf_counter()
+    numpy_baseline.advance(h, q, members.gravity_term, members.friction_term, numerics.dx, numerics.cfl,
+                           dtype(numerics.dry_depth), steps)
+    wall = time.perf_counter() - t0
+    _, (solver,) = time_solver_steps("cpu", "member", precision, (n_members, n_cells, steps // 2))
+    # the solver above made 2 * (steps // 2) steps: the same sequence of steps
+    same = bool(np.array_equal(solver.h.numpy(), h) and np.array_equal(solver.q.numpy(), q)) \
+        if steps % 2 == 0 else None
+    max_diff = float(np.max(np.abs(solver.h.numpy() - h))) if steps % 2 == 0 else None
+    rate = n_members * n_cells * steps / wall
+    return {"numpy_member_cell_updates_per_s": rate,
+            "speedup_vs_numpy_per_core": warp_measurement.member_cell_updates_per_s / rate,
+            "numpy_equal_to_solver": same, "numpy_max_abs_depth_difference": max_diff}
+
+
+def fig4_workload(device: str, precision: str = "float32", members: int | None = None,
+                  ensemble: str | os.PathLike = "ensembles/fig4.toml") -> Measurement:
+    """The Fig. 4 ensemble end to end (in-process, one device): sampling, solving, writing."""
+    from ..ensemble import load_spec  # the ensemble machinery is optional for the steps workload
+    from ..runner import run_ensemble
+
+    spec = resized_spec(load_spec(ensemble), precision, members)
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        summary = run_ensemble(spec, Path(tmp) / "fig4.zarr", device=device, workers=0, progress="none")
+        wall = time.perf_counter() - t0
+    return Measurement(name="fig4-end-to-end", device=device, precision=precision, workload="fig4",
+                       member_cell_updates_per_s=float("nan"), members_per_s=spec.n_members / wall,
+                       wall_s=wall, extra={"members": spec.n_members, "status_counts": summary.status_counts})
+
+
+def resized_spec(spec, precision: str, members: int | None):
+    """The same ensemble at another precision and, optionally, with about ``members``
+    members spread over its cases in proportion (a CPU-sized run of the GPU workload)."""
+    from dataclasses import replace
+
+    numerics = replace(spec.numerics, numerics=replace(spec.numerics.numerics, precision=precision))
+    cases = spec.cases
+    if members is not None:
+        cases = tuple(replace(c, members=max(1, round(c.members * members / spec.n_members))) for c in cases)
+    return replace(spec, numerics=numerics, cases=cases)
+
+
+def host_description(device: str) -> str:
+    init_warp()
+    if device.startswith("cuda"):
+        return wp.get_device(device).name
+    return f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores"
+
+
+def run(device: str = "auto", workload: str = "steps", precisions=("float32", "float64"),
+        members: int | None = None) -> dict:
+    device = resolve_device(device)
+    results = []
+    if workload in ("steps", "all"):
+        results += steps_workload(device, precisions)
+    if workload in ("fig4", "all"):
+        for precision in precisions:
+            results.append(fig4_workload(device, precision, members))
+    return {"device": device, "card_or_cpu": host_description(device),
+            "warp": wp.config.version, "variants": [asdict(m) for m in results]}

@@ -1,0 +1,42 @@
+"""``slumpwarp bench``: throughput of the solver on fixed workloads (see slumpwarp.bench.workloads)."""
+
+from __future__ import annotations
+
+import json
+import sys
+
+from .bench import workloads
+
+
+def register(sub) -> None:
+    p = sub.add_parser("bench", help="benchmark the solver (throughput, bandwidth fraction, NumPy ratio)",
+                       description=workloads.__doc__)
+    p.add_argument("--device", default="auto", help="auto, cpu, cuda")
+    p.add_argument("--workload", choices=("steps", "fig4", "all"), default="steps")
+    p.add_argument("--precision", choices=("float32", "float64", "both"), default="both")
+    p.add_argument("--members", type=int, default=None,
+                   help="fig4 workload: about this many members instead of the file's (CPU-sized runs)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=run_bench)
+
+
+def run_bench(args) -> int:
+    precisions = ("float32", "float64") if args.precision == "both" else (args.precision,)
+    report = workloads.run(args.device, args.workload, precisions, args.members)
+    if args.json:
+        json.dump(report, sys.stdout, indent=1, default=float)
+        sys.stdout.write("\n")
+        return 0
+    print(f"# {report['card_or_cpu']} ({report['device']}), warp {report['warp']}")
+    print(f"{'variant':<22}{'precision':<10}{'workload':<9}{'updates/s':>12}{'members/s':>12}"
+          f"{'wall s':>9}{'of limit':>10}")
+    for v in report["variants"]:
+        frac = v["fraction_of_bandwidth_limit"]
+        print(f"{v['name']:<22}{v['precision']:<10}{v['workload']:<9}{v['member_cell_updates_per_s']:>12.3g}"
+              f"{v['members_per_s']:>12.4g}{v['wall_s']:>9.3f}{'' if frac is None else f'{frac:>10.1%}'}")
+        if "speedup_vs_numpy_per_core" in v["extra"]:
+            e = v["extra"]
+            print(f"  NumPy baseline {e['numpy_member_cell_updates_per_s']:.3g} updates/s; "
+                  f"Warp/NumPy per core {e['speedup_vs_numpy_per_core']:.2f}x; "
+                  f"equal results: {e['numpy_equal_to_solver']}")
+    return 0

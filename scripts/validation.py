@@ -85,6 +85,24 @@ def main():
         lines.append(f"- exact runout 1 + 2/eps^3 = {runout_exact(e):.5g}; the threshold runout "
                      "approaches it at order about 1/2 (h ~ (x_f - x)^2 at the tip)")
         lines.append("")
+    lines += [
+        "## Reading these numbers", "",
+        "- h_inf converges quickly (within 0.5% of the finest grid from 25-50 cells per lock); "
+        "its convergence is not monotone at coarse grids, so the fitted order is noisy. Compare "
+        "h_inf/eps^2 with the rescaled problem's coefficient 1.1545 (docs/theory.md): the full "
+        "model approaches it from above as eps decreases.",
+        "- t_wall_arrest is the end of the last step that changed the back-wall cell. The wall "
+        "depth approaches its final value smoothly (dh/dt -> 0 at arrest), so any stopping time "
+        "is ill-conditioned: expect ~1% scatter between grids, and compare it with T_s = 1.265 "
+        "of the rescaled problem only as eps -> 0.",
+        "- The threshold runout converges (order ~1) to the position where the *exact* deposit "
+        "is 1e-3 h0 deep, which sits well short of 1 + 2/eps^3: the deposit tip is very thin "
+        "(h ~ (x_inf - x)^2). With thresholds -> 0 it converges to 1 + 2/eps^3 at order ~1/2 "
+        "(tests/test_solver.py::test_threshold_runout_converges_to_exact_runout: within 1% of 3 "
+        "for eps = 1 by Richardson extrapolation from 200-800 cells per lock).",
+        "- eps = 1: the back-wall material never moves (h_inf = h0, t_wall_arrest undefined), as "
+        "PAPER-NOTES predicts for large eps.",
+        ""]
     with open(args.out, "w") as f:
         f.write("\n".join(lines) + "\n")
 

@@ -202,31 +202,39 @@ def _qname(p: float) -> str:
 
 # --------------------------------------------------------------------------- lazy member quantities
 
+QUANTITY_NAMES = tuple(QUANTITIES)
+_MEMBER_ARRAYS = ("status", "lock_length", "lock_height", "K", "slope_deg", "eps", "h_inf", "runout", "t_stop")
 
-def member_quantities(ds: xr.Dataset) -> dict[str, da.Array]:
-    """Each quantity as a lazy (member,) dask array, NaN for members outside its membership.
+
+def _quantity_block(status, x0, h0, K, slope_deg, eps, h_inf, runout, t_stop) -> np.ndarray:
+    """One chunk of members -> (member, quantity) in QUANTITY_NAMES order, NaN outside membership.
 
     Results are stored dimensionless (lengths / x0, depths / h0, the paper's time):
     h_inf [m] = h_inf h0, runout [m] = runout x0, t_stop [s] = t_stop x0 / (K g cos(theta) h0)^(1/2).
     """
-    status = _dask(ds["status"])
-    arrested = status == int(Status.ARRESTED)
-    run = status >= 0
-    x0, h0 = _dask(ds["lock_length"]), _dask(ds["lock_height"])
-    eps = _dask(ds["eps"])
-    time_scale = x0 / da.sqrt(_dask(ds["K"]) * GRAVITY * da.cos(da.deg2rad(_dask(ds["slope_deg"]))) * h0)
-    h_inf, runout, t_stop = _dask(ds["h_inf"]), _dask(ds["runout"]), _dask(ds["t_stop"])
-    values = {
-        "h_inf": h_inf * h0,
-        "h_inf_over_h0": h_inf,
-        "runout": runout * x0,
-        "runout_eps3": runout * eps ** 3,
-        "t_stop": t_stop * time_scale,
-        "eps": eps,
-        "eps_arrested": eps,
-    }
-    masks = {"arrested": arrested, "run": run}
-    return {name: da.where(masks[QUANTITIES[name].members], v, np.nan) for name, v in values.items()}
+    time_scale = x0 / np.sqrt(K * GRAVITY * np.cos(np.radians(slope_deg)) * h0)
+    values = {"h_inf": h_inf * h0, "h_inf_over_h0": h_inf, "runout": runout * x0,
+              "runout_eps3": runout * eps ** 3, "t_stop": t_stop * time_scale, "eps": eps,
+              "eps_arrested": eps}
+    masks = {"arrested": status == int(Status.ARRESTED), "run": status >= 0}
+    return np.stack([np.where(masks[QUANTITIES[n].members], values[n].astype(float), np.nan)
+                     for n in QUANTITY_NAMES], axis=1)
+
+
+def member_table(ds: xr.Dataset) -> da.Array:
+    """Every quantity of every member, lazy, shape (member, quantity) in QUANTITY_NAMES order
+    (one task per member chunk), NaN outside each quantity's membership."""
+    arrays = [_dask(ds[n]) for n in _MEMBER_ARRAYS]
+    chunks = arrays[0].chunks[0]
+    arrays = [a.rechunk((chunks,)) for a in arrays]
+    return da.map_blocks(_quantity_block, *arrays, new_axis=1, chunks=(chunks, (len(QUANTITY_NAMES),)),
+                         dtype=float)
+
+
+def member_quantities(ds: xr.Dataset) -> dict[str, da.Array]:
+    """Each quantity as a lazy (member,) dask array (a column of :func:`member_table`)."""
+    table = member_table(ds)
+    return {n: table[:, k] for k, n in enumerate(QUANTITY_NAMES)}
 
 
 def _dask(var: xr.DataArray) -> da.Array:
@@ -247,100 +255,167 @@ def case_table(ds: xr.Dataset) -> list[dict]:
             for c in range(len(names))]
 
 
+# --------------------------------------------------------------------------- per-chunk partials
+# Groups: g = 0 .. n_case - 1 the cases (from each member's case_index), g = n_case all members.
+# Each chunk returns its partial sums for every group; partials combine exactly across chunks.
+
+_STATUS_CODES = (-1,) + tuple(int(s) for s in Status)
+
+
+def _groups_in(case: np.ndarray, n_case: int):
+    yield n_case, np.ones(case.size, dtype=bool)
+    for g in np.unique(case):
+        yield int(g), case == g
+
+
+def _moments_block(values, inputs, case, status, n_case: int) -> dict:
+    """Count, mean, M2 (sum of squared deviations), min, max of the finite values, per group;
+    the same for the inputs (every member); the count of each status."""
+    G, Q, I = n_case + 1, values.shape[1], inputs.shape[1]
+    out = {"n": np.zeros((G, Q + I)), "mean": np.zeros((G, Q + I)), "M2": np.zeros((G, Q + I)),
+           "min": np.full((G, Q + I), np.inf), "max": np.full((G, Q + I), -np.inf),
+           "status": np.zeros((G, len(_STATUS_CODES)), dtype=np.int64)}
+    both = np.concatenate([values, inputs], axis=1)
+    for g, rows in _groups_in(case, n_case):
+        x = both[rows]
+        ok = np.isfinite(x)
+        n = ok.sum(axis=0)
+        xs = np.where(ok, x, 0.0)
+        mean = np.divide(xs.sum(axis=0), n, out=np.zeros(n.shape), where=n > 0)
+        out["n"][g], out["mean"][g] = n, mean
+        out["M2"][g] = np.sum(np.where(ok, (x - mean) ** 2, 0.0), axis=0)
+        out["min"][g] = np.min(np.where(ok, x, np.inf), axis=0)
+        out["max"][g] = np.max(np.where(ok, x, -np.inf), axis=0)
+        out["status"][g] = [np.count_nonzero(status[rows] == s) for s in _STATUS_CODES]
+    return out
+
+
+def _combine_moments(parts: list[dict]) -> dict:
+    """Chan et al.'s pairwise update of (n, mean, M2); min, max and counts directly."""
+    total = {k: v.copy() for k, v in parts[0].items()}
+    for p in parts[1:]:
+        n = total["n"] + p["n"]
+        delta = p["mean"] - total["mean"]
+        safe = np.where(n > 0, n, 1.0)
+        total["mean"] = total["mean"] + delta * p["n"] / safe
+        total["M2"] = total["M2"] + p["M2"] + delta ** 2 * total["n"] * p["n"] / safe
+        total["n"] = n
+        total["min"] = np.minimum(total["min"], p["min"])
+        total["max"] = np.maximum(total["max"], p["max"])
+        total["status"] = total["status"] + p["status"]
+    return total
+
+
+def _sums_block(values, inputs, case, n_case: int, hist_edges, targets, sens) -> dict:
+    """Histogram counts per group and quantity; per group, target and input the sensitivity
+    sums: members and sum of (y - mean y) per input bin, and sum x', x'^2, x' y' (centred)."""
+    G, Q = n_case + 1, values.shape[1]
+    B = hist_edges.shape[2] - 1
+    out = {"hist": np.zeros((G, Q, B))}
+    n_inputs = inputs.shape[1]
+    for key in ("count", "sum"):
+        out[key] = np.zeros((G, len(targets), n_inputs, SENSITIVITY_MAX_BINS))
+    for key in ("sx", "sxx", "sxy"):
+        out[key] = np.zeros((G, len(targets), n_inputs))
+    for g, rows in _groups_in(case, n_case):
+        v = values[rows]
+        for q in range(Q):
+            col = v[:, q]
+            col = col[np.isfinite(col)]
+            if col.size:
+                out["hist"][g, q] = np.histogram(col, bins=hist_edges[g, q])[0]
+        x_all = inputs[rows]
+        for t, q in enumerate(targets):
+            y = v[:, q]
+            ok = np.isfinite(y)
+            if not ok.any():
+                continue
+            yc = y[ok] - sens["y_mean"][g, t]
+            for i in range(n_inputs):
+                b = int(sens["bins"][g, t, i])
+                if b == 0:
+                    continue  # input fixed in this group, or too few members
+                x = x_all[ok, i]
+                edges = np.linspace(sens["x_min"][g, i], sens["x_max"][g, i], b + 1)
+                out["count"][g, t, i, :b] = np.histogram(x, bins=edges)[0]
+                out["sum"][g, t, i, :b] = np.histogram(x, bins=edges, weights=yc)[0]
+                xc = x - sens["x_mean"][g, i]
+                out["sx"][g, t, i] = xc.sum()
+                out["sxx"][g, t, i] = (xc * xc).sum()
+                out["sxy"][g, t, i] = (xc * yc).sum()
+    return out
+
+
+def _add(parts: list[dict]) -> dict:
+    return {k: sum(p[k] for p in parts) for k in parts[0]}
+
+
 # --------------------------------------------------------------------------- the reductions
 
 
 def summarize(ds: xr.Dataset, *, quantile_method: QuantileMethod = "auto",
               histogram_bins: int = HISTOGRAM_BINS, store: str | None = None) -> Summary:
     """Statistics of every case and of all members (see the module docstring for membership,
-    quantile method and sensitivity). Two ``dask.compute`` calls: moments, then quantiles,
-    histograms and sensitivity sums (whose bins and centres need the first pass)."""
-    values = member_quantities(ds)
-    status = _dask(ds["status"])
-    inputs = {name: _dask(ds[name]) for name in SAMPLED_INPUTS if name in ds}
+    quantile method and sensitivity). Two ``dask.compute`` calls over per-chunk partials (one
+    task per member chunk and pass): moments and status counts, then histograms and
+    sensitivity sums (whose bins and centres need the first pass), with the quantiles."""
+    table = member_table(ds)
+    chunks = table.chunks[0]
+    input_names = [n for n in SAMPLED_INPUTS if n in ds]
+    inputs = da.stack([_dask(ds[n]).rechunk((chunks,)) for n in input_names], axis=1).rechunk((chunks, -1))
+    case = _dask(ds["case_index"]).rechunk((chunks,))
+    status = _dask(ds["status"]).rechunk((chunks,))
     cases = case_table(ds)
-    groups = [(c["name"], c["rows"]) for c in cases] + [("all", slice(0, ds.sizes["member"]))]
+    n_case, Q = len(cases), len(QUANTITY_NAMES)
+    blocks = list(zip(table.to_delayed().ravel(), inputs.to_delayed().ravel(), case.to_delayed().ravel(),
+                      status.to_delayed().ravel()))
 
-    first = [_first_pass(values, status, inputs, rows) for _, rows in groups]
+    parts = [dask.delayed(_moments_block)(v, x, c, s, n_case) for v, x, c, s in blocks]
+    (m,) = dask.compute(dask.delayed(_combine_moments)(parts))
+
+    rows = [c["rows"] for c in cases] + [slice(0, ds.sizes["member"])]
+    lo, hi = m["min"][:, :Q], m["max"][:, :Q]
+    hist_edges = np.empty((n_case + 1, Q, histogram_bins + 1))
+    for g in range(n_case + 1):
+        for q in range(Q):
+            a, b = _bin_range(lo[g, q], hi[g, q]) if m["n"][g, q] > 0 else (0.0, 1.0)
+            hist_edges[g, q] = np.linspace(a, b, histogram_bins + 1)
+    targets = [QUANTITY_NAMES.index(t) for t in SENSITIVITY_TARGETS]
+    n_target = m["n"][:, targets]
+    bins = np.clip(n_target // SENSITIVITY_MEMBERS_PER_BIN, 2, SENSITIVITY_MAX_BINS).astype(int)
+    x_min, x_max = m["min"][:, Q:], m["max"][:, Q:]
+    varies = x_max > x_min
+    sens = {"y_mean": m["mean"][:, targets], "x_mean": m["mean"][:, Q:], "x_min": x_min, "x_max": x_max,
+            "bins": np.where((n_target[:, :, None] >= 3) & varies[:, None, :], bins[:, :, None], 0)}
+    sums = [dask.delayed(_sums_block)(v, x, c, n_case, hist_edges, targets, sens) for v, x, c, _ in blocks]
+    exact = [quantile_method == "exact" or (quantile_method == "auto" and r.stop - r.start
+                                            <= EXACT_QUANTILE_MAX_MEMBERS) for r in rows]
+    quantiles = [_quantiles(table[r], e) for r, e in zip(rows, exact)]
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN groups give NaN, reported as such
-        (first,) = dask.compute(first)
-    second = [_second_pass(values, inputs, rows, f, quantile_method, histogram_bins)
-              for (_, rows), f in zip(groups, first)]
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        (second,) = dask.compute(second)
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN columns give NaN, reported as such
+        s, quantiles = dask.compute(dask.delayed(_add)(sums), quantiles)
 
     out = []
-    for (name, rows), f, s, meta in zip(groups, first, second, cases + [None]):
-        out.append(_group(name, rows, f, s, meta))
+    for g, (r, meta) in enumerate(zip(rows, cases + [None])):
+        name = meta["name"] if meta else "all"
+        out.append(_group(g, name, r, meta, m, s, quantiles[g], exact[g], hist_edges, input_names, sens))
     attrs = dict(ds.attrs)
     return Summary(ensemble_name=str(attrs.get("ensemble_name", "")), store=store,
                    cases=tuple(out[:-1]), all=out[-1], attrs=attrs)
 
 
-def _first_pass(values, status, inputs, rows) -> dict:
-    st = status[rows]
-    out = {"status": {name: (st == int(s)).sum() for name, s in zip(STATUS_NAMES, Status)}}
-    out["status"][NOT_RUN] = (st < 0).sum()
-    out["q"] = {}
-    for name, v in values.items():
-        v = v[rows]
-        out["q"][name] = {"count": da.isfinite(v).sum(), "mean": da.nanmean(v), "std": da.nanstd(v, ddof=1),
-                          "min": da.nanmin(v), "max": da.nanmax(v)}
-    out["inputs"] = {name: {"mean": x[rows].mean(), "min": x[rows].min(), "max": x[rows].max()}
-                     for name, x in inputs.items()}
-    return out
-
-
-def _second_pass(values, inputs, rows, first, method: QuantileMethod, bins: int) -> dict:
-    n_rows = rows.stop - rows.start
-    exact = method == "exact" or (method == "auto" and n_rows <= EXACT_QUANTILE_MAX_MEMBERS)
-    out = {"exact": exact, "quantiles": {}, "hist": {}, "sens": {}}
-    for name, v in values.items():
-        v = v[rows]
-        f = first["q"][name]
-        if f["count"] == 0:
-            continue
-        out["quantiles"][name] = _quantiles(v, exact)
-        lo, hi = _bin_range(f["min"], f["max"])
-        finite = da.isfinite(v)
-        out["hist"][name] = da.histogram(da.where(finite, v, lo), bins=bins, range=(lo, hi),
-                                         weights=finite.astype(float))[0]
-    for target in SENSITIVITY_TARGETS:
-        f = first["q"][target]
-        n = int(f["count"])
-        if n < 3:
-            continue
-        y = values[target][rows]
-        valid = da.isfinite(y)
-        yc = da.where(valid, y - f["mean"], 0.0)
-        n_bins = int(np.clip(n // SENSITIVITY_MEMBERS_PER_BIN, 2, SENSITIVITY_MAX_BINS))
-        per = {}
-        for name, x in inputs.items():
-            fi = first["inputs"][name]
-            if not fi["max"] > fi["min"]:
-                continue  # fixed within the group
-            x = x[rows]
-            xc = da.where(valid, x - fi["mean"], 0.0)
-            w = valid.astype(float)
-            per[name] = {
-                "n_bins": n_bins,
-                "count": da.histogram(x, bins=n_bins, range=(fi["min"], fi["max"]), weights=w)[0],
-                "sum": da.histogram(x, bins=n_bins, range=(fi["min"], fi["max"]), weights=yc)[0],
-                "sx": xc.sum(), "sxx": (xc * xc).sum(), "sxy": (xc * yc).sum(),
-            }
-        out["sens"][target] = per
-    return out
-
-
-def _quantiles(v: da.Array, exact: bool) -> da.Array:
-    """The QUANTILES of the finite values of v, shape (quantile,)."""
+def _quantiles(table: da.Array, exact: bool) -> da.Array:
+    """QUANTILES of the finite values of each column of ``table``, shape (quantile, column)."""
     q = 100.0 * np.asarray(QUANTILES)
     if exact:
-        gathered = v.rechunk(-1)
-        return gathered.map_blocks(lambda b: np.nanpercentile(b, q), chunks=((q.size,),), dtype=float)
-    return da.percentile(v[da.isfinite(v)], q)
+        gathered = table.rechunk((-1, -1))
+        return gathered.map_blocks(lambda b: np.nanpercentile(b, q, axis=0), chunks=((q.size,), table.chunks[1]),
+                                   dtype=float)
+    columns = []
+    for k in range(table.shape[1]):
+        col = table[:, k]
+        columns.append(da.percentile(col[da.isfinite(col)], q))
+    return da.stack(columns, axis=1)
 
 
 def _bin_range(lo, hi) -> tuple[float, float]:
@@ -351,53 +426,53 @@ def _bin_range(lo, hi) -> tuple[float, float]:
     return lo - pad, hi + pad
 
 
-def _group(name, rows, first, second, meta) -> GroupStatistics:
+def _group(g, name, rows, meta, m, s, quantiles, exact, hist_edges, input_names, sens) -> GroupStatistics:
     quantities = {}
-    for qname in QUANTITIES:
-        f = first["q"][qname]
-        count = int(f["count"])
+    for q, qname in enumerate(QUANTITY_NAMES):
+        count = int(m["n"][g, q])
         if count == 0:
             quantities[qname] = QuantityStatistics(0, math.nan, math.nan, math.nan, math.nan,
                                                    {p: math.nan for p in QUANTILES}, None)
             continue
-        qs = np.asarray(second["quantiles"][qname], dtype=float)
-        lo, hi = _bin_range(f["min"], f["max"])
-        edges = np.linspace(lo, hi, len(second["hist"][qname]) + 1)
         quantities[qname] = QuantityStatistics(
-            count=count, mean=float(f["mean"]), std=float(f["std"]) if count > 1 else math.nan,
-            min=float(f["min"]), max=float(f["max"]),
-            quantiles={p: float(v) for p, v in zip(QUANTILES, qs)},
-            histogram=Histogram(edges, np.rint(np.asarray(second["hist"][qname])).astype(np.int64)))
+            count=count, mean=float(m["mean"][g, q]),
+            std=math.sqrt(m["M2"][g, q] / (count - 1)) if count > 1 else math.nan,
+            min=float(m["min"][g, q]), max=float(m["max"][g, q]),
+            quantiles={p: float(v) for p, v in zip(QUANTILES, np.asarray(quantiles)[:, q])},
+            histogram=Histogram(hist_edges[g, q].copy(), np.rint(s["hist"][g, q]).astype(np.int64)))
     sensitivity = {}
-    for target, per in second["sens"].items():
-        f = first["q"][target]
-        n = int(f["count"])
-        sst = float(f["std"]) ** 2 * (n - 1)
-        sensitivity[target] = {inp: _sensitivity(s, n, sst) for inp, s in per.items()}
+    for t, target in enumerate(SENSITIVITY_TARGETS):
+        q = QUANTITY_NAMES.index(target)
+        n = int(m["n"][g, q])
+        if n < 3:
+            continue
+        sensitivity[target] = {
+            inp: _sensitivity(s["count"][g, t, i, :b], s["sum"][g, t, i, :b], s["sx"][g, t, i],
+                              s["sxx"][g, t, i], s["sxy"][g, t, i], n, float(m["M2"][g, q]), b)
+            for i, inp in enumerate(input_names) if (b := int(sens["bins"][g, t, i])) > 0}
+    counts = dict(zip(STATUS_NAMES, (int(c) for c in m["status"][g, 1:])))
+    counts[NOT_RUN] = int(m["status"][g, 0])
     return GroupStatistics(
         case=name, material=meta["material"] if meta else None,
         slope_deg=meta["slope_deg"] if meta else None, aspect_ratio=meta["aspect_ratio"] if meta else None,
-        members=rows.stop - rows.start,
-        status_counts={k: int(v) for k, v in first["status"].items()},
-        quantities=quantities, sensitivity=sensitivity,
-        quantile_method="exact" if second["exact"] else "approximate")
+        members=rows.stop - rows.start, status_counts=counts, quantities=quantities,
+        sensitivity=sensitivity, quantile_method="exact" if exact else "approximate")
 
 
-def _sensitivity(s: dict, n: int, sst: float) -> Sensitivity:
+def _sensitivity(counts, sums, sx, sxx, sxy, n: int, sst: float, n_bins: int) -> Sensitivity:
+    """S1 from the binned conditional means (bias corrected) and r2 from the centred sums
+    (y is centred on its own mean, so sum y' = 0; x on the group's all-member mean)."""
     if not sst > 0:
-        return Sensitivity(math.nan, math.nan, s["n_bins"])
-    counts, sums = np.asarray(s["count"]), np.asarray(s["sum"])
+        return Sensitivity(math.nan, math.nan, n_bins)
     occupied = counts > 0.5
     b = int(occupied.sum())
     ssb = float(np.sum(sums[occupied] ** 2 / counts[occupied]))
     ssw = max(sst - ssb, 0.0)
     s1 = (ssb - (b - 1) * ssw / (n - b)) / sst if n > b else math.nan
-    # Pearson on centred sums (x centred by the group's all-member mean, y by its own mean)
-    mx = float(s["sx"]) / n
-    vx = float(s["sxx"]) / n - mx * mx
-    cov = float(s["sxy"]) / n  # y is centred exactly: sum(yc) = 0
-    r2 = cov * cov / (vx * sst / n) if vx > 0 else math.nan
-    return Sensitivity(max(s1, 0.0) if math.isfinite(s1) else s1, min(r2, 1.0), b)
+    mx = sx / n
+    vx = sxx / n - mx * mx
+    r2 = (sxy / n) ** 2 / (vx * sst / n) if vx > 0 else math.nan
+    return Sensitivity(max(s1, 0.0) if math.isfinite(s1) else s1, min(r2, 1.0), n_bins)
 
 
 def quantity_values(ds: xr.Dataset, name: str, rows: slice | None = None) -> da.Array:

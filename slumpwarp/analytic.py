@@ -42,6 +42,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.special import hyp2f1
 
+from .parameters import ParameterError, check_range
+
 log = logging.getLogger(__name__)
 
 #: Time at which the head of the Ritter rarefaction (speed -1) reaches the
@@ -320,8 +322,11 @@ def interaction_region(x, t, **newton) -> FlowState:
     """Drag-free finite-lock solution behind the first reflected characteristic (eq. 2.13).
 
     Valid for t > 1 and 0 <= x <= 1 + 2t - 3 t^(1/3) (the paper's 3 t^(2/3)
-    is a misprint); NaN elsewhere. u = (alpha + beta)/2, h = ((alpha - beta)/4)^2.
+    is a misprint); a point outside that range raises ParameterError naming it
+    (use `drag_free_lock` for the whole flow). u = (alpha + beta)/2,
+    h = ((alpha - beta)/4)^2; NaN (valid = False) only where Newton failed.
     """
+    _require_interaction_region(x, t)
     alpha, beta, valid = interaction_region_invariants(x, t, **newton)
     return FlowState(h=(0.25 * (alpha - beta)) ** 2, u=0.5 * (alpha + beta), valid=valid)
 
@@ -330,9 +335,11 @@ def drag_free_lock(x, t) -> FlowState:
     """Complete drag-free (eps = 0) release of the unit lock, for any t > 0, x >= 0.
 
     The Ritter fan where it is valid and the eq. 2.13 interaction region
-    behind the first reflected characteristic.
+    behind the first reflected characteristic. t <= 0 or x < 0 raises ParameterError.
     """
     x, t = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(t, dtype=float))
+    check_range("t", t, 0.0, None)
+    check_range("x", x, 0.0, None, low_open=False)
     fan = ritter_fan(x, t)
     behind = interaction_region_is_valid(x, t) & ~fan.valid
     h, u, valid = fan.h.copy(), fan.u.copy(), fan.valid.copy()
@@ -340,6 +347,21 @@ def drag_free_lock(x, t) -> FlowState:
         inner = interaction_region(x[behind], t[behind])
         h[behind], u[behind], valid[behind] = inner.h, inner.u, inner.valid
     return FlowState(h=h, u=u, valid=valid)
+
+
+def _require_interaction_region(x, t) -> None:
+    """ParameterError unless every (x, t) lies in t > 1, 0 <= x <= 1 + 2t - 3 t^(1/3)."""
+    x, t = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(t, dtype=float))
+    check_range("t", t, RITTER_WALL_REFLECTION_TIME, None,
+                unit="(eq. 2.13 holds only after the rarefaction reflects from the wall at t = 1)")
+    outside = ~interaction_region_is_valid(x, t)
+    if np.any(outside):
+        k = int(np.argmax(outside.reshape(-1)))
+        xk, tk = x.reshape(-1)[k], t.reshape(-1)[k]
+        raise ParameterError(
+            f"x = {xk:g} at t = {tk:g} is outside the region of eq. 2.13, "
+            f"0 <= x <= 1 + 2t - 3 t^(1/3) = {float(first_reflected_characteristic(tk)):g}; "
+            "ahead of it use ritter_fan (or drag_free_lock for any x >= 0)")
 
 
 def large_time_limit(x, t) -> FlowState:

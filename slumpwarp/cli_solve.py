@@ -1,4 +1,9 @@
-"""``slumpwarp solve``: deterministic runs, dimensionless (--eps) or dimensional (--material)."""
+"""``slumpwarp solve``: deterministic runs, dimensionless (--eps), dimensional (--material) or
+axisymmetric over a horizontal plane (--geometry axisymmetric --aspect-parameter A, eq. 2.21).
+
+--snapshots T1 T2 ... records h, u, front and tip at those times (dimensionless, or seconds
+with --material); --plot FILE.png draws the profiles (the deposits without --snapshots);
+--animate FILE.gif|.mp4 animates one member's snapshots."""
 
 from __future__ import annotations
 
@@ -6,6 +11,12 @@ import argparse
 import json
 import sys
 
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from .api import member_records
 from .parameters import MATERIALS, MemberParameters, Numerics, ParameterError, SlumpCase
 from .solver import solve
 
@@ -41,19 +52,59 @@ def register(sub) -> None:
     p.add_argument("--K", type=float, help="fixed Earth-pressure coefficient (default: eq. 2.11)")
     p.add_argument("--K-mode", choices=("active", "passive"), default="active",
                    help="branch of eq. 2.11 when --K is not given")
+    p.add_argument("--geometry", choices=("planar", "axisymmetric"), default=None,
+                   help="planar (default) or axisymmetric: radial slump over a horizontal plane "
+                        "(eq. 2.21), with --aspect-parameter")
+    p.add_argument("--aspect-parameter", type=float, nargs="+", metavar="A",
+                   help="A = K h0 / (r0 tan delta), one axisymmetric member per value")
     add_numerics_arguments(p)
+    p.add_argument("--snapshots", type=float, nargs="+", metavar="T",
+                   help="record profiles at these times (dimensionless; seconds with --material)")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--no-deposit", action="store_true", help="leave the deposit profile out of --json")
+    p.add_argument("--plot", metavar="FILE.png", help="draw the snapshot profiles (or the deposits)")
+    p.add_argument("--animate", metavar="FILE.gif", help="animate the snapshots of one member "
+                                                         "(.gif: pillow; .mp4: needs ffmpeg)")
+    p.add_argument("--animate-member", type=int, default=0, help="member to animate (default 0)")
     p.set_defaults(func=run_solve)
+
+
+def _check_output_path(path: str | None, option: str, suffixes: tuple[str, ...]) -> None:
+    if path is None:
+        return
+    p = Path(path)
+    if p.suffix.lower() not in suffixes:
+        raise ParameterError(f"{option} {path}: suffix must be one of {', '.join(suffixes)}")
+    if p.parent != Path("") and not p.parent.is_dir():
+        raise ParameterError(f"{option} {path}: directory {p.parent} does not exist")
 
 
 def run_solve(args) -> int:
     numerics = numerics_from(args)
-    if (args.eps is None) == (args.material is None):
-        raise ParameterError("give either --eps (dimensionless) or --material (dimensional)")
+    axisymmetric = args.geometry == "axisymmetric" or (args.geometry is None and args.aspect_parameter)
+    chosen = sum(v is not None for v in (args.eps, args.material, args.aspect_parameter))
+    if chosen != 1:
+        raise ParameterError("give one of --eps (dimensionless), --material (dimensional) or "
+                             "--geometry axisymmetric --aspect-parameter A")
+    if axisymmetric and args.aspect_parameter is None:
+        raise ParameterError("--geometry axisymmetric needs --aspect-parameter A (and no --eps/--material)")
+    if args.aspect_parameter is not None and not axisymmetric:
+        raise ParameterError("--aspect-parameter is for --geometry axisymmetric only")
+    _check_output_path(args.plot, "--plot", (".png", ".pdf", ".svg"))
+    _check_output_path(args.animate, "--animate", (".gif", ".mp4"))
+    if args.animate and not args.snapshots:
+        raise ParameterError("--animate needs --snapshots T1 T2 ... (the frames)")
     extra = []
     scales = None
-    if args.eps is not None:
+    A = None
+    times = None if args.snapshots is None else np.asarray(args.snapshots, dtype=float)
+    if times is not None and (not np.all(np.isfinite(times)) or np.any(times < 0)):
+        raise ParameterError("--snapshots: times must be finite and >= 0")
+    if args.aspect_parameter is not None:
+        A = np.asarray(args.aspect_parameter, dtype=float)
+        members = MemberParameters.from_aspect_parameter(A)
+        numerics = replace(numerics, geometry="axisymmetric")
+    elif args.eps is not None:
         members = MemberParameters.from_eps(args.eps)
     else:
         for name in ("slope_deg",):
@@ -67,21 +118,61 @@ def run_solve(args) -> int:
         members = MemberParameters.from_cases([case])
         scales = [case.scales]
         extra = [{"K": case.K, "eps": case.eps, "material": case.material}]
-    result = solve(members, numerics, device=args.device)
-    records = result.records(scales, include_deposit=not args.no_deposit)
+        if times is not None:
+            times = times / float(case.scales.time)  # seconds -> the solver's time unit
+    if not 0 <= args.animate_member < members.n_members:
+        raise ParameterError(f"--animate-member = {args.animate_member} is outside [0, {members.n_members - 1}]")
+    result = solve(members, numerics, device=args.device, snapshot_times=times)
+    records = member_records(result, scales, A, include_deposit=not args.no_deposit)
     for rec, more in zip(records, extra):
         rec.update(more)
+    if args.plot or args.animate:
+        _write_figures(args, result, scales, A)
     if args.json:
         json.dump({"units": "SI" if scales else "dimensionless", "precision": result.precision,
-                   "device": result.device, "members": records}, sys.stdout)
+                   "device": result.device, "geometry": result.geometry, "members": records}, sys.stdout)
         sys.stdout.write("\n")
         return 0
     units = "m, s" if scales else "dimensionless"
-    print(f"# {len(records)} member(s), {result.precision} on {result.device}; units: {units}")
-    header = ("eps", "h_inf", "runout", "runout_mass99", "t_wall_arrest", "t_stop", "mass_error", "status")
+    print(f"# {len(records)} member(s), {result.precision} on {result.device}; units: {units}; "
+          f"geometry: {result.geometry}")
+    first = "aspect_parameter" if A is not None else "eps"
+    header = (first, "h_inf", "runout", "runout_mass99", "t_wall_arrest", "t_stop", "mass_error", "status")
     print("  ".join(f"{h:>13}" for h in header))
     for rec in records:
         cells = [rec[k] for k in header]
         print("  ".join(f"{c:>13}" if isinstance(c, str) else
                         (f"{'-':>13}" if c is None else f"{c:13.6g}") for c in cells))
+    if result.snapshots is not None:
+        print(f"# front positions (threshold {result.runout_threshold:g} h0; "
+              f"{'m' if scales else 'x0'}) at the snapshot times ({'s' if scales else 'dimensionless'})")
+        print("  ".join([f"{'t':>13}"] + [f"{'member ' + str(k):>13}" for k in range(len(records))]))
+        for j in range(result.snapshots.times.size):
+            row = [rec["snapshots"][j] for rec in records]
+            cells = [row[0]["t"]] + [r["front"] for r in row]
+            print("  ".join(f"{'-':>13}" if c is None else f"{c:13.6g}" for c in cells))
     return 0
+
+
+def _member_label(result, k: int, A) -> str:
+    return f"A = {A[k]:g}" if A is not None else f"eps = {result.eps[k]:.4g}"
+
+
+def _write_figures(args, result, scales, A) -> None:
+    from .analysis import evolution
+
+    radial = result.geometry == "axisymmetric"
+    snap = result.snapshots
+    if snap is not None:
+        series = [evolution.ProfileSeries.from_snapshots(snap, k, scales[k] if scales else None,
+                                                         label=_member_label(result, k, A), radial=radial)
+                  for k in range(result.n_members)]
+    else:  # no snapshots: the final deposits, one panel per member
+        series = [evolution.ProfileSeries.from_deposit(result, k, scales[k] if scales else None,
+                                                       label=_member_label(result, k, A), radial=radial)
+                  for k in range(result.n_members)]
+    if args.plot:
+        fig = evolution.profiles_figure(series)
+        fig.savefig(args.plot, dpi=evolution.DPI)
+    if args.animate:
+        evolution.save_animation(evolution.evolution_animation(series[args.animate_member]), args.animate)

@@ -16,6 +16,7 @@ COMMAND_MODULES = (
     "slumpwarp.cli_ensemble",
     "slumpwarp.cli_analysis",
     "slumpwarp.cli_bench",
+    "slumpwarp.cli_theory",
 )
 
 

@@ -213,4 +213,20 @@ def run(device: str = "auto", workload: str = "steps", precisions=("float32", "f
         for precision in precisions:
             results.append(fig4_workload(device, precision, members))
     return {"device": device, "card_or_cpu": host_description(device),
-            "warp": wp.config.version, "variants": [asdict(m) for m in results]}
+            "warp": wp.config.version, "variants": [asdict(m) for m in results],
+            "memory": memory_report(device)}
+
+
+def memory_report(device: str) -> dict:
+    """Bytes per member for the two workloads' grids, and the batches that fit."""
+    from .. import memory
+
+    out = {}
+    for label, n_cells in (("steps_2048_cells", STEPS_SIZES["cuda"][1]), ("fig4_4157_cells", 4157)):
+        for precision in ("float32", "float64"):
+            per = memory.bytes_per_member(n_cells, precision)
+            out[f"{label}_{precision}"] = {
+                "bytes_per_member": per,
+                "largest_batch_80GB": int(80e9 // per),
+                "auto_batch_here": memory.max_batch_size(n_cells, precision, device)}
+    return out

@@ -103,7 +103,7 @@ def main() -> None:
         t0 = time.time()
         sweeps[cpl] = tc.axisymmetric_sweep(A, cpl, device=args.device)
         fits[cpl] = {name: tc.fit_power_law(A, sweeps[cpl].h_inf, lo) for name, lo in
-                     (("A>=10", 10.0), ("A>=100", 100.0 if not args.quick else 30.0))}
+                     (("A>=10", 10.0), ("A>=100", 100.0 if not args.quick else 10.0))}
         log.info("axisymmetric %d cells/lock: %.1f s", cpl, time.time() - t0)
     fine = sweeps[res[-1]]
     mid_A, local = tc.local_exponents(A, fine.h_inf)

@@ -29,7 +29,8 @@ from typing import Any
 import warp as wp
 
 from .physics import (coulomb_friction, friction_threshold, gravity_impulse, hll_flux,
-                      minmod, rest_flux, velocity, wave_speed)
+                      hll_flux_shaped, hysteresis_friction, minmod, mu_i_friction,
+                      pouliquen_friction, rest_flux, shaped_wave_speed, velocity, wave_speed)
 
 # Member status codes (stored in the zarr store; see solver.Status).
 RUNNING = wp.constant(0)
@@ -45,6 +46,21 @@ REASON_NOT_FINITE = wp.constant(3)
 REASON_NEGATIVE_DEPTH = wp.constant(4)
 REASON_VELOCITY_BLOWUP = wp.constant(5)
 REASON_ALL_MASS_LEFT = wp.constant(6)
+
+# Friction laws (see rheology.FRICTION_LAW_CODES).
+LAW_COULOMB = wp.constant(0)
+LAW_STATIC_DYNAMIC = wp.constant(1)
+LAW_MU_I = wp.constant(2)
+LAW_POULIQUEN = wp.constant(3)
+LAW_HYSTERESIS = wp.constant(4)
+# Refailure bookkeeping: state of a cell (Members.cell_state).
+CELL_UNTOUCHED = wp.constant(0)  # has not moved yet (e.g. the lock before the rarefaction)
+CELL_FLOWING = wp.constant(1)  # moving in the first failure
+CELL_DEPOSITED = wp.constant(2)  # came to rest after moving
+CELL_REMOBILISED = wp.constant(3)  # moving again after at least refailure_min_rest at rest
+NO_CELL = wp.constant(2147483647)
+# Values per slip event in Members.slip_events: start, end, x_low, x_high, friction drop.
+SLIP_VALUES = wp.constant(5)
 
 # Cells a step can wet beyond the last wet one: one per Heun stage (CFL < 1),
 # plus the cell whose flux reads it.
@@ -82,6 +98,40 @@ class Members:
     q_abs_max: wp.array(dtype=wp.float64)
     h_min: wp.array(dtype=wp.float64)
     wet_next: wp.array(dtype=wp.int32)
+    # closure parameters (rheology.ClosureParameters), shape (member,)
+    static_increment: wp.array(dtype=wp.float64)
+    friction_increment: wp.array(dtype=wp.float64)
+    inertial_scale: wp.array(dtype=wp.float64)
+    inertial_number_0: wp.array(dtype=wp.float64)
+    froude_scale: wp.array(dtype=wp.float64)
+    flow_rule_beta: wp.array(dtype=wp.float64)
+    stop_length: wp.array(dtype=wp.float64)
+    hysteresis_exponent: wp.array(dtype=wp.float64)
+    collapse_time: wp.array(dtype=wp.float64)
+    # bed friction: increment of the friction number per cell (member, cell), or (member, 1)
+    # unused when StepConstants.has_field == 0; slip events (member, SLIP_VALUES * events)
+    friction_field: wp.array2d(dtype=wp.float64)
+    slip_events: wp.array2d(dtype=wp.float64)
+    # refailure bookkeeping (StepConstants.track_refailure); cell arrays (member, cell)
+    cell_state: wp.array2d(dtype=wp.int32)
+    rest_start: wp.array2d(dtype=wp.float64)
+    remob_new: wp.array(dtype=wp.int32)  # per step: cells remobilised this step
+    remob_new_min: wp.array(dtype=wp.int32)
+    remob_new_max: wp.array(dtype=wp.int32)
+    remob_moving: wp.array(dtype=wp.int32)  # per step: remobilised cells still moving
+    front_next: wp.array(dtype=wp.int32)  # per step: last cell deeper than runout_threshold
+    moving_deep_end: wp.array(dtype=wp.int32)  # per step: last such cell that moves
+    refailure_count: wp.array(dtype=wp.int32)
+    in_refailure: wp.array(dtype=wp.int32)
+    t_refailure: wp.array(dtype=wp.float64)  # start of the first event
+    refailure_start_cell: wp.array(dtype=wp.int32)  # where it started (first cell remobilised)
+    refailure_min_cell: wp.array(dtype=wp.int32)  # extent of every remobilised cell
+    refailure_max_cell: wp.array(dtype=wp.int32)
+    t_refailure_end: wp.array(dtype=wp.float64)  # end of the last event
+    front_rest_cell: wp.array(dtype=wp.int32)  # front cell while it is at rest, else -1
+    front_rest_since: wp.array(dtype=wp.float64)
+    front_arrest_cell: wp.array(dtype=wp.int32)  # front cell at its first arrest, -1 before
+    t_front_arrest: wp.array(dtype=wp.float64)
 
 
 @wp.struct
@@ -96,6 +146,15 @@ class StepConstants:
     axisymmetric: wp.int32  # 0: planar slump; 1: radial slump over a horizontal plane (eq. 2.21)
     n_snapshots: wp.int32
     snapshot_times: wp.array(dtype=wp.float64)  # sorted, > 0
+    friction_law: wp.int32  # LAW_*
+    shape_factor: wp.float64  # beta of int u^2 dz = beta u^2 h (1: plug flow)
+    has_field: wp.int32  # 1: add Members.friction_field to every cell's friction number
+    n_slip_max: wp.int32  # slip events per member (columns of slip_events / SLIP_VALUES)
+    track_refailure: wp.int32
+    refailure_min_rest: wp.float64
+    runout_threshold: wp.float64
+    collapse_cells: wp.int32  # cells of the lock fed by the collapse source
+    mu_i_cutoff: wp.float64  # I / (I0 + I) below which mu(I) = mu_s (see physics.mu_i_friction)
 
 
 # --------------------------------------------------------------------------- grid functions
@@ -115,7 +174,7 @@ def load_cell(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), m: int, i: int
 
 @wp.func
 def interface_flux(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), m: int, i: int, n: int,
-                   h_dry: Any):
+                   h_dry: Any, beta: Any):
     """Numerical flux (mass, momentum) through interface i, between cells i-1 and i."""
     h_a, q_a = load_cell(h, q, m, i - 2, n)
     h_b, q_b = load_cell(h, q, m, i - 1, n)
@@ -135,8 +194,10 @@ def interface_flux(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), m: int, i
     f_mom = zero
     if q_b == zero and q_c == zero:
         f_mass, f_mom = rest_flux(h_b, h_c)
-    else:
+    elif beta == type(h_a)(1.0):
         f_mass, f_mom = hll_flux(h_left, u_left, h_right, u_right, h_dry)
+    else:
+        f_mass, f_mom = hll_flux_shaped(h_left, u_left, h_right, u_right, h_dry, beta)
     if i == 0:
         f_mass = zero  # the back wall: no mass crosses it, exactly
     return f_mass, f_mom
@@ -171,11 +232,15 @@ def conservative_increments(h: Any, f_mass_left: Any, f_mom_left: Any, f_mass_ri
 @wp.func
 def stage_one_update(h: Any, q: Any, f_mass_left: Any, f_mom_left: Any, f_mass_right: Any,
                      f_mom_right: Any, dt: Any, dx: Any, i: int, axisymmetric: int,
-                     gravity_term: Any, friction_term: Any, h_dry: Any):
-    """Forward-Euler stage: returns (h1, q1, drive), drive = the frictionless momentum impulse."""
+                     gravity_term: Any, friction_term: Any, h_dry: Any, source: Any):
+    """Forward-Euler stage: returns (h1, q1, drive), drive = the frictionless momentum impulse.
+    ``friction_term``: the friction number of this stage's state; ``source``: depth added at
+    rest over the step (initial-collapse model, 0 otherwise)."""
     d_mass, d_mom = conservative_increments(h, f_mass_left, f_mom_left, f_mass_right, f_mom_right,
                                             dt, dx, i, axisymmetric)
     h_stage = h + d_mass
+    if source != type(h)(0.0):
+        h_stage = h_stage + source
     drive = d_mom + gravity_impulse(h, gravity_term, dt)
     q_stage = coulomb_friction(q + drive, friction_threshold(h, friction_term, dt))
     if h_stage <= h_dry:
@@ -186,18 +251,106 @@ def stage_one_update(h: Any, q: Any, f_mass_left: Any, f_mom_left: Any, f_mass_r
 @wp.func
 def stage_two_update(h: Any, q: Any, h_stage: Any, drive_stage_one: Any, f_mass_left: Any,
                      f_mom_left: Any, f_mass_right: Any, f_mom_right: Any, dt: Any, dx: Any,
-                     i: int, axisymmetric: int, gravity_term: Any, friction_term: Any, h_dry: Any):
-    """Heun's second stage: the average of both stages' impulses, friction with the average depth."""
+                     i: int, axisymmetric: int, gravity_term: Any, friction_term: Any, h_dry: Any,
+                     source: Any):
+    """Heun's second stage: the average of both stages' impulses, friction with the average depth
+    (``friction_term``: the friction number of the average state)."""
     half = type(h)(0.5)
     d_mass, d_mom = conservative_increments(h_stage, f_mass_left, f_mom_left, f_mass_right,
                                             f_mom_right, dt, dx, i, axisymmetric)
     h_new = half * (h + h_stage + d_mass)
+    if source != type(h)(0.0):
+        h_new = half * (h + h_stage + d_mass + source)
     drive = d_mom + gravity_impulse(h_stage, gravity_term, dt)
     q_new = coulomb_friction(q + half * (drive_stage_one + drive),
                              friction_threshold(half * (h + h_stage), friction_term, dt))
     if h_new <= h_dry:
         q_new = type(h)(0.0)
     return h_new, q_new
+
+
+@wp.func
+def slip_drop(members: Members, c: StepConstants, m: int, x: Any, t: wp.float64):
+    """Sum of the friction-number drops of the slip events active at (x, t)."""
+    drop = x - x
+    for k in range(c.n_slip_max):
+        base = k * SLIP_VALUES
+        if members.slip_events[m, base] <= t and t < members.slip_events[m, base + 1]:
+            xx = wp.float64(x)
+            if members.slip_events[m, base + 2] <= xx and xx < members.slip_events[m, base + 3]:
+                drop = drop + type(x)(members.slip_events[m, base + 4])
+    return drop
+
+
+@wp.func
+def cell_friction_term(members: Members, c: StepConstants, m: int, i: int, h: Any, q: Any,
+                       at_rest: int, t: wp.float64, h_dry: Any):
+    """Friction number F = x0 mu / (K h0) of cell i in the state (h, q), for the member's law.
+
+    ``at_rest``: the cell was exactly at rest at the start of the step (static thresholds).
+    The base value is the member's friction_term plus its bed field and slip drops."""
+    f = type(h)(members.friction_term[m])
+    if c.has_field != 0:
+        f = f + type(h)(members.friction_field[m, i])
+    if c.n_slip_max > 0:
+        x = (type(h)(i) + type(h)(0.5)) * type(h)(c.dx)
+        f = wp.max(f - slip_drop(members, c, m, x, t), type(h)(0.0))
+    law = c.friction_law
+    if law == LAW_COULOMB:
+        return f
+    if law == LAW_STATIC_DYNAMIC:
+        if at_rest == 1:
+            return f + type(h)(members.static_increment[m])
+        return f
+    u = velocity(h, q, h_dry)
+    if law == LAW_MU_I:
+        return mu_i_friction(f, type(h)(members.friction_increment[m]), h, u,
+                             type(h)(members.inertial_scale[m]), type(h)(members.inertial_number_0[m]),
+                             type(h)(c.mu_i_cutoff))
+    if law == LAW_POULIQUEN:
+        return pouliquen_friction(f, type(h)(members.friction_increment[m]), h, u,
+                                  type(h)(members.froude_scale[m]), type(h)(members.flow_rule_beta[m]),
+                                  type(h)(members.stop_length[m]))
+    return hysteresis_friction(f, type(h)(members.friction_increment[m]),
+                               type(h)(members.static_increment[m]), h, u,
+                               type(h)(members.froude_scale[m]), type(h)(members.flow_rule_beta[m]),
+                               type(h)(members.stop_length[m]),
+                               type(h)(members.hysteresis_exponent[m]))
+
+
+@wp.func
+def cell_at_rest(h: Any, q: Any, h_dry: Any):
+    if q == type(h)(0.0) and h > h_dry:
+        return 1
+    return 0
+
+
+@wp.func
+def collapse_source(members: Members, c: StepConstants, m: int, i: int, dt: Any):
+    """Depth added at rest to cell i over the step (initial-collapse model): the lock's unit
+    depth spread uniformly over [0, collapse_time]; 0 for the dam break."""
+    zero = dt - dt
+    t_c = members.collapse_time[m]
+    if t_c <= wp.float64(0.0) or i >= c.collapse_cells:
+        return zero
+    t = members.t[m]
+    if t >= t_c:
+        return zero
+    fed = wp.min(t + wp.float64(dt), t_c) - t
+    return type(dt)(fed / t_c)
+
+
+@wp.func
+def stage_two_friction_term(members: Members, c: StepConstants, m: int, i: int, h: Any, q: Any,
+                            h_stage: Any, q_stage: Any, t: wp.float64, h_dry: Any):
+    """Friction number for Heun's second stage: the law at the average of the step-start
+    and stage-one states (a constant coefficient is unaffected), static thresholds from
+    the step-start state."""
+    if c.friction_law == LAW_COULOMB or c.friction_law == LAW_STATIC_DYNAMIC:
+        return cell_friction_term(members, c, m, i, h, q, cell_at_rest(h, q, h_dry), t, h_dry)
+    half = type(h)(0.5)
+    return cell_friction_term(members, c, m, i, half * (h + h_stage), half * (q + q_stage),
+                              cell_at_rest(h, q, h_dry), t, h_dry)
 
 
 @wp.func
@@ -214,9 +367,52 @@ def wall_cell_changed(h_old: Any, h_new: Any, q_new: Any):
 
 
 @wp.func
-def active_cells(members: Members, m: int):
-    """Cells this step can change: up to WET_MARGIN beyond the last wet cell."""
-    return wp.min(members.n_cells[m], members.wet_end[m] + WET_MARGIN)
+def active_cells(members: Members, m: int, c: StepConstants):
+    """Cells this step can change: up to WET_MARGIN beyond the last wet cell (and the lock
+    while the collapse source feeds it)."""
+    n_active = wp.min(members.n_cells[m], members.wet_end[m] + WET_MARGIN)
+    if members.t[m] < members.collapse_time[m]:
+        n_active = wp.max(n_active, wp.min(members.n_cells[m], c.collapse_cells + WET_MARGIN))
+    return n_active
+
+
+@wp.func
+def finish_refailure_step(members: Members, m: int, c: StepConstants, t: wp.float64):
+    """Refailure events and the front's first arrest, from this step's cell reductions.
+
+    An event starts on a step in which a deposited cell (at rest for at least
+    refailure_min_rest after moving) moves again, and ends on the first step in which no
+    remobilised cell moves. The front's first arrest: the first time the last cell deeper
+    than runout_threshold has stayed the same, at rest, for refailure_min_rest."""
+    if members.remob_new[m] > 0:
+        if members.in_refailure[m] == 0:
+            members.refailure_count[m] = members.refailure_count[m] + 1
+            members.in_refailure[m] = 1
+            if members.refailure_count[m] == 1:
+                members.t_refailure[m] = t
+                members.refailure_start_cell[m] = members.remob_new_min[m]
+        members.refailure_min_cell[m] = wp.min(members.refailure_min_cell[m], members.remob_new_min[m])
+        members.refailure_max_cell[m] = wp.max(members.refailure_max_cell[m], members.remob_new_max[m])
+    if members.in_refailure[m] == 1 and members.remob_moving[m] == 0:
+        members.in_refailure[m] = 0
+        members.t_refailure_end[m] = t
+    front = members.front_next[m]
+    if members.front_arrest_cell[m] < 0:
+        if front >= 0 and members.moving_deep_end[m] < front:
+            if members.front_rest_cell[m] != front:
+                members.front_rest_cell[m] = front
+                members.front_rest_since[m] = t
+            elif t - members.front_rest_since[m] >= c.refailure_min_rest:
+                members.front_arrest_cell[m] = front
+                members.t_front_arrest[m] = members.front_rest_since[m]
+        else:
+            members.front_rest_cell[m] = -1
+    members.remob_new[m] = 0
+    members.remob_new_min[m] = NO_CELL
+    members.remob_new_max[m] = -1
+    members.remob_moving[m] = 0
+    members.front_next[m] = -1
+    members.moving_deep_end[m] = -1
 
 
 @wp.func
@@ -250,7 +446,9 @@ def finish_member_step(members: Members, m: int, c: StepConstants):
         members.t_wall_arrest[m] = t
     # A step that starts and ends with every cell exactly at rest leaves the
     # state unchanged (no mass moves between resting cells): arrested for good.
-    if members.q_abs_max[m] == zero:
+    if c.track_refailure != 0:
+        finish_refailure_step(members, m, c, t)
+    if members.q_abs_max[m] == zero and t >= members.collapse_time[m]:
         if members.was_at_rest[m] == 1:
             status = ARRESTED
             members.t_stop[m] = members.rest_since[m]
@@ -279,10 +477,18 @@ def finish_member_step(members: Members, m: int, c: StepConstants):
         elif step >= c.max_steps:
             status = LIMIT_REACHED
             reason = REASON_STEP_LIMIT
+    if c.track_refailure != 0 and status == ARRESTED and members.front_arrest_cell[m] < 0:
+        if members.front_rest_cell[m] >= 0:  # the front came to rest with the whole layer
+            members.front_arrest_cell[m] = members.front_rest_cell[m]
+            members.t_front_arrest[m] = members.front_rest_since[m]
     members.status[m] = status
     members.reason[m] = reason
     members.wet_end[m] = members.wet_next[m]
     dt_next = wp.min(c.cfl * c.dx / wp.max(speed, wp.float64(1.0e-30)), members.t_max[m] - t)
+    if t < members.collapse_time[m]:
+        # the source adds depth the CFL speed of this state does not see: bound the step by
+        # the speed of the full lock (|u| + sqrt(h) <= 3 for h <= 1, u <= 2)
+        dt_next = wp.min(dt_next, c.cfl * c.dx / wp.float64(3.0))
     k = members.next_snapshot[m]
     if k < c.n_snapshots:
         if t + dt_next >= c.snapshot_times[k]:
@@ -297,11 +503,15 @@ def finish_member_step(members: Members, m: int, c: StepConstants):
 
 
 @wp.func
-def record_cell_update(members: Members, m: int, i: int, n: int, h_old: Any, h_new: Any,
-                       q_new: Any, h_dry: Any, outflow_step: Any):
+def record_cell_update(members: Members, c: StepConstants, m: int, i: int, n: int, h_old: Any,
+                       h_new: Any, q_new: Any, h_dry: Any, outflow_step: Any):
     """Per-member reductions of a stage-two cell update (order-independent atomics).
     ``outflow_step``: the mass that left through the chute end this step (last cell only)."""
-    wp.atomic_max(members.speed_next, m, wp.float64(wave_speed(h_new, q_new, h_dry)))
+    beta = type(h_new)(c.shape_factor)
+    if beta == type(h_new)(1.0):
+        wp.atomic_max(members.speed_next, m, wp.float64(wave_speed(h_new, q_new, h_dry)))
+    else:
+        wp.atomic_max(members.speed_next, m, wp.float64(shaped_wave_speed(h_new, q_new, h_dry, beta)))
     wp.atomic_max(members.q_abs_max, m, wp.float64(wp.abs(q_new)))
     if h_new < type(h_new)(0.0) or not wp.isfinite(h_new):
         wp.atomic_min(members.h_min, m, wp.float64(h_new))
@@ -311,6 +521,40 @@ def record_cell_update(members: Members, m: int, i: int, n: int, h_old: Any, h_n
         members.wall_changed[m] = wall_cell_changed(h_old, h_new, q_new)
     if i == n - 1:
         members.outflow_step[m] = wp.float64(outflow_step)  # one thread per member: no race
+    if c.track_refailure != 0:
+        record_refailure_cell(members, c, m, i, h_new, q_new, h_dry)
+
+
+@wp.func
+def record_refailure_cell(members: Members, c: StepConstants, m: int, i: int, h_new: Any,
+                          q_new: Any, h_dry: Any):
+    """The cell's rest/motion state after a step; integer atomics and min/max only, so the
+    per-member results do not depend on thread order."""
+    t_end = members.t[m] + members.dt[m]
+    state = members.cell_state[m, i]
+    wet = h_new > h_dry
+    moving = wet and q_new != type(h_new)(0.0)
+    if moving:
+        if state == CELL_DEPOSITED:
+            if t_end - members.rest_start[m, i] >= c.refailure_min_rest:
+                state = CELL_REMOBILISED
+                wp.atomic_add(members.remob_new, m, 1)
+                wp.atomic_min(members.remob_new_min, m, i)
+                wp.atomic_max(members.remob_new_max, m, i)
+            else:
+                state = CELL_FLOWING  # flicker at the edge of the moving region
+        elif state == CELL_UNTOUCHED:
+            state = CELL_FLOWING
+        if state == CELL_REMOBILISED:
+            wp.atomic_add(members.remob_moving, m, 1)
+    elif wet and (state == CELL_FLOWING or state == CELL_REMOBILISED):
+        state = CELL_DEPOSITED
+        members.rest_start[m, i] = t_end
+    members.cell_state[m, i] = state
+    if h_new > type(h_new)(c.runout_threshold):
+        wp.atomic_max(members.front_next, m, i)
+        if moving:
+            wp.atomic_max(members.moving_deep_end, m, i)
 
 
 @wp.func
@@ -339,21 +583,25 @@ def advance_members_serial(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
     half = type(zero)(0.5)
     h_dry = type(zero)(c.h_dry)
     dx = type(zero)(c.dx)
+    beta = type(zero)(c.shape_factor)
     gravity_term = type(zero)(members.gravity_term[m])
-    friction_term = type(zero)(members.friction_term[m])
     n = members.n_cells[m]
     for _step in range(n_steps):
         if members.status[m] != RUNNING:
             break
         dt = type(zero)(members.dt[m])
-        n_active = active_cells(members, m)
-        f_mass_left, f_mom_left = interface_flux(h, q, m, 0, n, h_dry)
+        t = members.t[m]
+        n_active = active_cells(members, m, c)
+        f_mass_left, f_mom_left = interface_flux(h, q, m, 0, n, h_dry, beta)
         outflow = zero
         for i in range(n_active):
-            f_mass_right, f_mom_right = interface_flux(h, q, m, i + 1, n, h_dry)
+            f_mass_right, f_mom_right = interface_flux(h, q, m, i + 1, n, h_dry, beta)
+            at_rest = cell_at_rest(h[m, i], q[m, i], h_dry)
+            friction_term = cell_friction_term(members, c, m, i, h[m, i], q[m, i], at_rest, t, h_dry)
             h1, q1, drive = stage_one_update(h[m, i], q[m, i], f_mass_left, f_mom_left,
                                              f_mass_right, f_mom_right, dt, dx, i, c.axisymmetric,
-                                             gravity_term, friction_term, h_dry)
+                                             gravity_term, friction_term, h_dry,
+                                             collapse_source(members, c, m, i, dt))
             h_stage[m, i] = h1
             q_stage[m, i] = q1
             drive_stage[m, i] = drive
@@ -361,16 +609,19 @@ def advance_members_serial(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
             f_mom_left = f_mom_right
             if i == n - 1:
                 outflow = f_mass_right
-        f_mass_left, f_mom_left = interface_flux(h_stage, q_stage, m, 0, n, h_dry)
+        f_mass_left, f_mom_left = interface_flux(h_stage, q_stage, m, 0, n, h_dry, beta)
         for i in range(n_active):
-            f_mass_right, f_mom_right = interface_flux(h_stage, q_stage, m, i + 1, n, h_dry)
+            f_mass_right, f_mom_right = interface_flux(h_stage, q_stage, m, i + 1, n, h_dry, beta)
+            friction_term = stage_two_friction_term(members, c, m, i, h[m, i], q[m, i],
+                                                    h_stage[m, i], q_stage[m, i], t, h_dry)
             h_new, q_new = stage_two_update(h[m, i], q[m, i], h_stage[m, i], drive_stage[m, i],
                                             f_mass_left, f_mom_left, f_mass_right, f_mom_right,
                                             dt, dx, i, c.axisymmetric, gravity_term,
-                                            friction_term, h_dry)
+                                            friction_term, h_dry,
+                                            collapse_source(members, c, m, i, dt))
             if i == n - 1:
                 outflow = half * dt * (outflow + f_mass_right) * outlet_area(n, dx, c.axisymmetric)
-            record_cell_update(members, m, i, n, h[m, i], h_new, q_new, h_dry, outflow)
+            record_cell_update(members, c, m, i, n, h[m, i], h_new, q_new, h_dry, outflow)
             h[m, i] = h_new
             q[m, i] = q_new
             f_mass_left = f_mass_right
@@ -385,8 +636,8 @@ def advance_members_serial(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
 
 
 @wp.func
-def cell_is_idle(members: Members, m: int, i: int):
-    return members.status[m] != RUNNING or i >= active_cells(members, m)
+def cell_is_idle(members: Members, c: StepConstants, m: int, i: int):
+    return members.status[m] != RUNNING or i >= active_cells(members, m, c)
 
 
 @wp.func
@@ -396,10 +647,14 @@ def stage_one_cell(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
                    m: int, i: int, f_mass_left: Any, f_mom_left: Any, f_mass_right: Any,
                    f_mom_right: Any):
     zero = h[m, i] - h[m, i]
+    h_dry = type(zero)(c.h_dry)
+    dt = type(zero)(members.dt[m])
+    friction_term = cell_friction_term(members, c, m, i, h[m, i], q[m, i],
+                                       cell_at_rest(h[m, i], q[m, i], h_dry), members.t[m], h_dry)
     h1, q1, drive = stage_one_update(h[m, i], q[m, i], f_mass_left, f_mom_left, f_mass_right,
-                                     f_mom_right, type(zero)(members.dt[m]), type(zero)(c.dx), i,
+                                     f_mom_right, dt, type(zero)(c.dx), i,
                                      c.axisymmetric, type(zero)(members.gravity_term[m]),
-                                     type(zero)(members.friction_term[m]), type(zero)(c.h_dry))
+                                     friction_term, h_dry, collapse_source(members, c, m, i, dt))
     h_stage[m, i] = h1
     q_stage[m, i] = q1
     drive_stage[m, i] = drive
@@ -409,7 +664,8 @@ def stage_one_cell(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
 
 @wp.func
 def stage_two_cell(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
-                   h_stage: wp.array2d(dtype=Any), drive_stage: wp.array2d(dtype=Any),
+                   h_stage: wp.array2d(dtype=Any), q_stage: wp.array2d(dtype=Any),
+                   drive_stage: wp.array2d(dtype=Any),
                    members: Members, c: StepConstants, m: int, i: int, f_mass_left: Any,
                    f_mom_left: Any, f_mass_right: Any, f_mom_right: Any):
     """Writes h, q of its own cell only (neighbours come from the stage arrays): safe in place."""
@@ -418,15 +674,17 @@ def stage_two_cell(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
     dx = type(zero)(c.dx)
     dt = type(zero)(members.dt[m])
     n = members.n_cells[m]
+    friction_term = stage_two_friction_term(members, c, m, i, h[m, i], q[m, i], h_stage[m, i],
+                                            q_stage[m, i], members.t[m], h_dry)
     h_new, q_new = stage_two_update(h[m, i], q[m, i], h_stage[m, i], drive_stage[m, i],
                                     f_mass_left, f_mom_left, f_mass_right, f_mom_right, dt, dx, i,
                                     c.axisymmetric, type(zero)(members.gravity_term[m]),
-                                    type(zero)(members.friction_term[m]), h_dry)
+                                    friction_term, h_dry, collapse_source(members, c, m, i, dt))
     outflow = zero
     if i == n - 1:
         outflow = type(zero)(0.5) * dt * (type(zero)(members.outflow_step[m]) + f_mass_right) \
             * outlet_area(n, dx, c.axisymmetric)
-    record_cell_update(members, m, i, n, h[m, i], h_new, q_new, h_dry, outflow)
+    record_cell_update(members, c, m, i, n, h[m, i], h_new, q_new, h_dry, outflow)
     h[m, i] = h_new
     q[m, i] = q_new
 
@@ -438,12 +696,13 @@ def fused_stage_one_kernel(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
     """Stage one, each cell computing its own two interface fluxes (every interface is
     computed twice, by its two cells): no flux arrays in global memory."""
     m, i = wp.tid()
-    if cell_is_idle(members, m, i):
+    if cell_is_idle(members, c, m, i):
         return
     h_dry = type(h[m, i])(c.h_dry)
     n = members.n_cells[m]
-    f_mass_left, f_mom_left = interface_flux(h, q, m, i, n, h_dry)
-    f_mass_right, f_mom_right = interface_flux(h, q, m, i + 1, n, h_dry)
+    beta = type(h[m, i])(c.shape_factor)
+    f_mass_left, f_mom_left = interface_flux(h, q, m, i, n, h_dry, beta)
+    f_mass_right, f_mom_right = interface_flux(h, q, m, i + 1, n, h_dry, beta)
     stage_one_cell(h, q, h_stage, q_stage, drive_stage, members, c, m, i,
                    f_mass_left, f_mom_left, f_mass_right, f_mom_right)
 
@@ -453,13 +712,14 @@ def fused_stage_two_kernel(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
                            h_stage: wp.array2d(dtype=Any), q_stage: wp.array2d(dtype=Any),
                            drive_stage: wp.array2d(dtype=Any), members: Members, c: StepConstants):
     m, i = wp.tid()
-    if cell_is_idle(members, m, i):
+    if cell_is_idle(members, c, m, i):
         return
     h_dry = type(h[m, i])(c.h_dry)
     n = members.n_cells[m]
-    f_mass_left, f_mom_left = interface_flux(h_stage, q_stage, m, i, n, h_dry)
-    f_mass_right, f_mom_right = interface_flux(h_stage, q_stage, m, i + 1, n, h_dry)
-    stage_two_cell(h, q, h_stage, drive_stage, members, c, m, i,
+    beta = type(h[m, i])(c.shape_factor)
+    f_mass_left, f_mom_left = interface_flux(h_stage, q_stage, m, i, n, h_dry, beta)
+    f_mass_right, f_mom_right = interface_flux(h_stage, q_stage, m, i + 1, n, h_dry, beta)
+    stage_two_cell(h, q, h_stage, q_stage, drive_stage, members, c, m, i,
                    f_mass_left, f_mom_left, f_mass_right, f_mom_right)
 
 
@@ -469,9 +729,10 @@ def interface_flux_kernel(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
                           members: Members, c: StepConstants):
     """Shape "cell_split": fluxes through every interface 0..n_active, stored."""
     m, i = wp.tid()
-    if members.status[m] != RUNNING or i > active_cells(members, m):
+    if members.status[m] != RUNNING or i > active_cells(members, m, c):
         return
-    fm, fq = interface_flux(h, q, m, i, members.n_cells[m], type(h[m, 0])(c.h_dry))
+    fm, fq = interface_flux(h, q, m, i, members.n_cells[m], type(h[m, 0])(c.h_dry),
+                            type(h[m, 0])(c.shape_factor))
     f_mass[m, i] = fm
     f_mom[m, i] = fq
 
@@ -482,7 +743,7 @@ def stage_one_kernel(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
                      h_stage: wp.array2d(dtype=Any), q_stage: wp.array2d(dtype=Any),
                      drive_stage: wp.array2d(dtype=Any), members: Members, c: StepConstants):
     m, i = wp.tid()
-    if cell_is_idle(members, m, i):
+    if cell_is_idle(members, c, m, i):
         return
     stage_one_cell(h, q, h_stage, q_stage, drive_stage, members, c, m, i,
                    f_mass[m, i], f_mom[m, i], f_mass[m, i + 1], f_mom[m, i + 1])
@@ -490,13 +751,14 @@ def stage_one_kernel(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
 
 @wp.kernel(enable_backward=False)
 def stage_two_kernel(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
-                     h_stage: wp.array2d(dtype=Any), drive_stage: wp.array2d(dtype=Any),
+                     h_stage: wp.array2d(dtype=Any), q_stage: wp.array2d(dtype=Any),
+                     drive_stage: wp.array2d(dtype=Any),
                      f_mass: wp.array2d(dtype=Any), f_mom: wp.array2d(dtype=Any),
                      members: Members, c: StepConstants):
     m, i = wp.tid()
-    if cell_is_idle(members, m, i):
+    if cell_is_idle(members, c, m, i):
         return
-    stage_two_cell(h, q, h_stage, drive_stage, members, c, m, i,
+    stage_two_cell(h, q, h_stage, q_stage, drive_stage, members, c, m, i,
                    f_mass[m, i], f_mom[m, i], f_mass[m, i + 1], f_mom[m, i + 1])
 
 
@@ -533,7 +795,8 @@ def overload_kernels() -> None:
         wp.overload(stage_one_kernel, {"h": a2, "q": a2, "f_mass": a2, "f_mom": a2,
                                        "h_stage": a2, "q_stage": a2, "drive_stage": a2,
                                        "members": Members, "c": StepConstants})
-        wp.overload(stage_two_kernel, {"h": a2, "q": a2, "h_stage": a2, "drive_stage": a2,
+        wp.overload(stage_two_kernel, {"h": a2, "q": a2, "h_stage": a2, "q_stage": a2,
+                                       "drive_stage": a2,
                                        "f_mass": a2, "f_mom": a2, "members": Members,
                                        "c": StepConstants})
         wp.overload(snapshot_kernel, {"h": a2, "q": a2, "snapshot_h": a3, "snapshot_q": a3,

@@ -127,3 +127,120 @@ def gravity_impulse(h: Any, gravity_term: Any, dt: Any):
 def friction_threshold(h: Any, friction_term: Any, dt: Any):
     """Largest friction impulse over a step, dt h tan(delta) x0/(K h0)."""
     return dt * friction_term * h
+
+
+# --------------------------------------------------------------------------- shape factor
+
+
+@wp.func
+def shaped_sound_speed(h: Any, u: Any, beta: Any):
+    """sqrt(h + beta (beta - 1) u^2): half the gap between the characteristic speeds
+    beta u -/+ c of the system with momentum flux beta h u^2 + h^2/2."""
+    zero = type(h)(0.0)
+    return wp.sqrt(wp.max(h, zero) + beta * (beta - type(h)(1.0)) * u * u)
+
+
+@wp.func
+def shaped_wave_speed(h: Any, q: Any, h_dry: Any, beta: Any):
+    """CFL speed |beta u| + sqrt(h + beta (beta - 1) u^2) (= wave_speed for beta = 1)."""
+    u = velocity(h, q, h_dry)
+    return wp.abs(beta * u) + shaped_sound_speed(h, u, beta)
+
+
+@wp.func
+def hll_flux_shaped(h_left: Any, u_left: Any, h_right: Any, u_right: Any, h_dry: Any, beta: Any):
+    """HLL flux with the momentum flux beta h u^2 + h^2/2 (shape factor beta >= 1).
+
+    Wave-speed bounds beta u -/+ c, c = sqrt(h + beta (beta - 1) u^2), and at a dry side
+    the dry-front bounds beta u -/+ 2 c (the beta = 1 values of hll_flux)."""
+    zero = type(h_left)(0.0)
+    two = type(h_left)(2.0)
+    if h_left <= h_dry and h_right <= h_dry:
+        return zero, zero
+    c_left = shaped_sound_speed(h_left, u_left, beta)
+    c_right = shaped_sound_speed(h_right, u_right, beta)
+    s_left = wp.min(beta * u_left - c_left, beta * u_right - c_right)
+    s_right = wp.max(beta * u_left + c_left, beta * u_right + c_right)
+    if h_left <= h_dry:
+        s_left = beta * u_right - two * c_right
+    if h_right <= h_dry:
+        s_right = beta * u_left + two * c_left
+    half = type(h_left)(0.5)
+    f_mass_left = h_left * u_left
+    f_mom_left = beta * h_left * u_left * u_left + half * h_left * h_left
+    f_mass_right = h_right * u_right
+    f_mom_right = beta * h_right * u_right * u_right + half * h_right * h_right
+    if s_left >= zero:
+        return f_mass_left, f_mom_left
+    if s_right <= zero:
+        return f_mass_right, f_mom_right
+    inv = type(h_left)(1.0) / (s_right - s_left)
+    product = s_left * s_right
+    f_mass = (s_right * f_mass_left - s_left * f_mass_right + product * (h_right - h_left)) * inv
+    f_mom = (s_right * f_mom_left - s_left * f_mom_right
+             + product * (h_right * u_right - h_left * u_left)) * inv
+    return f_mass, f_mom
+
+
+# --------------------------------------------------------------------------- friction laws
+# Each returns the friction number F = x0 mu / (K h0) of a cell in the state (h, u);
+# the kernels turn it into the bounded impulse dt F h of coulomb_friction. See
+# slumpwarp/rheology.py for the laws and their parameters.
+
+
+@wp.func
+def mu_i_friction(f_static: Any, f_increment: Any, h: Any, u: Any, inertial_scale: Any,
+                  inertial_number_0: Any, cutoff: Any):
+    """mu(I): F_s + dF I / (I0 + I), I = inertial_scale |u| / h^(3/2), written as
+    dF a / (a + b) with a = inertial_scale |u|, b = I0 h^(3/2) (finite as h -> 0).
+
+    Below I / (I0 + I) = cutoff the rate-dependent part is dropped: otherwise a deposit
+    whose drive exceeds mu_s by round-off creeps for ever at I ~ 1e-10 (mu(I) balancing
+    the excess) instead of arresting as it does under mu_s alone."""
+    a = inertial_scale * wp.abs(u)
+    b = inertial_number_0 * h * wp.sqrt(wp.max(h, type(h)(0.0)))
+    if a + b <= type(h)(0.0):
+        return f_static
+    ratio = a / (a + b)
+    if ratio < cutoff:
+        return f_static
+    return f_static + f_increment * ratio
+
+
+@wp.func
+def stop_friction(f_1: Any, f_increment: Any, h: Any, stop_length: Any):
+    """mu_stop(h) = mu_1 + (mu_2 - mu_1) / (1 + h / L) as a friction number."""
+    return f_1 + f_increment / (type(h)(1.0) + h / stop_length)
+
+
+@wp.func
+def flow_rule_friction(f_1: Any, f_increment: Any, h: Any, froude: Any, beta: Any,
+                       stop_length: Any):
+    """Pouliquen's dynamic law mu_1 + (mu_2 - mu_1) / (1 + beta h / (L Fr)), Fr >= beta."""
+    return f_1 + f_increment / (type(h)(1.0) + beta * h / (stop_length * froude))
+
+
+@wp.func
+def pouliquen_friction(f_1: Any, f_increment: Any, h: Any, u: Any, froude_scale: Any,
+                       beta: Any, stop_length: Any):
+    """Pouliquen & Forterre (2002) without hysteresis: the flow rule for Fr >= beta,
+    mu_stop(h) below (Fr = froude_scale |u| / sqrt(h))."""
+    froude = froude_scale * wp.abs(u) / wp.sqrt(wp.max(h, type(h)(1.0e-30)))
+    if froude >= beta:
+        return flow_rule_friction(f_1, f_increment, h, froude, beta, stop_length)
+    return stop_friction(f_1, f_increment, h, stop_length)
+
+
+@wp.func
+def hysteresis_friction(f_1: Any, f_increment: Any, f_start_increment: Any, h: Any, u: Any,
+                        froude_scale: Any, beta: Any, stop_length: Any, kappa: Any):
+    """Edwards et al. (2017): mu_start + (Fr/beta)^kappa (mu_stop - mu_start) for
+    0 <= Fr < beta (mu_start = mu_stop + mu_3 - mu_1), the flow rule for Fr >= beta."""
+    froude = froude_scale * wp.abs(u) / wp.sqrt(wp.max(h, type(h)(1.0e-30)))
+    if froude >= beta:
+        return flow_rule_friction(f_1, f_increment, h, froude, beta, stop_length)
+    f_stop = stop_friction(f_1, f_increment, h, stop_length)
+    f_start = f_stop + f_start_increment
+    if froude <= type(h)(0.0):
+        return f_start
+    return f_start + wp.pow(froude / beta, kappa) * (f_stop - f_start)

@@ -20,8 +20,9 @@ from typing import Callable
 import numpy as np
 import warp as wp
 
-from . import kernels
+from . import friction_fields, kernels
 from .parameters import MemberParameters, Numerics, ParameterError, Scales
+from .rheology import BedFriction, ClosureParameters, Rheology
 
 log = logging.getLogger(__name__)
 
@@ -113,6 +114,45 @@ class SolveResult:
     runout_threshold: float = field(default=1e-3)
     geometry: str = "planar"
     snapshots: "Snapshots | None" = None
+    # closures (see rheology.py) and refailure detection; arrays of shape (member,)
+    friction_law: str = "coulomb"
+    shape_factor: float = 1.0
+    refailure_count: np.ndarray | None = None
+    t_refailure: np.ndarray | None = None
+    x_refailure: np.ndarray | None = None
+    refailure_x_min: np.ndarray | None = None
+    refailure_x_max: np.ndarray | None = None
+    t_refailure_end: np.ndarray | None = None
+    runout_first_arrest: np.ndarray | None = None
+    t_first_arrest: np.ndarray | None = None
+    runout_extension: np.ndarray | None = None
+    deposit_peak_x: np.ndarray | None = None
+    deposit_peak_rise: np.ndarray | None = None
+
+    REFAILURE_FIELDS = ("refailure_count", "t_refailure", "x_refailure", "refailure_x_min",
+                        "refailure_x_max", "t_refailure_end", "runout_first_arrest",
+                        "t_first_arrest", "runout_extension", "deposit_peak_x", "deposit_peak_rise")
+
+    @property
+    def refailed(self) -> np.ndarray:
+        """Did the member refail at least once, shape (member,) bool."""
+        return np.asarray(self.refailure_count) > 0
+
+    @property
+    def refailure_distance_downslope(self) -> np.ndarray:
+        """How far downslope of its start the remobilised region reached (NaN: no refailure)."""
+        return self.refailure_x_max - self.x_refailure
+
+    @property
+    def refailure_distance_upslope(self) -> np.ndarray:
+        """How far upslope of its start the remobilised region reached (retrogression)."""
+        return self.x_refailure - self.refailure_x_min
+
+    @property
+    def refailure_speed(self) -> np.ndarray:
+        """Mean speed of the remobilised region's spread, (x_max - x_min) / duration."""
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return (self.refailure_x_max - self.refailure_x_min) / (self.t_refailure_end - self.t_refailure)
 
     @property
     def eps(self) -> np.ndarray:
@@ -200,12 +240,29 @@ class SlumpSolver:
     dimensionless profiles replacing the dam-break lock (h = 1 on 0 < x < 1).
     ``snapshot_times``: dimensionless times (>= 0) at which every member's h and u
     are recorded; steps are shortened to land on them exactly.
+
+    Closures (slumpwarp.rheology; the defaults are the paper's model, bit for bit):
+    ``rheology``: the friction law, shape factor and refailure settings shared by all
+    members; ``closure``: the law's per-member parameters and collapse times
+    (ClosureParameters, one value or one per member); ``bed``: per-member stochastic
+    bed-friction fields and slip events (BedFriction), drawn on the device.
     """
 
     def __init__(self, members: MemberParameters, numerics: Numerics = Numerics(),
                  device: str | None = None, initial_depth=None, initial_discharge=None,
-                 snapshot_times=None):
+                 snapshot_times=None, rheology: Rheology | None = None,
+                 closure: ClosureParameters | None = None, bed: BedFriction | None = None):
         init_warp()
+        rheology = Rheology() if rheology is None else rheology
+        closure = (ClosureParameters() if closure is None else closure).for_members(members.n_members)
+        if bed is not None and bed.n_members != members.n_members:
+            raise ParameterError(f"bed friction has {bed.n_members} members; the solve has "
+                                 f"{members.n_members}")
+        collapsing = closure.collapse_time > 0
+        if np.any(collapsing) and initial_depth is not None:
+            raise ParameterError("collapse_time > 0 replaces the dam-break lock: it cannot be "
+                                 "combined with initial_depth")
+        self.rheology, self.closure, self.bed = rheology, closure, bed
         if numerics.t_max is not None:
             members = MemberParameters(members.gravity_term, members.friction_term,
                                        members.domain_length, np.minimum(members.t_max, numerics.t_max))
@@ -239,10 +296,13 @@ class SlumpSolver:
         if np.any(h0 < 0) or not np.all(np.isfinite(h0)):
             raise ParameterError("initial_depth must be finite and >= 0")
         h_dry = numerics.dry_depth
+        lock_profile = h0.astype(np.float64)
+        if np.any(collapsing):
+            h0[collapsing, :] = 0.0  # the collapse source adds the lock's material over t_c
         wet = h0 > h_dry
         wet_end = np.where(wet.any(axis=1), n_max - 1 - np.argmax(wet[:, ::-1], axis=1), 0)
         self.cell_volume = cell_volumes(self.x, dx, numerics.geometry)
-        self.lock_mass = layer_mass(h0.astype(np.float64), self.cell_volume, dx)
+        self.lock_mass = layer_mass(lock_profile, self.cell_volume, dx)
         speed0 = (np.abs(np.divide(q0, h0, out=np.zeros_like(q0), where=wet)) + np.sqrt(h0)).max(axis=1)
 
         d = self.device
@@ -266,7 +326,10 @@ class SlumpSolver:
         ms.t_max = f64(members.t_max)
         ms.lock_mass = f64(self.lock_mass)
         ms.t = f64(zeros)
-        ms.dt = f64(np.minimum(numerics.cfl * dx / speed0, members.t_max))
+        with np.errstate(divide="ignore"):
+            dt0 = np.minimum(numerics.cfl * dx / speed0, members.t_max)
+        dt0 = np.where(collapsing, np.minimum(dt0, numerics.cfl * dx / 3.0), dt0)
+        ms.dt = f64(dt0)
         ms.step = i32(zeros)
         ms.status = i32(zeros)
         ms.reason = i32(zeros)
@@ -283,6 +346,45 @@ class SlumpSolver:
         ms.q_abs_max = f64(zeros)
         ms.h_min = f64(zeros)
         ms.wet_next = i32(zeros)
+        for name in ("static_increment", "friction_increment", "inertial_scale",
+                     "inertial_number_0", "froude_scale", "flow_rule_beta", "stop_length",
+                     "hysteresis_exponent", "collapse_time"):
+            setattr(ms, name, f64(getattr(closure, name)))
+        if np.any(collapsing):  # keep the wet region over the lock while it is fed
+            ms.wet_end = i32(np.where(collapsing, numerics.cells_per_lock - 1, wet_end))
+        if bed is not None:
+            ms.friction_field = friction_fields.friction_increment_field(bed, self.n_cells, dx, d)
+        else:
+            ms.friction_field = wp.zeros((n, 1), dtype=wp.float64, device=d)
+        n_slip = 0
+        if bed is not None and bed.has_slips:
+            table = friction_fields.slip_event_table(bed, members.domain_length)
+            n_slip = table.shape[1] // 5
+            ms.slip_events = f64(table)
+        else:
+            ms.slip_events = wp.zeros((n, 5), dtype=wp.float64, device=d)
+        track = int(rheology.track_refailure)
+        cell_shape = (n, n_max) if track else (n, 1)
+        ms.cell_state = wp.zeros(cell_shape, dtype=wp.int32, device=d)
+        ms.rest_start = wp.zeros(cell_shape, dtype=wp.float64, device=d)
+        none = np.full(n, kernels.NO_CELL)
+        ms.remob_new = i32(zeros)
+        ms.remob_new_min = i32(none)
+        ms.remob_new_max = i32(np.full(n, -1))
+        ms.remob_moving = i32(zeros)
+        ms.front_next = i32(np.full(n, -1))
+        ms.moving_deep_end = i32(np.full(n, -1))
+        ms.refailure_count = i32(zeros)
+        ms.in_refailure = i32(zeros)
+        ms.t_refailure = f64(np.full(n, np.nan))
+        ms.refailure_start_cell = i32(np.full(n, -1))
+        ms.refailure_min_cell = i32(none)
+        ms.refailure_max_cell = i32(np.full(n, -1))
+        ms.t_refailure_end = f64(np.full(n, np.nan))
+        ms.front_rest_cell = i32(np.full(n, -1))
+        ms.front_rest_since = f64(zeros)
+        ms.front_arrest_cell = i32(np.full(n, -1))
+        ms.t_front_arrest = f64(np.full(n, np.nan))
 
         times = np.sort(np.atleast_1d(np.asarray([] if snapshot_times is None else snapshot_times,
                                                  dtype=np.float64)))
@@ -319,6 +421,15 @@ class SlumpSolver:
         c.axisymmetric = int(numerics.geometry == "axisymmetric")
         c.n_snapshots = n_snap
         c.snapshot_times = f64(times if n_snap else np.zeros(1))
+        c.friction_law = rheology.law_code
+        c.shape_factor = float(rheology.shape_factor)
+        c.has_field = int(bed is not None)
+        c.n_slip_max = n_slip
+        c.track_refailure = track
+        c.refailure_min_rest = float(rheology.refailure_min_rest)
+        c.runout_threshold = float(numerics.runout_threshold)
+        c.collapse_cells = int(numerics.cells_per_lock)
+        c.mu_i_cutoff = float(rheology.mu_i_cutoff)
         self.constants = c
         self._graph = None
 
@@ -342,7 +453,7 @@ class SlumpSolver:
                           inputs=[self.h, self.q, self.f_mass, self.f_mom, self.h_stage,
                                   self.q_stage, self.drive_stage, ms, c], device=d)
         wp.launch(kernels.stage_two_kernel, dim=(n, n_max),
-                  inputs=[self.h, self.q, self.h_stage, self.drive_stage, self.f_mass,
+                  inputs=[self.h, self.q, self.h_stage, self.q_stage, self.drive_stage, self.f_mass,
                           self.f_mom, ms, c], device=d)
         wp.launch(kernels.finish_step_kernel, dim=n, inputs=[ms, c], device=d)
         self._launch_snapshot_copy()
@@ -406,10 +517,11 @@ class SlumpSolver:
         status[partly] = Status.LEFT_CHUTE
         reason[partly] = Reason.PART_OF_MASS_LEFT
         wall_moved = np.isfinite(ms.t_wall_arrest.numpy()) | (ms.wall_moving.numpy() == 1)
+        runout = threshold_runout(h_inside, dx, num.runout_threshold)
         return SolveResult(
             eps3=self.members.eps3.copy(),
             h_inf=wall_depth(h, wall_moved, self.numerics.geometry),
-            runout=threshold_runout(h, dx, num.runout_threshold),
+            runout=runout,
             runout_mass99=mass_quantile_position(h_inside * self.cell_volume, dx, 0.99),
             t_wall_arrest=ms.t_wall_arrest.numpy().copy(),
             t_stop=ms.t_stop.numpy().copy(),
@@ -425,6 +537,33 @@ class SlumpSolver:
             runout_threshold=num.runout_threshold,
             geometry=num.geometry,
             snapshots=self._snapshots(status, h, inside),
+            friction_law=self.rheology.law,
+            shape_factor=float(self.rheology.shape_factor),
+            **self._refailure_results(runout, h_inside),
+        )
+
+    def _refailure_results(self, runout, h_inside) -> dict:
+        """Refailure events, the front's first arrest and interior maxima of the deposit."""
+        ms, dx = self.member_state, self.numerics.dx
+        count = ms.refailure_count.numpy().copy()
+        refailed = count > 0
+        start = ms.refailure_start_cell.numpy()
+        lo, hi = ms.refailure_min_cell.numpy(), ms.refailure_max_cell.numpy()
+        front = ms.front_arrest_cell.numpy()
+        first = np.where(front >= 0, (front + 1) * dx, np.nan)
+        peak_x, peak_rise = deposit_interior_maximum(h_inside, self.x, self.numerics.runout_threshold)
+        return dict(
+            refailure_count=count,
+            t_refailure=ms.t_refailure.numpy().copy(),
+            x_refailure=np.where(refailed, (start + 0.5) * dx, np.nan),
+            refailure_x_min=np.where(refailed, lo * dx, np.nan),
+            refailure_x_max=np.where(refailed, (hi + 1) * dx, np.nan),
+            t_refailure_end=ms.t_refailure_end.numpy().copy(),
+            runout_first_arrest=first,
+            t_first_arrest=ms.t_front_arrest.numpy().copy(),
+            runout_extension=runout - first,
+            deposit_peak_x=peak_x,
+            deposit_peak_rise=peak_rise,
         )
 
     def _snapshots(self, status, h_final, inside) -> "Snapshots | None":
@@ -472,6 +611,16 @@ def wall_depth(h: np.ndarray, wall_moved: np.ndarray, geometry: str = "planar") 
     else:
         extrapolated = (9.0 * h[:, 0] - h[:, 1]) / 8.0  # h = a + b r^2 through both cells
     return np.where(wall_moved, np.maximum(extrapolated, 0.0), h[:, 0])
+
+
+def deposit_interior_maximum(h: np.ndarray, x: np.ndarray, tolerance: float):
+    """Interior maxima of deposits h (member, cell): the rise of each cell above the lowest
+    depth upslope of it, max_i (h_i - min_{j<=i} h_j). A monotonically decreasing deposit
+    has rise 0. Returns (x of the largest rise, NaN where it is <= tolerance; the rise)."""
+    rise = h - np.minimum.accumulate(h, axis=1)
+    best = np.argmax(rise, axis=1)
+    top = rise[np.arange(h.shape[0]), best]
+    return np.where(top > tolerance, x[best], np.nan), top
 
 
 def threshold_runout(h: np.ndarray, dx: float, threshold: float) -> np.ndarray:

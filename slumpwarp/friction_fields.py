@@ -25,7 +25,6 @@ std = 0 is exactly the core solver.
 from __future__ import annotations
 
 import logging
-import math
 
 import numpy as np
 import warp as wp
@@ -97,18 +96,18 @@ def gaussian_field_kernel(eta: wp.array2d(dtype=wp.float64), half_width: wp.arra
 
 
 @wp.kernel(enable_backward=False)
-def friction_increment_kernel(xi: wp.array2d(dtype=wp.float64), std_deg: wp.array(dtype=wp.float64),
-                              delta_mean_deg: wp.array(dtype=wp.float64),
+def friction_increment_kernel(xi: wp.array2d(dtype=wp.float64), std_rad: wp.array(dtype=wp.float64),
+                              delta_mean_rad: wp.array(dtype=wp.float64),
                               scale: wp.array(dtype=wp.float64), n_cells: wp.array(dtype=wp.int32),
                               out: wp.array2d(dtype=wp.float64)):
-    """S (tan(delta_mean + std xi) - tan(delta_mean)); exactly 0 where std = 0."""
+    """S (tan(delta_mean + std xi) - tan(delta_mean)) (angles in radians, the local angle
+    clamped to [0, 1.5]); exactly 0 where std = 0."""
     m, i = wp.tid()
-    if i >= n_cells[m] or std_deg[m] == wp.float64(0.0):
+    if i >= n_cells[m] or std_rad[m] == wp.float64(0.0):
         out[m, i] = wp.float64(0.0)
         return
-    to_rad = wp.float64(math.pi / 180.0)
-    mean = delta_mean_deg[m] * to_rad
-    local = wp.clamp(mean + std_deg[m] * to_rad * xi[m, i], wp.float64(0.0), wp.float64(1.5))
+    mean = delta_mean_rad[m]
+    local = wp.clamp(mean + std_rad[m] * xi[m, i], wp.float64(0.0), wp.float64(1.5))
     out[m, i] = scale[m] * (wp.tan(local) - wp.tan(mean))
 
 
@@ -151,7 +150,7 @@ def friction_increment_field(bed: BedFriction, n_cells, dx: float, device: str =
     out = wp.zeros(xi.shape, dtype=wp.float64, device=device)
     arr = lambda a: wp.array(np.ascontiguousarray(a, dtype=np.float64), dtype=wp.float64, device=device)  # noqa: E731
     wp.launch(friction_increment_kernel, dim=xi.shape,
-              inputs=[xi, arr(bed.std_deg), arr(bed.delta_mean_deg), arr(bed.scale),
+              inputs=[xi, arr(np.radians(bed.std_deg)), arr(np.radians(bed.delta_mean_deg)), arr(bed.scale),
                       wp.array(n_cells, dtype=wp.int32, device=device), out], device=device)
     return out
 

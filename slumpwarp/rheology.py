@@ -316,6 +316,19 @@ class BedFriction:
     def n_members(self) -> int:
         return int(self.std_deg.size)
 
+    def for_members(self, n: int) -> "BedFriction":
+        """A one-member spec broadcast to members 0..n-1 (each its own field)."""
+        if self.n_members == n:
+            return self
+        if self.n_members != 1:
+            raise ParameterError(f"bed friction has {self.n_members} members; the solve has {n}")
+        values = {f.name: getattr(self, f.name) for f in fields(self)}
+        values["member_index"] = None
+        for k, v in values.items():
+            if isinstance(v, np.ndarray):
+                values[k] = np.broadcast_to(v, (n,)).copy()
+        return BedFriction(**values)
+
     @property
     def covariance_code(self) -> int:
         return FIELD_COVARIANCE_CODES[self.covariance]

@@ -255,9 +255,8 @@ class SlumpSolver:
         init_warp()
         rheology = Rheology() if rheology is None else rheology
         closure = (ClosureParameters() if closure is None else closure).for_members(members.n_members)
-        if bed is not None and bed.n_members != members.n_members:
-            raise ParameterError(f"bed friction has {bed.n_members} members; the solve has "
-                                 f"{members.n_members}")
+        if bed is not None:
+            bed = bed.for_members(members.n_members)
         collapsing = closure.collapse_time > 0
         if np.any(collapsing) and initial_depth is not None:
             raise ParameterError("collapse_time > 0 replaces the dam-break lock: it cannot be "

@@ -164,6 +164,8 @@ def slip_event_table(bed: BedFriction, domain_length) -> np.ndarray:
     uniform in [0, slip_window], centres uniform over the chute. The drop of the friction
     number is S (tan delta_mean - tan(delta_mean - slip_drop_deg)) (taken at delta_mean)."""
     n, k_max = bed.n_members, int(bed.max_slip_events)
+    if bed.events is not None:
+        return bed.events.reshape(n, -1).copy()
     table = np.zeros((n, 5 * k_max))
     table[:, 0::5] = np.inf
     table[:, 1::5] = np.inf

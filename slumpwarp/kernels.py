@@ -108,6 +108,7 @@ class Members:
     stop_length: wp.array(dtype=wp.float64)
     hysteresis_exponent: wp.array(dtype=wp.float64)
     collapse_time: wp.array(dtype=wp.float64)
+    hold_until: wp.array(dtype=wp.float64)  # no arrest before (collapse source, slip events)
     # bed friction: increment of the friction number per cell (member, cell), or (member, 1)
     # unused when StepConstants.has_field == 0; slip events (member, SLIP_VALUES * events)
     friction_field: wp.array2d(dtype=wp.float64)
@@ -448,7 +449,7 @@ def finish_member_step(members: Members, m: int, c: StepConstants):
     # state unchanged (no mass moves between resting cells): arrested for good.
     if c.track_refailure != 0:
         finish_refailure_step(members, m, c, t)
-    if members.q_abs_max[m] == zero and t >= members.collapse_time[m]:
+    if members.q_abs_max[m] == zero and t >= members.hold_until[m]:
         if members.was_at_rest[m] == 1:
             status = ARRESTED
             members.t_stop[m] = members.rest_since[m]

@@ -264,6 +264,8 @@ class BedFriction:
     up to ``slip_window``; each lowers the bed friction by ``slip_drop_deg`` over a
     patch of width ``slip_size`` centred at a uniform position for ``slip_duration``.
     At most ``max_slip_events`` per member (further ones are dropped, logged).
+    ``events``: instead of random events, an explicit table (member, event, 5) of
+    (start, end, x_low, x_high, drop of the friction number) in dimensionless units.
     """
 
     std_deg: np.ndarray
@@ -279,6 +281,7 @@ class BedFriction:
     slip_drop_deg: np.ndarray = 0.0
     slip_window: np.ndarray = 0.0
     max_slip_events: int = 8
+    events: np.ndarray | None = None
 
     def __post_init__(self):
         names = ("std_deg", "length", "delta_mean_deg", "scale", "slip_rate", "slip_size",
@@ -287,6 +290,8 @@ class BedFriction:
         n = max(a.size for a in arrays.values())
         if self.member_index is not None:
             n = max(n, np.atleast_1d(self.member_index).size)
+        if self.events is not None and np.ndim(self.events) == 3:
+            n = max(n, np.shape(self.events)[0])
         for k, a in arrays.items():
             if a.size not in (1, n):
                 raise ParameterError(f"{k} has {a.size} values; expected 1 or {n}")
@@ -311,6 +316,14 @@ class BedFriction:
         check_range("slip_drop_deg", self.slip_drop_deg, 0.0, 90.0, low_open=False, unit="degrees")
         check_range("slip_window", self.slip_window, 0.0, None, low_open=False)
         check_range("max_slip_events", self.max_slip_events, 1, 4096, low_open=False, high_open=False)
+        if self.events is not None:
+            ev = np.asarray(self.events, dtype=float)
+            if ev.ndim != 3 or ev.shape[0] not in (1, n) or ev.shape[2] != 5:
+                raise ParameterError("events must have shape (member, event, 5): start, end, "
+                                     "x_low, x_high, friction-number drop")
+            if np.any(ev[:, :, 4] < 0) or np.any(ev[:, :, 1] < ev[:, :, 0]):
+                raise ParameterError("events: drops must be >= 0 and end >= start")
+            object.__setattr__(self, "events", np.broadcast_to(ev, (n,) + ev.shape[1:]).copy())
 
     @property
     def n_members(self) -> int:
@@ -335,6 +348,8 @@ class BedFriction:
 
     @property
     def has_slips(self) -> bool:
+        if self.events is not None:
+            return self.events.shape[1] > 0
         return bool(np.any((self.slip_rate > 0) & (self.slip_window > 0) & (self.slip_drop_deg > 0)))
 
 

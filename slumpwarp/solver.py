@@ -246,12 +246,15 @@ class SlumpSolver:
     members; ``closure``: the law's per-member parameters and collapse times
     (ClosureParameters, one value or one per member); ``bed``: per-member stochastic
     bed-friction fields and slip events (BedFriction), drawn on the device.
+    ``initial_deposit``: the initial wet cells are a deposit that has come to rest (their
+    later motion is a refailure), not a lock that has yet to fail.
     """
 
     def __init__(self, members: MemberParameters, numerics: Numerics = Numerics(),
                  device: str | None = None, initial_depth=None, initial_discharge=None,
                  snapshot_times=None, rheology: Rheology | None = None,
-                 closure: ClosureParameters | None = None, bed: BedFriction | None = None):
+                 closure: ClosureParameters | None = None, bed: BedFriction | None = None,
+                 initial_deposit: bool = False):
         init_warp()
         rheology = Rheology() if rheology is None else rheology
         closure = (ClosureParameters() if closure is None else closure).for_members(members.n_members)
@@ -356,16 +359,26 @@ class SlumpSolver:
         else:
             ms.friction_field = wp.zeros((n, 1), dtype=wp.float64, device=d)
         n_slip = 0
+        hold = closure.collapse_time.copy()
         if bed is not None and bed.has_slips:
             table = friction_fields.slip_event_table(bed, members.domain_length)
             n_slip = table.shape[1] // 5
             ms.slip_events = f64(table)
+            ends = table[:, 1::5]
+            hold = np.maximum(hold, np.where(np.isfinite(ends), ends, 0.0).max(axis=1))
         else:
             ms.slip_events = wp.zeros((n, 5), dtype=wp.float64, device=d)
+        ms.hold_until = f64(hold)
+        self.n_slip_events = n_slip
         track = int(rheology.track_refailure)
         cell_shape = (n, n_max) if track else (n, 1)
-        ms.cell_state = wp.zeros(cell_shape, dtype=wp.int32, device=d)
-        ms.rest_start = wp.zeros(cell_shape, dtype=wp.float64, device=d)
+        if track and initial_deposit:
+            state = np.where(h0 > h_dry, kernels.CELL_DEPOSITED, kernels.CELL_UNTOUCHED)
+            ms.cell_state = i32(state)
+            ms.rest_start = f64(np.full(cell_shape, -np.inf))
+        else:
+            ms.cell_state = wp.zeros(cell_shape, dtype=wp.int32, device=d)
+            ms.rest_start = wp.zeros(cell_shape, dtype=wp.float64, device=d)
         none = np.full(n, kernels.NO_CELL)
         ms.remob_new = i32(zeros)
         ms.remob_new_min = i32(none)

@@ -1,0 +1,91 @@
+"""Refailure detection: none in plain slumps, none under raised friction, always after a
+friction drop below what the deposit's surface slope needs, with the wave moving downslope."""
+
+import numpy as np
+import pytest
+
+from slumpwarp import MemberParameters, Numerics, Status, solve
+from slumpwarp.rheology import BedFriction
+
+N = 20  # cells per lock length
+EPS3, GRAVITY, SCALE = 0.2, 2.0, 5.0
+X = (np.arange(8 * N) + 0.5) / N
+EDGE = 4.0
+DEPOSIT = np.maximum(0.9 * EPS3 * (EDGE - X), 0.0)  # drive G + 0.18 < friction G + 0.2
+NEEDED = GRAVITY + 0.9 * EPS3  # friction number the deposit needs to stay at rest
+
+
+def deposit_with_events(events, friction=GRAVITY + EPS3, kernel_shape="member"):
+    """The linear deposit at rest, friction-number drops ``events`` (member, event, 5)."""
+    events = np.asarray(events, dtype=float)
+    members = MemberParameters(GRAVITY, np.full(events.shape[0], friction), 8.0, 60.0)
+    bed = BedFriction(std_deg=0.0, length=0.3, delta_mean_deg=20.0, scale=SCALE, events=events)
+    return solve(members, Numerics(cells_per_lock=N, kernel_shape=kernel_shape), device="cpu",
+                 initial_depth=DEPOSIT, initial_deposit=True, bed=bed)
+
+
+def test_plain_slumps_never_refail():
+    r = solve(MemberParameters.from_eps(np.linspace(0.3, 1.2, 8)), Numerics(cells_per_lock=20),
+              device="cpu")
+    assert np.all(r.status == Status.ARRESTED)
+    assert np.all(r.refailure_count == 0) and np.all(np.isnan(r.t_refailure))
+    np.testing.assert_array_equal(r.runout_first_arrest, r.runout)
+    assert np.all(r.runout_extension == 0.0)
+    assert np.all(np.isnan(r.deposit_peak_x))  # monotone deposits
+    assert np.all(r.t_first_arrest <= r.t_stop)
+
+
+def test_deposit_with_friction_raised_everywhere_never_refails():
+    """Friction raised by dF everywhere, then slip events dropping it by at most dF."""
+    rng = np.random.default_rng(2)
+    raise_by = 0.05
+    k = 12
+    lo = rng.uniform(0.0, EDGE, k)
+    events = np.stack([np.full(k, 1.0), np.full(k, 3.0), lo, lo + rng.uniform(0.1, 1.0, k),
+                       rng.uniform(0.0, raise_by, k)], axis=1)[:, None, :]
+    r = deposit_with_events(events, friction=GRAVITY + EPS3 + raise_by)
+    assert np.all(r.refailure_count == 0)
+    assert np.all(r.deposit[:, : DEPOSIT.size] == DEPOSIT)
+    assert np.all(r.status == Status.ARRESTED)
+
+
+@pytest.mark.parametrize("x_low, width, below", [(1.5, 0.5, 0.02), (0.5, 0.3, 0.1), (2.5, 1.0, 0.5),
+                                                  (3.0, 0.25, 0.05)])
+def test_friction_drop_below_the_needed_value_remobilises_and_the_wave_runs_downslope(x_low, width,
+                                                                                        below):
+    drop = GRAVITY + EPS3 - (NEEDED - below)
+    events = [[[2.0, 4.0, x_low, x_low + width, drop]]]
+    r = deposit_with_events(events)
+    assert r.refailure_count[0] >= 1
+    assert 2.0 <= r.t_refailure[0] <= 2.0 + 0.2
+    assert x_low - 2.0 / N <= r.x_refailure[0] <= x_low + width
+    # the weakened patch slides downslope: it remobilises the deposit below it (a wave
+    # running downslope beyond the patch) and, by removing support, some of the deposit
+    # above it (retrogression); the material's centre of mass moves downslope
+    assert r.refailure_x_max[0] > x_low + width
+    assert r.refailure_x_min[0] < x_low
+    assert r.runout_first_arrest[0] == pytest.approx(EDGE)
+    assert r.runout_extension[0] >= 0.0
+    if below >= 0.5:  # a strong drop reworks the deposit to its front and extends the flow
+        assert r.refailure_x_max[0] >= EDGE - 1e-12 and r.runout_extension[0] > 1.0
+    assert abs(r.mass_error[0]) < 1e-12
+    centre = lambda h: np.sum(h * X) / np.sum(h)  # noqa: E731
+    assert centre(r.deposit[0]) > centre(DEPOSIT)
+    assert r.t_refailure_end[0] > r.t_refailure[0]
+
+
+def test_friction_drop_that_keeps_the_needed_value_does_nothing():
+    drop = GRAVITY + EPS3 - (NEEDED + 0.01)
+    r = deposit_with_events([[[2.0, 4.0, 1.5, 2.0, drop]]])
+    assert r.refailure_count[0] == 0
+    assert np.array_equal(r.deposit[0], DEPOSIT)
+
+
+def test_refailure_results_agree_between_kernel_shapes():
+    events = [[[2.0, 4.0, 1.5, 2.0, 0.15]], [[1.0, 1.5, 0.5, 1.0, 0.3]]]
+    out = [deposit_with_events(events, kernel_shape=s) for s in ("member", "cell", "cell_split")]
+    for other in out[1:]:
+        for name in ("refailure_count", "t_refailure", "x_refailure", "refailure_x_min",
+                     "refailure_x_max", "t_refailure_end", "runout_first_arrest", "deposit",
+                     "deposit_peak_x"):
+            np.testing.assert_array_equal(getattr(out[0], name), getattr(other, name), err_msg=name)

@@ -1,9 +1,11 @@
-"""``slumpwarp run`` (an ensemble file into a zarr store) and ``slumpwarp status`` (of a store)."""
+"""``slumpwarp run`` (an ensemble file into a zarr store), ``slumpwarp status`` and
+``slumpwarp verify`` (of a store)."""
 
 from __future__ import annotations
 
 import json
 import logging
+import signal
 import sys
 
 from . import runner, storage
@@ -29,6 +31,17 @@ def register(sub) -> None:
     s.add_argument("--json", action="store_true", help="print one JSON object")
     s.set_defaults(func=status_command)
 
+    v = sub.add_parser("verify", help="check that every finished batch of a store is intact and consistent",
+                       description="Read every batch marked done: each chunk must decode and hash to the "
+                                   "digest written with it; inputs must equal the seeded sample and give "
+                                   "K, eps and eps3 again. Exit 0: complete and intact; 1: missing or "
+                                   "damaged batches (listed).")
+    v.add_argument("store", metavar="STORE.zarr")
+    v.add_argument("--repair", action="store_true",
+                   help="rewrite damaged inputs and unmark damaged batches, so that `run` redoes them")
+    v.add_argument("--json", action="store_true", help="print one JSON object")
+    v.set_defaults(func=verify_command)
+
 
 def run_command(args) -> int:
     if args.workers is not None and args.workers < 0:
@@ -37,6 +50,8 @@ def run_command(args) -> int:
     # (after importing distributed, which sets its loggers' levels on import)
     import distributed  # noqa: F401
     logging.getLogger("distributed").setLevel(logging.ERROR if args.quiet else logging.WARNING)
+    # a polite kill (SIGTERM) stops like Ctrl-C: finished batches saved, lock released
+    signal.signal(signal.SIGTERM, _interrupt)
     if args.quiet:
         progress = "none"
     else:
@@ -59,6 +74,41 @@ def run_command(args) -> int:
               f"({summary.batches_run} run now, {summary.batches_skipped} already done) in "
               f"{summary.wall_s:.1f} s; {counts}", file=sys.stderr)
     return 0
+
+
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
+def verify_command(args) -> int:
+    from . import store_lock, verify
+    report = verify.verify_store(args.store)
+    cleared = 0
+    if args.repair and (report.damaged or report.damaged_inputs):
+        with store_lock.store_lock(args.store):
+            cleared = verify.repair(storage.reopen(args.store), report)
+    if args.json:
+        json.dump({**report.as_dict(), "repaired": cleared}, sys.stdout)
+        sys.stdout.write("\n")
+        return 0 if report.ok else 1
+    print(f"{args.store}: {report.batches_done}/{report.batches_total} batches done")
+    for batch, why in sorted(report.damaged.items()):
+        print(f"  damaged batch {batch}: {why}")
+    bad_inputs = sorted(set(report.damaged_inputs) - set(report.damaged))
+    if bad_inputs:
+        print(f"  damaged inputs (batches not yet run): {verify.ranges(bad_inputs)}")
+    if report.missing:
+        print(f"  missing batches ({len(report.missing)}): {verify.ranges(report.missing)}")
+    if report.ok:
+        print("  ok: complete, every batch intact and consistent")
+    elif cleared or (args.repair and bad_inputs):
+        print(f"  repaired: {cleared} damaged batches unmarked; run the same `slumpwarp run` command to redo them")
+    elif report.damaged or report.damaged_inputs:
+        print("  run `slumpwarp verify --repair STORE` (or simply `slumpwarp run` again: a resume repairs "
+              "first) to redo them")
+    else:
+        print("  incomplete: run the same `slumpwarp run` command again to resume")
+    return 0 if report.ok else 1
 
 
 def status_command(args) -> int:

@@ -177,7 +177,7 @@ def parse_distribution(where: str, value) -> Distribution:
         raise ParameterError(f"{where}: a distribution table needs 'dist' "
                              f"(one of {', '.join(DISTRIBUTIONS)})")
     kind = value["dist"]
-    if kind not in DISTRIBUTIONS:
+    if not isinstance(kind, str) or kind not in DISTRIBUTIONS:
         raise ParameterError(f"{where}.dist = {kind!r} is unknown{_suggest(str(kind), DISTRIBUTIONS)}")
     cls, fields = DISTRIBUTIONS[kind]
     _check_keys(f"{where}.", value, ("dist",) + fields)
@@ -247,6 +247,16 @@ class NumericsSpec:
 
 
 @dataclass(frozen=True)
+class SnapshotSpec:
+    """The ``[output.snapshots]`` table: profiles h, u and the front and tip positions at
+    ``times`` (dimensionless, the paper's time unit x0 / sqrt(K g cos(theta) h0), the same for
+    every member), for every member or only the first ``members_per_case`` of each case."""
+
+    times: tuple[float, ...]
+    members_per_case: int | None = None  # None: every member
+
+
+@dataclass(frozen=True)
 class EnsembleSpec:
     """A validated ensemble file. ``text`` is the TOML source (stored in the results)."""
 
@@ -258,6 +268,17 @@ class EnsembleSpec:
     store_deposit: bool
     description: str
     text: str
+    snapshots: SnapshotSpec | None = None
+
+    def snapshot_mask(self, members) -> np.ndarray:
+        """True for the members (global indices) that record snapshots, shape (member,)."""
+        members = np.asarray(members, dtype=np.int64).reshape(-1)
+        if self.snapshots is None:
+            return np.zeros(members.size, dtype=bool)
+        if self.snapshots.members_per_case is None:
+            return np.ones(members.size, dtype=bool)
+        local = members - self.case_offsets[self.case_of(members)]
+        return local < self.snapshots.members_per_case
 
     @property
     def n_members(self) -> int:
@@ -292,7 +313,9 @@ CASE_KEYS = ("name", "material", "members", "slope_deg", "lock_length", "lock_he
              "aspect_ratio", "chute_length", "delta_deg", "phi_deg")
 NUMERICS_KEYS = ("cells_per_lock", "cfl", "precision", "K_mode", "K", "runout_threshold", "h_dry",
                  "max_steps", "t_max", "steps_per_sync", "kernel_shape")
-OUTPUT_KEYS = ("deposit",)
+OUTPUT_KEYS = ("deposit", "snapshots")
+SNAPSHOT_KEYS = ("times", "members_per_case")
+MAX_SNAPSHOTS = 10_000
 
 
 def load_spec(path: str | Path) -> EnsembleSpec:
@@ -301,6 +324,8 @@ def load_spec(path: str | Path) -> EnsembleSpec:
         text = path.read_text()
     except OSError as err:
         raise ParameterError(f"ensemble file {str(path)!r} cannot be read: {err.strerror}") from None
+    except UnicodeDecodeError as err:
+        raise ParameterError(f"ensemble file {str(path)!r} is not UTF-8 text (byte {err.start})") from None
     return parse_spec(text, source=str(path))
 
 
@@ -327,6 +352,7 @@ def parse_spec(text: str, source: str = "<string>") -> EnsembleSpec:
     store_deposit = output.get("deposit", True)
     if not isinstance(store_deposit, bool):
         raise ParameterError(f"output.deposit = {store_deposit!r} must be true or false")
+    snapshots = _parse_snapshots(output["snapshots"]) if "snapshots" in output else None
     defaults = doc.get("defaults", {})
     if not isinstance(defaults, dict):
         raise ParameterError("defaults must be a table of case keys")
@@ -340,9 +366,12 @@ def parse_spec(text: str, source: str = "<string>") -> EnsembleSpec:
     for n in names:
         if names.count(n) > 1:
             raise ParameterError(f"case name = {n!r} is used by {names.count(n)} cases; names must be unique")
+    description = doc.get("description", "")
+    if not isinstance(description, str):
+        raise ParameterError(f"description = {description!r} must be a string")
     spec = EnsembleSpec(name=name, seed=seed, batch_size=batch_size, cases=cases, numerics=numerics,
-                        store_deposit=store_deposit, description=str(doc.get("description", "")),
-                        text=text)
+                        store_deposit=store_deposit, description=description, text=text,
+                        snapshots=snapshots)
     if "members" in doc:
         total = _integer("members", doc["members"], 1)
         if total != spec.n_members:
@@ -350,14 +379,48 @@ def parse_spec(text: str, source: str = "<string>") -> EnsembleSpec:
     return spec
 
 
+def _parse_snapshots(table) -> SnapshotSpec:
+    if not isinstance(table, dict):
+        raise ParameterError("output.snapshots must be a table: { times = [...], members_per_case = k }")
+    _check_keys("output.snapshots.", table, SNAPSHOT_KEYS)
+    if "times" not in table:
+        raise ParameterError("output.snapshots needs key 'times' (dimensionless times, a list of numbers >= 0)")
+    times = table["times"]
+    if not isinstance(times, list) or not times:
+        raise ParameterError(f"output.snapshots.times = {times!r} must be a non-empty list of numbers >= 0")
+    if len(times) > MAX_SNAPSHOTS:
+        raise ParameterError(f"output.snapshots.times has {len(times)} entries; at most {MAX_SNAPSHOTS}")
+    values = tuple(_number(f"output.snapshots.times[{i}]", t) for i, t in enumerate(times))
+    for i, t in enumerate(values):
+        if t < 0:
+            raise ParameterError(f"output.snapshots.times[{i}] = {t:g} is outside the allowed range [0, inf)")
+        if i and not t > values[i - 1]:
+            raise ParameterError(f"output.snapshots.times[{i}] = {t:g} must be larger than the time "
+                                 f"before it ({values[i - 1]:g}): times are strictly increasing")
+    k = table.get("members_per_case")
+    if k is not None:
+        k = _integer("output.snapshots.members_per_case", k, 1)
+    return SnapshotSpec(times=values, members_per_case=k)
+
+
+NUMERIC_KINDS = {"cells_per_lock": "integer", "max_steps": "integer", "steps_per_sync": "integer",
+                 "cfl": "number", "runout_threshold": "number", "h_dry": "number", "t_max": "number",
+                 "precision": "string", "kernel_shape": "string", "K_mode": "string", "K": "number"}
+
+
 def _parse_numerics(table) -> NumericsSpec:
     if not isinstance(table, dict):
         raise ParameterError("numerics must be a table")
     _check_keys("numerics.", table, NUMERICS_KEYS)
+    for key, value in table.items():
+        kind = NUMERIC_KINDS[key]
+        if kind == "integer":
+            _integer(f"numerics.{key}", value, 1)
+        elif kind == "number":
+            _number(f"numerics.{key}", value)
+        elif not isinstance(value, str):
+            raise ParameterError(f"numerics.{key} = {value!r} must be a string")
     kwargs = {k: v for k, v in table.items() if k not in ("K_mode", "K")}
-    for key in ("cells_per_lock", "max_steps", "steps_per_sync"):
-        if key in kwargs:
-            _integer(f"numerics.{key}", kwargs[key], 1)
     try:
         numerics = Numerics(**kwargs)
     except ParameterError as err:
@@ -385,7 +448,7 @@ def _parse_case(index: int, table) -> CaseSpec:
         if key not in table:
             raise ParameterError(f"{where}{key} is required")
     material = table["material"]
-    if material not in MATERIALS:
+    if not isinstance(material, str) or material not in MATERIALS:
         raise ParameterError(f"{where}material = {material!r} is unknown{_suggest(str(material), MATERIALS)}")
     mat = MATERIALS[material]
     members = _integer(f"{where}members", table["members"], 1)

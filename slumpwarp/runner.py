@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import logging
 import os
+import signal
 import sys
 import time
 from dataclasses import dataclass, field
@@ -33,7 +34,8 @@ from . import storage
 from .ensemble import EnsembleSpec, friction_warnings, load_spec, parse_spec, sample_members
 from .parameters import ParameterError  # noqa: F401 - re-exported for the CLI
 from .parameters import MemberParameters, ParameterError
-from .solver import Status, resolve_device, solve
+from . import store_lock, verify
+from .solver import Reason, SolveResult, Status, resolve_device, solve
 
 log = logging.getLogger(__name__)
 
@@ -62,7 +64,11 @@ class RunSummary:
 
 
 def run_batch(store_path: str, batch: int, device: str) -> dict:
-    """Solve one batch and write it: results, deposit, then (last) its completion flag."""
+    """Solve one batch and write it: results, deposit, snapshots, digest, then (last) its flag.
+
+    Members that record snapshots are solved apart from the others (their steps are
+    shortened to land on the snapshot times), so asking for snapshots for some members
+    never changes the results of the rest."""
     t0 = time.perf_counter()
     root = storage.reopen(store_path)
     spec = storage.spec_of(root)
@@ -72,10 +78,43 @@ def run_batch(store_path: str, batch: int, device: str) -> dict:
     members = MemberParameters.from_dimensional(
         inputs["slope_deg"], inputs["lock_length"], inputs["lock_height"], inputs["delta_deg"],
         inputs["chute_length"], inputs["K"], t_max=numerics.t_max)
-    result = solve(members, numerics, device=_worker_device(device))
-    storage.write_batch(root, batch, result)
+    wants = inputs["has_snapshots"].astype(bool) if "has_snapshots" in inputs else np.zeros(members.n_members, bool)
+    dev = _worker_device(device)
+    snapshot_rows = np.flatnonzero(wants)
+    if not wants.any():
+        result = solve(members, numerics, device=dev)
+    elif wants.all():
+        result = solve(members, numerics, device=dev, snapshot_times=spec.snapshots.times)
+    else:
+        plain = solve(members.subset(~wants), numerics, device=dev)
+        snap = solve(members.subset(wants), numerics, device=dev, snapshot_times=spec.snapshots.times)
+        result = _merge(plain, snap, wants)
+    storage.write_batch(root, batch, result, inputs, snapshot_rows)
+    status = np.asarray(result.status)
     return {"batch": batch, "members": rows.stop - rows.start, "seconds": time.perf_counter() - t0,
-            "worker": _worker_address(), "status": np.bincount(result.status, minlength=len(Status)).tolist()}
+            "worker": _worker_address(), "status": np.bincount(status, minlength=len(Status)).tolist(),
+            "failed": [(int(rows.start + k), Reason(int(result.reason[k])).name.lower())
+                       for k in np.flatnonzero(status == Status.FAILED)]}
+
+
+def _merge(plain: SolveResult, snap: SolveResult, wants: np.ndarray) -> SolveResult:
+    """One batch's result from the members without (``plain``) and with snapshots (``snap``,
+    whose ``snapshots`` it keeps)."""
+    n = wants.size
+    merged = {}
+    for name in storage.RESULTS:
+        a, b = np.asarray(getattr(plain, name)), np.asarray(getattr(snap, name))
+        out = np.empty(n, dtype=np.result_type(a, b))
+        out[~wants], out[wants] = a, b
+        merged[name] = out
+    width = max(plain.deposit.shape[1], snap.deposit.shape[1])
+    deposit = np.full((n, width), np.nan)
+    deposit[~wants, : plain.deposit.shape[1]] = plain.deposit
+    deposit[wants, : snap.deposit.shape[1]] = snap.deposit
+    x = plain.x if plain.x.size >= snap.x.size else snap.x
+    return SolveResult(**merged, x=x, deposit=deposit, precision=plain.precision, device=plain.device,
+                       runout_threshold=plain.runout_threshold, geometry=plain.geometry,
+                       snapshots=snap.snapshots)
 
 
 def _worker_device(device: str) -> str:
@@ -145,10 +184,25 @@ def run_ensemble(spec_or_path, store_path, *, device: str | None = "auto", worke
     """
     t_start = time.perf_counter()
     spec = _as_spec(spec_or_path)
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 0):
+        raise ParameterError(f"workers = {workers!r} must be an integer >= 0 (0: no dask)")
+    if progress is not None and progress not in ("bar", "log", "none"):
+        raise ParameterError(f"progress = {progress!r} is unknown; allowed: bar, log, none")
     device = resolve_device(device)
     device_kind = "cuda" if device.startswith("cuda") else "cpu"
     store_path = str(store_path)
+    storage.check_output_path(store_path)
+    with store_lock.store_lock(store_path):
+        try:
+            summary = _run_locked(spec, store_path, device, device_kind, workers, scheduler, progress,
+                                  overwrite)
+        except OSError as err:
+            raise storage.write_error(err, store_path) or err from None
+    summary.wall_s = time.perf_counter() - t_start
+    return summary
 
+
+def _run_locked(spec, store_path, device, device_kind, workers, scheduler, progress, overwrite) -> RunSummary:
     def sample():
         samples = sample_members(spec)
         return samples, friction_warnings(spec, samples)
@@ -156,6 +210,10 @@ def run_ensemble(spec_or_path, store_path, *, device: str | None = "auto", worke
     root = storage.open_store(store_path, spec, sample, device, overwrite=overwrite)
     for line in root.attrs.get("sampling_warnings", []):
         log.warning("%s", line)
+    if storage.done_batches(root).any():  # resume: redo whatever was damaged since it was written
+        report = verify.verify_store(root)
+        if report.damaged or report.damaged_inputs:
+            verify.repair(root, report)
     done = storage.done_batches(root)
     todo = [int(b) for b in np.flatnonzero(~done)]
     summary = RunSummary(store=store_path, members_total=spec.n_members, batches_total=spec.n_batches,
@@ -172,46 +230,87 @@ def run_ensemble(spec_or_path, store_path, *, device: str | None = "auto", worke
         try:
             if workers == 0 and scheduler is None:
                 for b in todo:
-                    tracker.update(run_batch(store_path, b, device_kind), summary)
+                    try:
+                        info = run_batch(store_path, b, device_kind)
+                    except OSError as err:
+                        raise storage.write_error(err, store_path) or err from None
+                    tracker.update(info, summary)
             else:
                 _run_distributed(spec, store_path, todo, device_kind, workers, scheduler, tracker, summary)
-        except KeyboardInterrupt:
+        except (KeyboardInterrupt, storage.StoreError):
             tracker.close()
             left = spec.n_batches - int(storage.done_batches(storage.reopen(store_path)).sum())
-            log.warning("interrupted: %d of %d batches saved in %s; run the same command again to "
+            log.warning("stopped: %d of %d batches saved in %s; run the same command again to "
                         "resume (%d batches left)", spec.n_batches - left, spec.n_batches, store_path, left)
             raise
         tracker.close()
-    summary.wall_s = time.perf_counter() - t_start
     summary.status_counts = storage.store_summary(store_path)["status_counts"]
     return summary
 
 
+def _start_local_cluster(n: int):
+    """A LocalCluster whose worker processes ignore SIGINT: Ctrl-C in a terminal reaches the
+    whole process group, and only this process should handle it (it cancels the batches in
+    flight and closes the cluster); otherwise every worker prints a KeyboardInterrupt
+    traceback. Workers are spawned while SIGINT is ignored here and inherit that."""
+    from distributed import LocalCluster
+
+    main_thread = signal.getsignal(signal.SIGINT) is not None and _is_main_thread()
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main_thread else None
+    try:
+        # workers log only critical problems: a task's error comes back with its future, and
+        # their comm errors while a cluster closes are noise
+        return LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                            dashboard_address=None, silence_logs=logging.CRITICAL)
+    finally:
+        if main_thread:
+            signal.signal(signal.SIGINT, previous)
+
+
+def _quiet_distributed() -> None:
+    for name in list(logging.root.manager.loggerDict):
+        if name.split(".")[0] in ("distributed", "tornado", "asyncio"):
+            logging.getLogger(name).setLevel(logging.CRITICAL + 1)
+
+
+def _is_main_thread() -> bool:
+    import threading
+    return threading.current_thread() is threading.main_thread()
+
+
 def _run_distributed(spec, store_path, todo, device_kind, workers, scheduler, tracker, summary) -> None:
-    from distributed import Client, LocalCluster, as_completed
+    from distributed import Client, as_completed
 
     cluster = None
     if scheduler is None:
         n = workers if workers is not None else default_workers(device_kind)
         if n < 1:
             raise ParameterError(f"workers = {n} is outside the allowed range [1, inf) (0: no dask)")
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=logging.ERROR)
+        cluster = _start_local_cluster(n)
         client = Client(cluster)
     else:
         client = Client(scheduler)
     failures = []
     futures = []
     try:
+        # a batch on a worker that dies is retried on another (distributed.scheduler.allowed-failures)
         futures = [client.submit(run_batch, store_path, b, device_kind, pure=False, key=f"batch-{b}")
                    for b in todo]
         for future in as_completed(futures):
             if future.status == "error":
                 err = future.exception()
+                stop = storage.write_error(err, store_path)
+                if stop is not None:  # the output cannot take more: stop now, keep what is saved
+                    raise stop
                 failures.append((future.key, err))
                 log.error("%s failed: %s: %s", future.key, type(err).__name__, err)
                 continue
+            if future.status == "cancelled":
+                continue
             tracker.update(future.result(), summary)
+    except KeyboardInterrupt:
+        _quiet_distributed()  # closing a cluster mid-task logs comm errors: noise after Ctrl-C
+        raise
     finally:
         for f in futures:
             if not f.done():
@@ -243,6 +342,8 @@ class _Tracker:
         summary.batches_run += 1
         summary.workers.add(info["worker"])
         self.done += info["members"]
+        for member, reason in info.get("failed", []):
+            log.warning("member %d failed (%s); stored with status failed", member, reason)
         if self.bar is not None:
             self.bar.update(info["members"])
         elif self.mode == "log":

@@ -9,6 +9,13 @@ Layout (documented in full in docs/ensembles.md):
 * results (member,) and ``deposit`` (member, x), written by the batch that
   owns those members: chunks along ``member`` are exactly the batches, so a
   batch writes only its own chunks;
+* snapshots (when the ensemble asks for them): ``time`` (time,), the flag
+  ``has_snapshots`` (member,), ``snapshot_h``/``snapshot_u`` (member, time, x)
+  chunked (batch_size, 1, n_x) and ``snapshot_front``/``snapshot_tip``
+  (member, time); NaN for members without snapshots;
+* ``batch_digest`` (batch, 32): sha256 of every value the batch owns (its
+  inputs as it read them, its results, deposit and snapshots), written just
+  before the flag, so ``slumpwarp verify`` and a resume find damaged chunks;
 * ``batch_done`` (batch,), one chunk per batch, set to 1 after every other
   array of that batch is written. A batch without its flag is redone on resume
   (chunk existence proves nothing: all-fill chunks are never stored).
@@ -20,7 +27,10 @@ coordinates and inputs, then root attr ``inputs_complete = true``; then batches.
 from __future__ import annotations
 
 import datetime
+import errno
+import hashlib
 import logging
+import os
 import platform
 import shutil
 from dataclasses import dataclass
@@ -36,7 +46,40 @@ from .solver import Reason, SolveResult, Status
 log = logging.getLogger(__name__)
 
 SCHEMA = "slumpwarp-ensemble"
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2  # 2: batch_digest, snapshots
+
+
+class StoreError(ParameterError):
+    """The output store cannot be used (locked by another run, unwritable, disk full, not
+    ours): a one-line message; the CLI exits with status 2. Finished batches stay saved."""
+
+
+# errno values that mean "this output cannot be written", not a bug: reported in one line
+WRITE_ERRNOS = {errno.ENOSPC: "the disk is full", errno.EDQUOT: "the disk quota is exceeded",
+                errno.EROFS: "the file system is read-only", errno.EACCES: "permission denied",
+                errno.EPERM: "operation not permitted", errno.ENOTDIR: "a parent is not a directory",
+                errno.ENOENT: "a parent directory does not exist"}
+
+
+def write_error(err: BaseException, path) -> StoreError | None:
+    """The one-line StoreError for an OSError from writing ``path``; None for other errors."""
+    if isinstance(err, OSError) and err.errno in WRITE_ERRNOS:
+        where = f" ({err.filename})" if getattr(err, "filename", None) else ""
+        return StoreError(f"cannot write {str(path)!r}: {WRITE_ERRNOS[err.errno]}{where}")
+    return None
+
+
+def check_output_path(path) -> None:
+    """Refuse an output whose parent is missing, not a directory or not writable."""
+    parent = Path(path).absolute().parent
+    if not parent.exists():
+        raise StoreError(f"output {str(path)!r}: directory {str(parent)!r} does not exist")
+    if not parent.is_dir():
+        raise StoreError(f"output {str(path)!r}: {str(parent)!r} is not a directory")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise StoreError(f"output {str(path)!r}: directory {str(parent)!r} is not writable")
+    if Path(path).exists() and not Path(path).is_dir():
+        raise StoreError(f"output {str(path)!r} is a file, not a zarr store directory")
 
 # name: (dtype, units, long name). All (member,), chunked by batch.
 INPUTS = {
@@ -70,6 +113,14 @@ RESULTS = {
     "status": ("int8", -1, "1", "solver status (-1: not run)"),
     "reason": ("int8", -1, "1", "why the member stopped (-1: not run)"),
 }
+
+# name: (units, long name); (member, time, x) in the run precision, chunks (batch_size, 1, n_x)
+SNAPSHOT_PROFILES = {"snapshot_h": ("h0", "depth h/h0 at the snapshot times"),
+                     "snapshot_u": ("sqrt(K g cos(theta) h0)", "depth-averaged velocity u at the snapshot times")}
+# name: (units, long name); (member, time) float64, chunks (batch_size, n_time)
+SNAPSHOT_POSITIONS = {"snapshot_front": ("x0", "front: far edge of the last cell deeper than runout_threshold"),
+                      "snapshot_tip": ("x0", "tip: far edge of the wetted region (h > h_dry)")}
+TIME_UNITS = "x0/sqrt(K g cos(theta) h0)"
 
 CASE_ARRAYS = ("case_name", "case_material", "case_slope_deg", "case_aspect_ratio",
                "case_members", "case_first_member")
@@ -160,11 +211,30 @@ def create_template(path: str | Path, spec: EnsembleSpec, samples: Samples, grid
             attrs["flag_values"] = [int(e) for e in enum]
             attrs["flag_meanings"] = " ".join(e.name.lower() for e in enum)
         _array(root, name, (n,), (b,), dtype, fill, ["member"], attrs)
+    dtype = spec.numerics.numerics.precision
     if spec.store_deposit:
-        dtype = spec.numerics.numerics.precision
         _array(root, "deposit", (n, grid.n_x), (b, grid.n_x), dtype, np.nan, ["member", "x"],
                {"long_name": "final depth h/h0 on x (NaN beyond the member's chute end)",
                 "units": "h0", "role": "result"})
+    if spec.snapshots is not None:
+        n_t = len(spec.snapshots.times)
+        _array(root, "time", (n_t,), (n_t,), "float64", np.nan, ["time"],
+               {"long_name": "snapshot time (dimensionless, the same for every member)",
+                "units": TIME_UNITS})
+        _array(root, "has_snapshots", (n,), (b,), "uint8", 0, ["member"],
+               {"long_name": "1 where the member records snapshots", "units": "1", "role": "input",
+                "members_per_case": spec.snapshots.members_per_case or "all"})
+        for name, (units, long_name) in SNAPSHOT_PROFILES.items():
+            _array(root, name, (n, n_t, grid.n_x), (b, 1, grid.n_x), dtype, np.nan,
+                   ["member", "time", "x"], {"long_name": long_name + " (NaN: no snapshot, beyond the "
+                                             "chute end, or a time the member did not reach)",
+                                             "units": units, "role": "result"})
+        for name, (units, long_name) in SNAPSHOT_POSITIONS.items():
+            _array(root, name, (n, n_t), (b, n_t), "float64", np.nan, ["member", "time"],
+                   {"long_name": long_name, "units": units, "role": "result"})
+    _array(root, "batch_digest", (spec.n_batches, 32), (1, 32), "uint8", 0, ["batch", "digest_byte"],
+           {"long_name": "sha256 of the batch's inputs and results as written (see storage.digest)",
+            "units": "1"})
     _array(root, "batch_done", (spec.n_batches,), (1,), "uint8", 0, ["batch"],
            {"long_name": "1 once every array of the batch is written (written last)", "units": "1",
             "batch_size": b})
@@ -184,38 +254,66 @@ def write_inputs(root: zarr.Group, spec: EnsembleSpec, samples: Samples, grid: G
     root["case_first_member"][:] = offsets[:-1]
     for name in INPUTS:
         root[name][:] = getattr(samples, name)
+    if spec.snapshots is not None:
+        root["time"][:] = np.asarray(spec.snapshots.times)
+        root["has_snapshots"][:] = spec.snapshot_mask(samples.member).astype(np.uint8)
     root.attrs["inputs_complete"] = True
+
+
+def rewrite_inputs(root: zarr.Group, spec: EnsembleSpec, samples: Samples, rows: slice) -> None:
+    """Write the seeded inputs of ``rows`` again (repair of damaged input chunks)."""
+    for name in INPUTS:
+        root[name][rows] = getattr(samples, name)
+    if spec.snapshots is not None:
+        root["has_snapshots"][rows] = spec.snapshot_mask(samples.member).astype(np.uint8)
 
 
 def open_store(path: str | Path, spec: EnsembleSpec, samples_factory, device: str,
                overwrite: bool = False) -> zarr.Group:
     """The store for ``spec`` at ``path``: reopened for resume when it holds the same ensemble
     text, created otherwise. ``samples_factory()`` -> (Samples, warnings) is called only when
-    the inputs must be written. Refuses a path holding anything else unless ``overwrite``."""
+    the inputs must be written. Refuses a path holding anything else unless ``overwrite``.
+
+    A new store is built (template and inputs) in ``PATH.partial`` and renamed to ``path``
+    once its inputs are complete, so a run killed meanwhile leaves nothing at ``path``.
+    Call it under the store's lock (:mod:`slumpwarp.store_lock`)."""
     path = Path(path)
+    check_output_path(path)
     if path.exists():
         root = _existing_store(path)
         ours = root is not None and root.attrs.get("schema") == SCHEMA
         same = ours and root.attrs.get("ensemble_sha256") == spec.fingerprint
         if same and not overwrite and root.attrs.get("inputs_complete", False):
+            version = root.attrs.get("schema_version")
+            if version != SCHEMA_VERSION:
+                raise StoreError(f"output {str(path)!r} was written with store schema version {version} "
+                                 f"(this is version {SCHEMA_VERSION}); pass --overwrite to rebuild it")
             _note_device(root, device)
             return root
         if not same and not overwrite:
-            what = (f"ensemble {root.attrs.get('ensemble_name')!r} from another ensemble text" if ours
+            what = (f"ensemble {root.attrs.get('ensemble_name')!r} from another ensemble text "
+                    f"(seed {root.attrs.get('seed')})" if ours
                     else "something other than a slumpwarp ensemble store")
-            raise ParameterError(f"output {str(path)!r} holds {what}; pass --overwrite to replace it")
+            raise StoreError(f"output {str(path)!r} holds {what}; pass --overwrite to replace it")
         if root is None and path.is_dir() and any(path.iterdir()):
-            raise ParameterError(f"output {str(path)!r} is a non-empty directory that is not a zarr store; "
-                                 "not deleting it, even with --overwrite")
+            raise StoreError(f"output {str(path)!r} is a non-empty directory that is not a zarr store; "
+                             "not deleting it, even with --overwrite")
+    partial = path.with_name(path.name + ".partial")
+    try:
+        if partial.exists():
+            shutil.rmtree(partial)
+        samples, warnings = samples_factory()
+        grid = Grid.of(spec, samples)
+        create_template(partial, spec, samples, grid, device, warnings)
+        write_inputs(zarr.open_group(str(partial), mode="r+", zarr_format=3), spec, samples, grid)
         if path.is_dir():
             shutil.rmtree(path)
-        else:
+        elif path.exists():
             path.unlink()
-    samples, warnings = samples_factory()
-    grid = Grid.of(spec, samples)
-    root = create_template(path, spec, samples, grid, device, warnings)
-    write_inputs(root, spec, samples, grid)
-    return root
+        os.replace(partial, path)
+    except OSError as err:
+        raise write_error(err, path) or err from None
+    return zarr.open_group(str(path), mode="r+", zarr_format=3)
 
 
 def _note_device(root: zarr.Group, device: str) -> None:
@@ -244,23 +342,83 @@ def batch_slice(root: zarr.Group, batch: int) -> slice:
     return slice(batch * b, min((batch + 1) * b, n))
 
 
+def input_names(root: zarr.Group) -> list[str]:
+    """The (member,) input arrays of the store (the snapshot flag too when present)."""
+    return list(INPUTS) + (["has_snapshots"] if "has_snapshots" in root else [])
+
+
+def result_names(root: zarr.Group) -> list[str]:
+    """Every array a batch writes, along ``member``."""
+    names = list(RESULTS) + (["deposit"] if "deposit" in root else [])
+    if "time" in root:
+        names += list(SNAPSHOT_PROFILES) + list(SNAPSHOT_POSITIONS)
+    return names
+
+
 def read_inputs(root: zarr.Group, rows: slice) -> dict[str, np.ndarray]:
-    return {name: root[name][rows] for name in INPUTS}
+    return {name: root[name][rows] for name in input_names(root)}
 
 
-def write_batch(root: zarr.Group, batch: int, result: SolveResult) -> None:
-    """Write one batch's results into its own chunks, then (last) its completion flag."""
+def read_batch(root: zarr.Group, batch: int) -> dict[str, np.ndarray]:
+    """Every input and result of one batch as stored (raises if a chunk cannot be decoded)."""
     rows = batch_slice(root, batch)
-    for name in RESULTS:
-        root[name][rows] = np.asarray(getattr(result, name)).astype(RESULTS[name][0])
+    return {name: root[name][rows] for name in input_names(root) + result_names(root)}
+
+
+def digest(values: dict[str, np.ndarray]) -> np.ndarray:
+    """sha256 over the arrays (sorted by name; name, dtype, shape and bytes), shape (32,) uint8."""
+    h = hashlib.sha256()
+    for name in sorted(values):
+        a = np.ascontiguousarray(values[name])
+        h.update(f"{name}|{a.dtype.str}|{a.shape}|".encode())
+        h.update(a.tobytes())
+    return np.frombuffer(h.digest(), dtype=np.uint8).copy()
+
+
+def _padded(values: np.ndarray, width: int, dtype, batch: int, what: str) -> np.ndarray:
+    if values.shape[-1] > width:
+        raise RuntimeError(f"batch {batch}: {what} has {values.shape[-1]} cells, store grid {width}")
+    out = np.full(values.shape[:-1] + (width,), np.nan, dtype=dtype)
+    out[..., : values.shape[-1]] = values
+    return out
+
+
+def batch_values(root: zarr.Group, batch: int, result: SolveResult, snapshot_rows=None) -> dict[str, np.ndarray]:
+    """The values one batch writes, name -> array in the store's dtype and region shape.
+    ``result`` covers every member of the batch; ``result.snapshots`` only the members at
+    positions ``snapshot_rows`` of the batch (default: all of them)."""
+    rows = batch_slice(root, batch)
+    n = rows.stop - rows.start
+    out = {name: np.asarray(getattr(result, name)).astype(RESULTS[name][0]) for name in RESULTS}
     if "deposit" in root:
-        arr = root["deposit"]
-        n_x = arr.shape[1]
-        if result.deposit.shape[1] > n_x:
-            raise RuntimeError(f"batch {batch}: deposit has {result.deposit.shape[1]} cells, store grid {n_x}")
-        padded = np.full((result.deposit.shape[0], n_x), np.nan, dtype=arr.dtype)
-        padded[:, : result.deposit.shape[1]] = result.deposit
-        arr[rows, :] = padded
+        out["deposit"] = _padded(result.deposit, root["deposit"].shape[1], root["deposit"].dtype,
+                                 batch, "deposit")
+    if "time" in root:
+        _, n_t, n_x = root["snapshot_h"].shape
+        snap = result.snapshots
+        picked = np.arange(n) if snapshot_rows is None else np.asarray(snapshot_rows, dtype=np.int64)
+        for name, field in (("snapshot_h", "h"), ("snapshot_u", "u")):
+            full = np.full((n, n_t, n_x), np.nan, dtype=root[name].dtype)
+            if picked.size:
+                full[picked] = _padded(getattr(snap, field), n_x, root[name].dtype, batch, name)
+            out[name] = full
+        for name, field in (("snapshot_front", "front"), ("snapshot_tip", "tip")):
+            full = np.full((n, n_t), np.nan)
+            if picked.size:
+                full[picked] = getattr(snap, field)
+            out[name] = full
+    return out
+
+
+def write_batch(root: zarr.Group, batch: int, result: SolveResult, inputs: dict[str, np.ndarray],
+                snapshot_rows=None) -> None:
+    """Write one batch's results into its own chunks, then its digest (over ``inputs``, as the
+    batch read them, and the results), then (last) its completion flag."""
+    rows = batch_slice(root, batch)
+    values = batch_values(root, batch, result, snapshot_rows)
+    for name, v in values.items():
+        root[name][rows] = v
+    root["batch_digest"][batch] = digest({**inputs, **values})
     root["batch_done"][batch] = 1
 
 

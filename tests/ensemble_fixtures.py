@@ -30,5 +30,10 @@ aspect_ratio = 2.0
 """
 
 
-def tiny_text(batch_size: int = 4) -> str:
-    return TINY.format(batch_size=batch_size)
+def tiny_text(batch_size: int = 4, snapshots: str | None = None) -> str:
+    """The tiny ensemble (19 members, two cases); ``snapshots``: the body of an
+    ``[output.snapshots]`` table, e.g. ``"times = [0.0, 1.0]\nmembers_per_case = 2"``."""
+    text = TINY.format(batch_size=batch_size)
+    if snapshots is not None:
+        text = text.replace("[defaults]", f"[output.snapshots]\n{snapshots}\n\n[defaults]")
+    return text

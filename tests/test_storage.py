@@ -48,7 +48,8 @@ def test_template_and_inputs_come_before_any_solving(tmp_path, spec):
 
 def test_round_trip_dims_coords_attrs_units(store, spec):
     ds = storage.open_results(store)
-    assert dict(ds.sizes) == {"member": 19, "x": ds.sizes["x"], "case": 2, "batch": 5}
+    assert dict(ds.sizes) == {"member": 19, "x": ds.sizes["x"], "case": 2, "batch": 5,
+                                "digest_byte": 32}
     np.testing.assert_array_equal(ds.member.values, np.arange(19))
     np.testing.assert_allclose(ds.x.values, (np.arange(ds.sizes["x"]) + 0.5) / 20)
     assert ds.sizes["x"] == int(np.rint(1.0 / sample_members(spec).lock_length.min() * 20))
@@ -113,7 +114,7 @@ def test_another_ensemble_is_refused_unless_overwrite(tmp_path, spec):
     path = tmp_path / "s.zarr"
     storage.open_store(path, spec, _sample(spec), "cpu")
     other = parse_spec(tiny_text(4).replace("seed = 7", "seed = 8"))
-    with pytest.raises(ParameterError, match=r"holds ensemble 'tiny' from another ensemble text; pass --overwrite"):
+    with pytest.raises(ParameterError, match=r"holds ensemble 'tiny' from another ensemble text \(seed 7\); pass --overwrite"):
         storage.open_store(path, other, _sample(other), "cpu")
     root = storage.open_store(path, other, _sample(other), "cpu", overwrite=True)
     assert root.attrs["seed"] == 8

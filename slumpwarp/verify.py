@@ -1,0 +1,177 @@
+"""Integrity of an ensemble store: what ``slumpwarp verify STORE.zarr`` checks.
+
+    report = verify_store("out.zarr")        # read-only
+    report.ok, report.missing, report.damaged
+    repair(root, report)                     # clear damaged batches' flags (run resumes them)
+
+Every batch marked done must be readable (every chunk decodes), must hash to
+the digest it wrote (any changed, deleted or truncated chunk fails), must hold
+a status and a step count for each member, and its stored ``eps3`` must be the
+F - G recomputed from the stored inputs. For every member, stored inputs must
+equal a fresh sample from the stored ensemble text and seed, and ``K`` and
+``eps`` must equal eq. 2.11 and 2.10 recomputed from the stored delta, phi,
+theta, x0 and h0.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import zarr
+
+from . import storage
+from .ensemble import sample_members
+from .parameters import MemberParameters, ParameterError, earth_pressure_coefficient, eps_cubed
+from .solver import Reason, Status
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class VerifyReport:
+    store: str
+    batches_total: int
+    batches_done: int
+    missing: list[int] = field(default_factory=list)  # not marked done
+    damaged: dict[int, str] = field(default_factory=dict)  # batch -> first problem found
+    damaged_inputs: list[int] = field(default_factory=list)  # batches whose stored inputs are wrong
+
+    @property
+    def ok(self) -> bool:
+        """Every batch done and intact."""
+        return not self.missing and not self.damaged and not self.damaged_inputs
+
+    def as_dict(self) -> dict:
+        return {"store": self.store, "ok": self.ok, "batches_total": self.batches_total,
+                "batches_done": self.batches_done, "missing": self.missing,
+                "damaged": {str(b): why for b, why in self.damaged.items()},
+                "damaged_inputs": self.damaged_inputs}
+
+
+def open_for_verify(path) -> zarr.Group:
+    path = Path(path)
+    if not (path / "zarr.json").is_file():
+        raise storage.StoreError(f"store {str(path)!r} is not a zarr store")
+    try:
+        root = zarr.open_group(str(path), mode="r", zarr_format=3)
+    except Exception as err:  # noqa: BLE001 - any unreadable root is reported in one line
+        raise storage.StoreError(f"store {str(path)!r}: root metadata is unreadable ({type(err).__name__})") from None
+    if root.attrs.get("schema") != storage.SCHEMA:
+        raise storage.StoreError(f"store {str(path)!r} is not a slumpwarp ensemble store")
+    if not root.attrs.get("inputs_complete", False):
+        raise storage.StoreError(f"store {str(path)!r}: its inputs were never completed; run again")
+    return root
+
+
+def _consistency(root, spec, batch: int, inputs: dict, expected) -> str | None:
+    """Problems of one batch's stored inputs: differ from the seeded sample, or K / eps not
+    recomputable from delta, phi, theta, x0, h0."""
+    for name in storage.INPUTS:
+        if not np.array_equal(inputs[name], getattr(expected, name), equal_nan=True):
+            return f"input {name} differs from the sample of the stored seed"
+    if "has_snapshots" in inputs and not np.array_equal(
+            inputs["has_snapshots"], spec.snapshot_mask(expected.member).astype(np.uint8)):
+        return "input has_snapshots differs from the ensemble's snapshot request"
+    nm = spec.numerics
+    try:
+        K = np.asarray(earth_pressure_coefficient(inputs["phi_deg"], inputs["delta_deg"], nm.K_mode, nm.K,
+                                                  warn=False), dtype=float) * np.ones(inputs["phi_deg"].size)
+        eps = np.cbrt(eps_cubed(inputs["lock_length"], inputs["lock_height"], inputs["delta_deg"],
+                                inputs["slope_deg"], K))
+    except ParameterError as err:
+        return f"inputs out of range ({err})"
+    if not np.array_equal(K, inputs["K"]):
+        return "K differs from eq. 2.11 recomputed from the stored phi, delta"
+    if not np.allclose(eps, inputs["eps"], rtol=1e-12, atol=0):
+        return "eps differs from eq. 2.10 recomputed from the stored delta, theta, x0, h0, K"
+    return None
+
+
+def _batch_problem(root, spec, batch: int, values: dict) -> str | None:
+    """Problems of a done batch's results."""
+    if "batch_digest" in root:
+        if not np.array_equal(root["batch_digest"][batch], storage.digest(values)):
+            return "content differs from the digest written with it (a changed, lost or truncated chunk)"
+    status, reason, steps = values["status"], values["reason"], values["steps"]
+    if not np.all(np.isin(status, [int(s) for s in Status if s != Status.RUNNING])):
+        return "a member has no final status"
+    if not np.all(np.isin(reason, [int(r) for r in Reason])) or np.any(steps < 0):
+        return "a member has no reason or step count"
+    try:
+        members = MemberParameters.from_dimensional(
+            values["slope_deg"], values["lock_length"], values["lock_height"], values["delta_deg"],
+            values["chute_length"], values["K"], t_max=1.0)
+    except ParameterError as err:
+        return f"inputs out of range ({err})"
+    if not np.array_equal(members.eps3, values["eps3"]):
+        return "eps3 differs from F - G recomputed from the stored inputs"
+    return None
+
+
+def verify_store(path_or_root, *, resample: bool = True) -> VerifyReport:
+    """Check the store batch by batch (memory: one batch); read-only."""
+    root = open_for_verify(path_or_root) if not isinstance(path_or_root, zarr.Group) else path_or_root
+    spec = storage.spec_of(root)
+    if spec.fingerprint != root.attrs.get("ensemble_sha256"):
+        raise storage.StoreError("store attrs: ensemble_text does not match ensemble_sha256")
+    try:
+        done = storage.done_batches(root)
+    except Exception as err:  # noqa: BLE001
+        raise storage.StoreError(f"store: batch_done is unreadable ({type(err).__name__}: {err})") from None
+    report = VerifyReport(store=str(getattr(root.store, "root", root.store)), batches_total=int(done.size), batches_done=int(done.sum()))
+    for batch in range(done.size):
+        rows = storage.batch_slice(root, batch)
+        names = storage.input_names(root) + (storage.result_names(root) if done[batch] else [])
+        values = {}
+        for name in names:
+            try:
+                values[name] = root[name][rows]
+            except Exception as err:  # noqa: BLE001 - a chunk that does not decode, whatever the codec says
+                if name in storage.INPUTS or name == "has_snapshots":
+                    report.damaged_inputs.append(batch)
+                if done[batch]:
+                    report.damaged[batch] = f"{name}: unreadable ({type(err).__name__})"
+                break
+        else:
+            expected = sample_members(spec, np.arange(rows.start, rows.stop)) if resample else None
+            problem = _consistency(root, spec, batch, values, expected) if resample else None
+            if problem is not None:
+                report.damaged_inputs.append(batch)
+                if done[batch]:
+                    report.damaged[batch] = problem
+            elif done[batch]:
+                problem = _batch_problem(root, spec, batch, values)
+                if problem is not None:
+                    report.damaged[batch] = problem
+        if not done[batch]:
+            report.missing.append(batch)
+    return report
+
+
+def repair(root: zarr.Group, report: VerifyReport) -> int:
+    """Rewrite damaged inputs from the seed and clear the flags of damaged batches (a run then
+    redoes them). Returns the number of batches cleared. Hold the store's lock."""
+    spec = storage.spec_of(root)
+    for batch in report.damaged_inputs:
+        rows = storage.batch_slice(root, batch)
+        storage.rewrite_inputs(root, spec, sample_members(spec, np.arange(rows.start, rows.stop)), rows)
+    for batch in sorted(report.damaged):
+        log.warning("batch %d is damaged (%s): it will be run again", batch, report.damaged[batch])
+        root["batch_done"][batch] = 0
+    return len(report.damaged)
+
+
+def ranges(batches) -> str:
+    """'0-3, 7, 9-10' for [0, 1, 2, 3, 7, 9, 10]."""
+    out, batches = [], sorted(batches)
+    i = 0
+    while i < len(batches):
+        j = i
+        while j + 1 < len(batches) and batches[j + 1] == batches[j] + 1:
+            j += 1
+        out.append(str(batches[i]) if i == j else f"{batches[i]}-{batches[j]}")
+        i = j + 1
+    return ", ".join(out)

@@ -54,12 +54,15 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="tiny grids (smoke test)")
     ap.add_argument("--out", default="docs")
     ap.add_argument("--resolutions", type=int, nargs="+", default=[20, 40, 80])
-    ap.add_argument("--eps-small-min", type=float, default=0.04)
+    ap.add_argument("--small-resolutions", type=int, nargs="+", default=None,
+                    help="resolutions of the wall-only runs eps < 0.2 (default: the two coarsest)")
+    ap.add_argument("--eps-small-min", type=float, default=0.1)
     args = ap.parse_args()
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     res = [10, 20] if args.quick else args.resolutions
+    small_res = res[:2] if args.small_resolutions is None else args.small_resolutions
     eps_full = np.geomspace(0.2, 1.2, 6 if args.quick else 26)
     eps_small = np.geomspace(0.12 if args.quick else args.eps_small_min, 0.2, 3 if args.quick else 10)[:-1]
     A = np.geomspace(1.0, 100.0 if args.quick else 1000.0, 5 if args.quick else 19)
@@ -75,14 +78,28 @@ def main() -> None:
         t0 = time.time()
         full, _ = tc.h_inf_curve(eps_full, num, device=args.device)
         t1 = time.time()
-        small, _ = tc.h_inf_curve(eps_small, num, device=args.device, wall_only=True)
+        if cpl in small_res:
+            small, _ = tc.h_inf_curve(eps_small, num, device=args.device, wall_only=True)
+            full = _merge(small, full)
         t2 = time.time()
-        curves[cpl] = _merge(small, full)
+        curves[cpl] = full
         timings[cpl] = {"full_s": t1 - t0, "wall_only_s": t2 - t1}
         log.info("planar %d cells/lock: %.1f s + %.1f s", cpl, t1 - t0, t2 - t1)
     finest = curves[res[-1]]
+    if res[-1] not in small_res and small_res:  # finest full-range curve + the finest small-eps runs
+        finest_small = curves[max(small_res)]
+        keep = finest_small.eps < finest.eps.min()
+        finest = _merge(tc.HInfCurve(eps=finest_small.eps[keep], h_inf=finest_small.h_inf[keep],
+                                     t_wall_arrest=finest_small.t_wall_arrest[keep],
+                                     runout=finest_small.runout[keep], runout_mass99=finest_small.runout_mass99[keep],
+                                     status=tuple(np.array(finest_small.status)[keep]),
+                                     cells_per_lock=finest.cells_per_lock), finest)
+        report_note = f"eps < 0.2 at {max(small_res)} cells/lock"
+    else:
+        report_note = ""
     report["planar"] = {
         "curves": {str(k): _curve_dict(c) for k, c in curves.items()}, "seconds": timings,
+        "finest_note": report_note, "small_resolutions": small_res,
         "departures_h_inf": _dep_dict(tc.departures(finest.eps, finest.h_inf_ratio)),
         "departures_t_wall": _dep_dict(tc.departures(finest.eps, finest.t_wall_ratio)),
         "departures_h_inf_paper": _dep_dict(tc.departures(
@@ -151,9 +168,15 @@ def markdown(rep: dict, res: list[int]) -> str:
               + " | ".join(f"t_wall eps²/T_s @{k}" for k in res) + " |",
               "|---|" + "---|" * (2 * len(res))]
     cur = p["curves"]
-    for j, e in enumerate(cur[str(res[-1])]["eps"]):
-        lines.append(f"| {e:.4g} | " + " | ".join(_fmt(cur[str(k)]["h_inf_ratio"][j], ".5f") for k in res)
-                     + " | " + " | ".join(_fmt(cur[str(k)]["t_wall_ratio"][j], ".4f") for k in res) + " |")
+
+    def at(k, name, e):
+        c = cur[str(k)]
+        return c[name][c["eps"].index(e)] if e in c["eps"] else None
+
+    all_eps = sorted(set().union(*(cur[str(k)]["eps"] for k in res)))
+    for e in all_eps:
+        lines.append(f"| {e:.4g} | " + " | ".join(_fmt(at(k, "h_inf_ratio", e), ".5f") for k in res)
+                     + " | " + " | ".join(_fmt(at(k, "t_wall_ratio", e), ".4f") for k in res) + " |")
     lines += ["", "Departure from the asymptote (first eps where |ratio − 1| exceeds the threshold; "
               "linear interpolation between grid points):", "",
               "| quantity | resolution | 1 % | 5 % | 10 % |", "|---|---|---|---|---|"]

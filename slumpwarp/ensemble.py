@@ -560,13 +560,16 @@ def sample_members(spec: EnsembleSpec, members=None) -> Samples:
             values = np.asarray(dist.ppf(u[rows, COLUMNS[key]]), dtype=float)
             _check_samples(case, key, values)
             out[key][rows] = values
-        if case.lock == "lengths":
-            out["area"][rows] = out["lock_length"][rows] * out["lock_height"][rows]
-            out["aspect_ratio"][rows] = out["lock_height"][rows] / out["lock_length"][rows]
-        else:
-            x0 = np.sqrt(out["area"][rows] / out["aspect_ratio"][rows])
-            out["lock_length"][rows] = x0
-            out["lock_height"][rows] = out["aspect_ratio"][rows] * x0
+        with np.errstate(over="ignore", under="ignore", divide="ignore", invalid="ignore"):
+            if case.lock == "lengths":
+                out["area"][rows] = out["lock_length"][rows] * out["lock_height"][rows]
+                out["aspect_ratio"][rows] = out["lock_height"][rows] / out["lock_length"][rows]
+            else:
+                x0 = np.sqrt(out["area"][rows] / out["aspect_ratio"][rows])
+                out["lock_length"][rows] = x0
+                out["lock_height"][rows] = out["aspect_ratio"][rows] * x0
+        for key in ("lock_length", "lock_height", "area", "aspect_ratio"):  # derived ones too
+            _check_samples(case, key, out[key][rows])
         short = out["chute_length"][rows] <= out["lock_length"][rows]
         if np.any(short):
             raise ParameterError(

@@ -139,3 +139,52 @@ def test_summary_counts_only_done_batches(tmp_path, store, spec):
     zarr.open_array(str(store / "batch_done"), mode="r+")  # readable on its own
     with pytest.raises(ParameterError, match="not a slumpwarp ensemble store"):
         storage.store_summary(tmp_path)
+
+
+SNAPSHOTS = "times = [0.0, 0.5, 2.0]\nmembers_per_case = 2"
+
+
+def test_snapshots_for_the_first_members_of_each_case(tmp_path):
+    spec = parse_spec(tiny_text(4, SNAPSHOTS))
+    path = tmp_path / "snap.zarr"
+    run_ensemble(spec, path, device="cpu", workers=0, progress="none")
+    ds = storage.open_results(path)
+    assert ds.time.values.tolist() == [0.0, 0.5, 2.0] and ds.time.attrs["units"] == storage.TIME_UNITS
+    assert np.flatnonzero(ds.has_snapshots.values).tolist() == [0, 1, 10, 11]
+    assert ds.snapshot_h.dims == ("member", "time", "x") and ds.snapshot_front.dims == ("member", "time")
+    assert ds.snapshot_h.encoding["chunks"] == (4, 1, ds.sizes["x"])
+    assert ds.snapshot_tip.encoding["chunks"] == (4, 3)
+    s = sample_members(spec)
+    for k in (1, 5, 11):
+        one = MemberParameters.from_dimensional(s.slope_deg[k], s.lock_length[k], s.lock_height[k],
+                                                s.delta_deg[k], s.chute_length[k], s.K[k])
+        wants = bool(ds.has_snapshots.values[k])
+        r = solve(one, spec.numerics.numerics, device="cpu",
+                  snapshot_times=spec.snapshots.times if wants else None)
+        for name in ("h_inf", "runout", "t_stop", "steps", "status"):
+            np.testing.assert_array_equal(ds[name].values[k], getattr(r, name)[0], err_msg=name)
+        if not wants:
+            assert np.all(np.isnan(ds.snapshot_h.values[k])) and np.all(np.isnan(ds.snapshot_front.values[k]))
+            continue
+        n = r.snapshots.h.shape[2]
+        np.testing.assert_array_equal(ds.snapshot_h.values[k, :, :n], r.snapshots.h[0])
+        np.testing.assert_array_equal(ds.snapshot_u.values[k, :, :n], r.snapshots.u[0])
+        np.testing.assert_array_equal(ds.snapshot_front.values[k], r.snapshots.front[0])
+        np.testing.assert_array_equal(ds.snapshot_tip.values[k], r.snapshots.tip[0])
+        np.testing.assert_array_equal(ds.snapshot_h.values[k, 0, :20], 1.0)  # t = 0: the lock
+        assert np.all(ds.snapshot_h.values[k, :, :n] >= 0)
+    from slumpwarp import verify
+    assert verify.verify_store(path).ok
+
+
+def test_snapshots_for_every_member_and_the_batching_does_not_matter(tmp_path):
+    paths = []
+    for batch_size in (4, 7):
+        paths.append(tmp_path / f"all{batch_size}.zarr")
+        run_ensemble(tiny_text(batch_size, "times = [1.0, 3.0]"), paths[-1], device="cpu", workers=0,
+                     progress="none")
+    a, b = (storage.open_results(p) for p in paths)
+    assert a.has_snapshots.values.all()
+    for name in ("snapshot_h", "snapshot_u", "snapshot_front", "snapshot_tip"):
+        np.testing.assert_array_equal(a[name].values, b[name].values, err_msg=name)
+    assert np.isfinite(a.snapshot_front.values).all()

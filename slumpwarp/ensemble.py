@@ -286,6 +286,8 @@ class EnsembleSpec:
 
     @property
     def n_batches(self) -> int:
+        if self.batch_size == AUTO_BATCH:
+            raise ParameterError('batch_size = "auto" is resolved by the runner (runner.auto_batch_size)')
         return -(-self.n_members // self.batch_size)
 
     def batch_range(self, batch: int) -> range:
@@ -306,6 +308,8 @@ class EnsembleSpec:
         """sha256 of the file text: a store belongs to exactly one ensemble text."""
         return hashlib.sha256(self.text.encode()).hexdigest()
 
+
+AUTO_BATCH = 0  # EnsembleSpec.batch_size before the runner resolves batch_size = "auto"
 
 TOP_KEYS = ("name", "description", "seed", "members", "batch_size", "numerics", "output",
             "defaults", "case")
@@ -343,7 +347,8 @@ def parse_spec(text: str, source: str = "<string>") -> EnsembleSpec:
     if not isinstance(name, str) or not name.strip():
         raise ParameterError(f"name = {name!r} must be a non-empty string")
     seed = _integer("seed", doc["seed"], 0)
-    batch_size = _integer("batch_size", doc["batch_size"], 1)
+    # "auto": chosen at run time from the device's free memory (runner.auto_batch_size)
+    batch_size = AUTO_BATCH if doc["batch_size"] == "auto" else _integer("batch_size", doc["batch_size"], 1)
     numerics = _parse_numerics(doc.get("numerics", {}))
     output = doc.get("output", {})
     if not isinstance(output, dict):

@@ -24,17 +24,15 @@ import os
 import signal
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Literal
 
 import numpy as np
 
-from . import storage
-from .ensemble import EnsembleSpec, friction_warnings, load_spec, parse_spec, sample_members
-from .parameters import ParameterError  # noqa: F401 - re-exported for the CLI
-from .parameters import MemberParameters, ParameterError
-from . import store_lock, verify
+from . import memory, storage, store_lock, verify
+from .ensemble import AUTO_BATCH, EnsembleSpec, friction_warnings, load_spec, parse_spec, sample_members
+from .parameters import MemberParameters, ParameterError  # ParameterError: re-exported for the CLI
 from .solver import Reason, SolveResult, Status, resolve_device, solve
 
 log = logging.getLogger(__name__)
@@ -171,6 +169,27 @@ def _as_spec(spec_or_path) -> EnsembleSpec:
     return load_spec(spec_or_path)
 
 
+def auto_batch_size(spec, store_path, sample, device: str, workers: int | None, overwrite: bool) -> int:
+    """``batch_size = "auto"``: the batch size of the store being resumed; for a new store the
+    largest batch that uses at most half the device's free memory, capped so one deposit chunk
+    stays under ~256 MB and so every worker gets at least four batches (load balance)."""
+    existing = storage.existing_batch_size(store_path, spec) if not overwrite else None
+    if existing:
+        return existing
+    samples, _ = sample()
+    n_x = storage.Grid.of(spec, samples).n_x
+    num = spec.numerics.numerics
+    n_snap = 0 if spec.snapshots is None else len(spec.snapshots.times)
+    by_memory = memory.max_batch_size(n_x, num.precision, device, n_snapshots=n_snap)
+    itemsize = 4 if num.precision == "float32" else 8
+    by_chunk = max(1, (256 << 20) // (n_x * itemsize))
+    n_workers = 1 if workers == 0 else (workers or default_workers("cuda" if device.startswith("cuda") else "cpu"))
+    by_balance = max(1, -(-spec.n_members // (4 * n_workers)))
+    size = int(min(by_memory, by_chunk, by_balance))
+    log.info("batch_size auto: %d (memory %d, chunk %d, balance %d)", size, by_memory, by_chunk, by_balance)
+    return size
+
+
 def run_ensemble(spec_or_path, store_path, *, device: str | None = "auto", workers: int | None = None,
                  scheduler: str | None = None, progress: Progress | None = None,
                  overwrite: bool = False) -> RunSummary:
@@ -203,9 +222,17 @@ def run_ensemble(spec_or_path, store_path, *, device: str | None = "auto", worke
 
 
 def _run_locked(spec, store_path, device, device_kind, workers, scheduler, progress, overwrite) -> RunSummary:
+    cached = []
+
     def sample():
-        samples = sample_members(spec)
-        return samples, friction_warnings(spec, samples)
+        if not cached:
+            samples = sample_members(spec)
+            cached.append((samples, friction_warnings(spec, samples)))
+        return cached[0]
+
+    if spec.batch_size == AUTO_BATCH:
+        spec = replace(spec, batch_size=auto_batch_size(spec, store_path, sample, device, workers,
+                                                        overwrite))
 
     root = storage.open_store(store_path, spec, sample, device, overwrite=overwrite)
     for line in root.attrs.get("sampling_warnings", []):

@@ -268,6 +268,17 @@ def rewrite_inputs(root: zarr.Group, spec: EnsembleSpec, samples: Samples, rows:
         root["has_snapshots"][rows] = spec.snapshot_mask(samples.member).astype(np.uint8)
 
 
+def existing_batch_size(path: str | Path, spec: EnsembleSpec) -> int | None:
+    """Batch size of the store at ``path`` if it holds this very ensemble (for a resume)."""
+    path = Path(path)
+    if not path.exists():
+        return None
+    root = _existing_store(path)
+    if root is None or root.attrs.get("ensemble_sha256") != spec.fingerprint:
+        return None
+    return int(root.attrs["batch_size"])
+
+
 def open_store(path: str | Path, spec: EnsembleSpec, samples_factory, device: str,
                overwrite: bool = False) -> zarr.Group:
     """The store for ``spec`` at ``path``: reopened for resume when it holds the same ensemble

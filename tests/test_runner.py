@@ -126,3 +126,32 @@ def test_cli_run_status_and_bad_input(tmp_path, cluster, reference):
                        capture_output=True, text=True)
     assert r.returncode == 2
     assert r.stderr.strip().splitlines()[-1].startswith("slumpwarp run: error: unknown key case[0].'slope'")
+
+
+def test_auto_batch_size_is_resolved_once_and_reused_on_resume(tmp_path):
+    """batch_size = "auto": a size from the device's memory and the worker count, stored with
+    the store, and the same size (and result) on a resume whatever the machine says then."""
+    from slumpwarp.runner import run_ensemble
+    from slumpwarp import storage
+
+    text = """
+name = "auto"
+seed = 3
+batch_size = "auto"
+[numerics]
+cells_per_lock = 12
+[[case]]
+name = "a"
+material = "ballotini-100"
+members = 9
+slope_deg = 12.0
+lock_length = 0.1
+lock_height = 0.1
+"""
+    store = tmp_path / "auto.zarr"
+    first = run_ensemble(text, store, device="cpu", workers=0, progress="none")
+    size = int(storage.reopen(store).attrs["batch_size"])
+    assert 1 <= size <= 3  # at least 4 batches for the one in-process worker
+    assert first.batches_total == -(-9 // size)
+    again = run_ensemble(text, store, device="cpu", workers=0, progress="none")
+    assert again.batches_run == 0 and again.batches_skipped == first.batches_total

@@ -81,8 +81,9 @@ def copy_bandwidth(device: str, n_bytes: int) -> float:
 
 
 def time_solver_steps(device: str, shape: str, precision: str, sizes, use_graph: bool = True,
-                      threads: int = 1) -> tuple[float, list[SlumpSolver]]:
-    """Wall time of ``steps`` steps of the steps workload (after a warm-up), and the solvers."""
+                      threads: int = 1, repeats: int = 3) -> tuple[float, list[SlumpSolver]]:
+    """Best wall time of ``steps`` steps of the steps workload over ``repeats`` runs (after a
+    warm-up), and the solvers (which have then made (1 + repeats) * steps steps)."""
     n_members, n_cells, steps = sizes
     members, h0 = steps_members(n_members, n_cells)
     parts = np.array_split(np.arange(n_members), threads)
@@ -96,21 +97,23 @@ def time_solver_steps(device: str, shape: str, precision: str, sizes, use_graph:
     def advance(s):
         s.advance(steps)
 
-    t0 = time.perf_counter()
-    if threads == 1:
-        advance(solvers[0])
-    else:  # CPU launches release the GIL: one thread per slice of members
-        pool = [threading.Thread(target=advance, args=(s,)) for s in solvers]
-        for th in pool:
-            th.start()
-        for th in pool:
-            th.join()
-    wp.synchronize_device(device)
-    wall = time.perf_counter() - t0
+    walls = []
+    for _ in range(repeats):  # the best of a few: other load on the machine only slows a run
+        t0 = time.perf_counter()
+        if threads == 1:
+            advance(solvers[0])
+        else:  # CPU launches release the GIL: one thread per slice of members
+            pool = [threading.Thread(target=advance, args=(s,)) for s in solvers]
+            for th in pool:
+                th.start()
+            for th in pool:
+                th.join()
+        wp.synchronize_device(device)
+        walls.append(time.perf_counter() - t0)
     for s in solvers:
-        if not np.all(s.member_state.step.numpy() == 2 * steps):
+        if not np.all(s.member_state.step.numpy() == (1 + repeats) * steps):
             raise RuntimeError("a member stopped during the throughput run")
-    return wall, solvers
+    return min(walls), solvers
 
 
 def steps_workload(device: str, precisions=("float32", "float64"), shapes=None) -> list[Measurement]:
@@ -157,7 +160,8 @@ def numpy_comparison(precision: str, sizes, warp_measurement: Measurement) -> di
     numpy_baseline.advance(h, q, members.gravity_term, members.friction_term, numerics.dx, numerics.cfl,
                            dtype(numerics.dry_depth), steps)
     wall = time.perf_counter() - t0
-    _, (solver,) = time_solver_steps("cpu", "member", precision, (n_members, n_cells, steps // 2))
+    _, (solver,) = time_solver_steps("cpu", "member", precision, (n_members, n_cells, steps // 2),
+                                     repeats=1)
     # the solver above made 2 * (steps // 2) steps: the same sequence of steps
     same = bool(np.array_equal(solver.h.numpy(), h) and np.array_equal(solver.q.numpy(), q)) \
         if steps % 2 == 0 else None

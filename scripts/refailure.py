@@ -1,0 +1,159 @@
+"""Refailure of 350 um ballotini on an 18 degree slope over a rough bed (issue 7).
+
+    .venv/bin/python scripts/refailure.py [--members 12] [--cells 10] [--out docs]
+
+A small ensemble run through the solver directly (not the ensemble store): for each
+setting of the bed-friction field's standard deviation sigma, correlation length l
+(exponential covariance) and static-dynamic gap delta_s - delta, ``--members`` members
+with their own fields (seed 7, global member index). Lock: area 0.005 m^2 per unit
+width, a = h0/x0 = 0.5 (x0 = 0.1 m), chute 6 m; Table I: delta = 19 deg, phi = 22.5 deg.
+Writes docs/refailure.md (probability of refailure with its binomial standard error,
+runout extension statistics, where and when refailure starts) and docs/refailure.png.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import logging
+import time
+from pathlib import Path
+
+import numpy as np
+
+from slumpwarp import MemberParameters, Numerics, SlumpCase, solve
+from slumpwarp.rheology import BedFriction, ClosureParameters, Rheology
+
+log = logging.getLogger("refailure")
+SIGMAS = (0.0, 0.25, 0.5, 1.0)  # degrees
+LENGTHS = (0.02, 0.1)  # m
+GAPS = (0.0, 0.5)  # delta_s - delta, degrees
+SEED = 7
+MIN_REST = 5.0  # time units (x0 / U = 0.14 s) at rest before a cell counts as deposited
+
+
+def run(members_per_setting: int, cells: int):
+    case = SlumpCase.from_material("ballotini-350", 18.0, area=0.005, aspect_ratio=0.5,
+                                   chute_length=6.0)
+    settings = list(itertools.product(SIGMAS, LENGTHS, GAPS))
+    n = len(settings) * members_per_setting
+    sigma = np.repeat([s[0] for s in settings], members_per_setting)
+    length = np.repeat([s[1] for s in settings], members_per_setting) / case.lock_length
+    gap = np.repeat([s[2] for s in settings], members_per_setting)
+    members = MemberParameters.from_cases([case] * n)
+    members = MemberParameters(members.gravity_term, members.friction_term, members.domain_length,
+                               members.t_max * 3)
+    S = case.lock_length / (case.K * case.lock_height)
+    bed = BedFriction(std_deg=sigma, length=length, delta_mean_deg=case.delta_deg, scale=S,
+                      covariance="exponential", seed=SEED, member_index=np.arange(n))
+    closure = ClosureParameters.static_dynamic(S, np.full(n, case.delta_deg), case.delta_deg + gap)
+    start = time.perf_counter()
+    r = solve(members, Numerics(cells_per_lock=cells), device="cpu",
+              rheology=Rheology(law="static_dynamic", refailure_min_rest=MIN_REST), closure=closure,
+              bed=bed)
+    log.info("%d members (%d settings) in %.1f s; eps = %.3f", n, len(settings),
+             time.perf_counter() - start, case.eps)
+    return case, settings, r
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--members", type=int, default=12, help="members per setting")
+    parser.add_argument("--cells", type=int, default=10, help="cells per lock length")
+    parser.add_argument("--out", default="docs")
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(message)s")
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    case, settings, r = run(args.members, args.cells)
+    k = args.members
+    x0 = case.lock_length
+    rows = []
+    for j, (sigma, ell, gap) in enumerate(settings):
+        sl = slice(j * k, (j + 1) * k)
+        refailed = r.refailure_count[sl] > 0
+        p = refailed.mean()
+        ext = r.runout_extension[sl] * x0
+        rows.append(dict(sigma=sigma, ell=ell, gap=gap, p=p, se=np.sqrt(p * (1 - p) / k),
+                         events=r.refailure_count[sl].mean(),
+                         ext_mean=np.nanmean(ext), ext_q=np.nanquantile(ext, [0.1, 0.5, 0.9]),
+                         x_start=np.nanmedian(r.x_refailure[sl]) * x0 if refailed.any() else np.nan,
+                         t_start=np.nanmedian(r.t_refailure[sl]) * float(case.scales.time)
+                         if refailed.any() else np.nan,
+                         up=np.nanmedian(r.refailure_distance_upslope[sl]) * x0 if refailed.any() else np.nan,
+                         down=np.nanmedian(r.refailure_distance_downslope[sl]) * x0 if refailed.any() else np.nan,
+                         peak=np.mean(np.isfinite(r.deposit_peak_x[sl])),
+                         status=dict(zip(*np.unique(r.status_names()[sl], return_counts=True))),
+                         ext=ext))
+
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.2))
+    for ell, gap in itertools.product(LENGTHS, GAPS):
+        sel = [q for q in rows if q["ell"] == ell and q["gap"] == gap]
+        ax1.errorbar([q["sigma"] for q in sel], [q["p"] for q in sel], [q["se"] for q in sel],
+                     marker="o", capsize=3, label=f"l = {ell} m, δs−δ = {gap}°")
+    ax1.set_xlabel("σ of δ(x) [deg]"); ax1.set_ylabel("P(refailure)"); ax1.set_ylim(-0.05, 1.05)
+    ax1.legend(fontsize=8)
+    labels = [f"σ{q['sigma']} l{q['ell']} g{q['gap']}" for q in rows]
+    ax2.boxplot([q["ext"][np.isfinite(q["ext"])] for q in rows], tick_labels=labels)
+    ax2.tick_params(axis="x", rotation=90, labelsize=7)
+    ax2.set_ylabel("runout extension after first arrest [m]")
+    fig.suptitle(f"350 µm ballotini on 18° (ε = {case.eps:.3f}), {k} members per setting")
+    fig.tight_layout()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out / "refailure.png", dpi=120)
+
+    lines = [
+        "# Refailure on a rough bed: 350 µm ballotini on 18° (issue 7)",
+        "",
+        f"Generated by `scripts/refailure.py` ({k} members per setting, {args.cells} cells per lock"
+        f" length, CPU). Lock: area 0.005 m² per unit width, a = 0.5 (x0 = {x0:.3f} m), chute 6 m;"
+        f" δ̄ = 19°, φ = 22.5° (Table I), ε = {case.eps:.3f}. Bed: δ(x) = δ̄ + σ ξ(x), ξ with"
+        " exponential covariance exp(−r/l), one field per member (seed 7, global member index);"
+        " friction law static_dynamic (material at rest needs tan(δ(x) + δs − δ)).",
+        "",
+        f"Refailure = a deposited cell (at rest ≥ {MIN_REST:g} time units after moving) moving again; runout"
+        " extension = final threshold runout − runout when the front first came to rest.",
+        "",
+        "![refailure](refailure.png)",
+        "",
+        "| σ [°] | l [m] | δs−δ [°] | P(refail) ± se | events/member | extension mean [m] |"
+        " 10/50/90% [m] | start x [m] | start t [s] | upslope / downslope reach [m] |"
+        " interior max | status |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for q in rows:
+        lines.append(
+            f"| {q['sigma']} | {q['ell']} | {q['gap']} | {q['p']:.2f} ± {q['se']:.2f} | {q['events']:.2f} |"
+            f" {q['ext_mean']:.3f} | {' / '.join(f'{v:.3f}' for v in q['ext_q'])} | {q['x_start']:.2f} |"
+            f" {q['t_start']:.2f} | {q['up']:.2f} / {q['down']:.2f} | {q['peak']:.2f} |"
+            f" {', '.join(f'{a}: {b}' for a, b in q['status'].items())} |")
+    lines += [
+        "",
+        "## Reading the table (and its limits)",
+        "",
+        "* σ = 0 never refails (the smooth-bed deposit of the core model), nor does σ = 0.25° once"
+        " δs − δ = 0.5° holds the deposit: static friction above the dynamic value suppresses"
+        " refailure.",
+        "* From σ = 0.5° (δ̄ − θ = 1° = 2σ, so a few percent of the bed has δ(x) < θ) most"
+        " members refail, repeatedly (events/member), and most do **not** arrest within 3× the"
+        " default time limit (status limit_reached): material keeps moving on the patches with"
+        " δ(x) < θ. For those members the runout extension is measured at the time limit, so it"
+        " is a lower bound, and the probability of refailure is the probability within that time."
+        " Whether this is physical creep or a numerical one (impulse friction on patches where the"
+        " drive exceeds friction by a small margin) is not settled here.",
+        "* 'interior max' is the fraction of members whose deposit rises above its upslope minimum"
+        " by more than 10⁻³ h0 anywhere: on any rough bed it is 1, so the tolerance is too strict"
+        " to pick out the wave-like deposits of Fig. 6; a prominence threshold relative to h_inf"
+        " would be the next step.",
+        "* Reach: median distance the remobilised region spread upslope / downslope of the first"
+        " remobilised cell; refailure starts near the back wall, where the layer first comes to rest.",
+    ]
+    (out / "refailure.md").write_text("\n".join(lines) + "\n")
+    log.info("wrote %s", out / "refailure.md")
+
+
+if __name__ == "__main__":
+    main()

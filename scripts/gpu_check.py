@@ -72,12 +72,7 @@ def main():
         for precision in ("float64", "float32"):
             report["results"][f"agreement_{precision}"] = agreement(
                 [0.3, 0.5, 0.7, 1.0], 50, precision, ("cell", "cell_split", "member"))
-        runs = []
-        for precision in ("float32", "float64"):
-            for shape in ("cell", "cell_split", "member"):
-                runs.append(throughput("cuda:0", shape, precision, 4096, 2048, 200))
-                print(json.dumps(runs[-1]), flush=True)
-        report["results"]["throughput"] = runs
+        # throughput: `slumpwarp bench --device cuda` (scripts/gpu_session.sh runs both)
     cpu = [throughput("cpu", shape, "float64", 64, 1024, 20) for shape in ("member", "cell", "cell_split")]
     report["results"]["throughput_cpu"] = cpu
     print(json.dumps(report, indent=1))

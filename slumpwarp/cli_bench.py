@@ -28,11 +28,11 @@ def run_bench(args) -> int:
         sys.stdout.write("\n")
         return 0
     print(f"# {report['card_or_cpu']} ({report['device']}), warp {report['warp']}")
-    print(f"{'variant':<22}{'precision':<10}{'workload':<9}{'updates/s':>12}{'members/s':>12}"
+    print(f"{'variant':<34}{'precision':<10}{'workload':<9}{'updates/s':>12}{'members/s':>12}"
           f"{'wall s':>9}{'of limit':>10}")
     for v in report["variants"]:
         frac = v["fraction_of_bandwidth_limit"]
-        print(f"{v['name']:<22}{v['precision']:<10}{v['workload']:<9}{v['member_cell_updates_per_s']:>12.3g}"
+        print(f"{v['name']:<34}{v['precision']:<10}{v['workload']:<9}{v['member_cell_updates_per_s']:>12.3g}"
               f"{v['members_per_s']:>12.4g}{v['wall_s']:>9.3f}{'' if frac is None else f'{frac:>10.1%}'}")
         if "speedup_vs_numpy_per_core" in v["extra"]:
             e = v["extra"]

@@ -27,6 +27,7 @@ import numpy as np
 import warp as wp
 
 from ..parameters import MemberParameters, Numerics
+from ..rheology import Rheology
 from ..solver import SlumpSolver, init_warp, resolve_device
 from . import numpy_baseline
 
@@ -81,7 +82,8 @@ def copy_bandwidth(device: str, n_bytes: int) -> float:
 
 
 def time_solver_steps(device: str, shape: str, precision: str, sizes, use_graph: bool = True,
-                      threads: int = 1, repeats: int = 3) -> tuple[float, list[SlumpSolver]]:
+                      threads: int = 1, repeats: int = 3,
+                      track_refailure: bool = True) -> tuple[float, list[SlumpSolver]]:
     """Best wall time of ``steps`` steps of the steps workload over ``repeats`` runs (after a
     warm-up), and the solvers (which have then made (1 + repeats) * steps steps)."""
     n_members, n_cells, steps = sizes
@@ -89,7 +91,9 @@ def time_solver_steps(device: str, shape: str, precision: str, sizes, use_graph:
     parts = np.array_split(np.arange(n_members), threads)
     numerics = Numerics(cells_per_lock=CELLS_PER_LOCK, precision=precision, kernel_shape=shape,
                         steps_per_sync=steps if use_graph else steps + 1)
-    solvers = [SlumpSolver(members.subset(p), numerics, device, initial_depth=h0) for p in parts]
+    rheology = Rheology(track_refailure=track_refailure)
+    solvers = [SlumpSolver(members.subset(p), numerics, device, initial_depth=h0, rheology=rheology)
+               for p in parts]
     for s in solvers:
         s.advance(steps)  # warm-up: compile, load, record the graph
     wp.synchronize_device(device)
@@ -126,15 +130,19 @@ def steps_workload(device: str, precisions=("float32", "float64"), shapes=None) 
     out = []
     for precision in precisions:
         itemsize = 4 if precision == "float32" else 8
-        variants = [(s, True, 1) for s in shapes]
+        # (shape, graph replay, threads, refailure bookkeeping)
+        variants = [(s, True, 1, True) for s in shapes]
         if kind == "cuda":
-            variants.append(("cell", False, 1))  # the same launches without graph replay
+            variants.append(("cell", False, 1, True))  # the same launches without graph replay
         else:
-            variants.append(("member", True, 2))  # two threads, one slice each
-        for shape, graph, threads in variants:
-            wall, _ = time_solver_steps(device, shape, precision, sizes, use_graph=graph, threads=threads)
+            variants.append(("member", True, 2, True))  # two threads, one slice each
+        variants.append((shapes[0], True, 1, False))  # without the per-cell refailure arrays
+        for shape, graph, threads, track in variants:
+            wall, _ = time_solver_steps(device, shape, precision, sizes, use_graph=graph, threads=threads,
+                                        track_refailure=track)
             rate = updates / wall
-            name = shape + ("" if graph or kind == "cpu" else "-no-graph") + (f"-{threads}threads" if threads > 1 else "")
+            name = (shape + ("" if graph or kind == "cpu" else "-no-graph")
+                    + (f"-{threads}threads" if threads > 1 else "") + ("" if track else "-no-refailure-tracking"))
             bytes_per = WORDS_PER_UPDATE[shape] * itemsize
             out.append(Measurement(name=name, device=device, precision=precision, workload="steps",
                                    member_cell_updates_per_s=rate, members_per_s=n_members * steps / wall / steps,

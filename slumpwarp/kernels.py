@@ -28,7 +28,7 @@ from typing import Any
 
 import warp as wp
 
-from .physics import (coulomb_friction, friction_threshold, gravity_impulse, hll_flux,
+from .physics import (coulomb_friction, friction_threshold, gravity_impulse,
                       hll_flux_shaped, hysteresis_friction, minmod, mu_i_friction,
                       pouliquen_friction, rest_flux, shaped_wave_speed, velocity, wave_speed)
 
@@ -195,8 +195,6 @@ def interface_flux(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), m: int, i
     f_mom = zero
     if q_b == zero and q_c == zero:
         f_mass, f_mom = rest_flux(h_b, h_c)
-    elif beta == type(h_a)(1.0):
-        f_mass, f_mom = hll_flux(h_left, u_left, h_right, u_right, h_dry)
     else:
         f_mass, f_mom = hll_flux_shaped(h_left, u_left, h_right, u_right, h_dry, beta)
     if i == 0:

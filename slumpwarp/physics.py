@@ -45,47 +45,12 @@ def wave_speed(h: Any, q: Any, h_dry: Any):
 
 
 @wp.func
-def physical_flux_mass(h: Any, u: Any):
-    return h * u
-
-
-@wp.func
-def physical_flux_momentum(h: Any, u: Any):
-    return h * u * u + type(h)(0.5) * h * h
-
-
-@wp.func
 def hll_flux(h_left: Any, u_left: Any, h_right: Any, u_right: Any, h_dry: Any):
-    """HLL flux (mass, momentum) with the dry-front speeds u -/+ 2 sqrt(h) of a dry side.
-
-    With these wave-speed bounds the scheme keeps h >= 0 under CFL <= 1/2
-    (second-order reconstruction)."""
-    zero = type(h_left)(0.0)
-    two = type(h_left)(2.0)
-    if h_left <= h_dry and h_right <= h_dry:
-        return zero, zero
-    c_left = wp.sqrt(wp.max(h_left, zero))
-    c_right = wp.sqrt(wp.max(h_right, zero))
-    s_left = wp.min(u_left - c_left, u_right - c_right)
-    s_right = wp.max(u_left + c_left, u_right + c_right)
-    if h_left <= h_dry:
-        s_left = u_right - two * c_right
-    if h_right <= h_dry:
-        s_right = u_left + two * c_left
-    f_mass_left = physical_flux_mass(h_left, u_left)
-    f_mom_left = physical_flux_momentum(h_left, u_left)
-    f_mass_right = physical_flux_mass(h_right, u_right)
-    f_mom_right = physical_flux_momentum(h_right, u_right)
-    if s_left >= zero:
-        return f_mass_left, f_mom_left
-    if s_right <= zero:
-        return f_mass_right, f_mom_right
-    inv = type(h_left)(1.0) / (s_right - s_left)
-    product = s_left * s_right
-    f_mass = (s_right * f_mass_left - s_left * f_mass_right + product * (h_right - h_left)) * inv
-    f_mom = (s_right * f_mom_left - s_left * f_mom_right
-             + product * (h_right * u_right - h_left * u_left)) * inv
-    return f_mass, f_mom
+    """HLL flux (mass, momentum) of plug flow, with the dry-front speeds u -/+ 2 sqrt(h) of
+    a dry side: :func:`hll_flux_shaped` with beta = 1 (the same bits: every beta factor
+    is an exact multiplication by one). With these wave-speed bounds the scheme keeps
+    h >= 0 under CFL <= 1/2 (second-order reconstruction)."""
+    return hll_flux_shaped(h_left, u_left, h_right, u_right, h_dry, type(h_left)(1.0))
 
 
 @wp.func

@@ -22,7 +22,9 @@ def register(sub) -> None:
     p = sub.add_parser("summarize", help="statistics of an ensemble store, per case and overall",
                        description="Count, mean, standard deviation, quantiles and status counts of "
                                    "h_inf, runout, t_stop and eps (SI units), and which input explains "
-                                   "the variance of h_inf and runout. Lazy dask reductions.")
+                                   "the variance of h_inf and runout; with refailure results, the "
+                                   "probability of refailure and the runout extension per case "
+                                   "(and variant). Lazy dask reductions.")
     p.add_argument("store", metavar="STORE.zarr")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--histograms", action="store_true", help="with --json: include the histograms")
@@ -31,7 +33,8 @@ def register(sub) -> None:
 
     f = sub.add_parser("figures", help="write every figure the store's contents allow (PNG and PDF)",
                        description="Figs. 4 and 5 with the theory, histograms of h_inf and runout, "
-                                   "and deposit profiles per (material, slope) group (Figs. 3, 6).")
+                                   "deposit profiles per (material, slope) group (Figs. 3, 6), and "
+                                   "the probability of refailure per case when the store has it.")
     f.add_argument("store", metavar="STORE.zarr")
     f.add_argument("--outdir", required=True, metavar="DIR")
     f.add_argument("--no-full-model", action="store_true",
@@ -99,7 +102,24 @@ def format_summary(summary) -> str:
                 text = ", ".join(f"{k} {_fmt(s.S1)} (r2 {_fmt(s.r2)})" for k, s in ranked[:3])
                 lines.append(f"  variance of {target} explained (S1): {text}")
     lines.append("\nh_inf, runout, t_stop: arrested members only; eps: every member run.")
+    if summary.refailure is not None:
+        lines += format_refailure(summary.refailure)
     return "\n".join(lines) + "\n"
+
+
+def format_refailure(refailure) -> list[str]:
+    """Lines of the refailure table: P(refailure) and runout extension [m] per (case, variant)."""
+    lines = ["\nrefailure (members run; extension = final runout - runout at the front's first arrest)",
+             f"  {'group':<44} {'n':>6} {'P(refail)':>10} {'se':>7} {'ext n':>6} {'ext mean':>10} "
+             f"{'q05':>10} {'q50':>10} {'q95':>10}"]
+    for g in list(refailure.groups) + [refailure.all]:
+        label = g.case if g.variant is None else f"{g.case} / {g.variant}"
+        e = g.extension
+        lines.append(f"  {label[:44]:<44} {g.members:>6} {_fmt(g.probability):>10} {_fmt(g.standard_error):>7} "
+                     f"{e.count:>6} {_fmt(e.mean):>10} {_fmt(e.q(0.05)):>10} {_fmt(e.q(0.5)):>10} "
+                     f"{_fmt(e.q(0.95)):>10}")
+    lines.append("runout extension in m; members stopped at the time limit count (a lower bound).")
+    return lines
 
 
 def figures_command(args) -> int:

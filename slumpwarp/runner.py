@@ -31,7 +31,8 @@ from typing import Literal
 import numpy as np
 
 from . import memory, storage, store_lock, verify
-from .ensemble import AUTO_BATCH, EnsembleSpec, friction_warnings, load_spec, parse_spec, sample_members
+from .ensemble import (AUTO_BATCH, EnsembleSpec, friction_warnings, load_spec, parse_spec, sample_members,
+                       solve_group_keys, solve_inputs)
 from .parameters import MemberParameters, ParameterError  # ParameterError: re-exported for the CLI
 from .solver import Reason, SolveResult, Status, resolve_device, solve
 
@@ -64,55 +65,91 @@ class RunSummary:
 def run_batch(store_path: str, batch: int, device: str) -> dict:
     """Solve one batch and write it: results, deposit, snapshots, digest, then (last) its flag.
 
-    Members that record snapshots are solved apart from the others (their steps are
-    shortened to land on the snapshot times), so asking for snapshots for some members
-    never changes the results of the rest."""
+    A batch is solved as one solve per group of members sharing a closure variant, a bed
+    covariance and whether they record snapshots (:func:`solve_groups`): members that record
+    snapshots have their steps shortened to land on the snapshot times, and a solve shares
+    one Rheology. Members are independent in the solver, so the split never changes a
+    member's result."""
     t0 = time.perf_counter()
     root = storage.reopen(store_path)
     spec = storage.spec_of(root)
     rows = storage.batch_slice(root, batch)
     inputs = storage.read_inputs(root, rows)
-    numerics = spec.numerics.numerics
-    members = MemberParameters.from_dimensional(
-        inputs["slope_deg"], inputs["lock_length"], inputs["lock_height"], inputs["delta_deg"],
-        inputs["chute_length"], inputs["K"], t_max=numerics.t_max)
-    wants = inputs["has_snapshots"].astype(bool) if "has_snapshots" in inputs else np.zeros(members.n_members, bool)
+    n = rows.stop - rows.start
+    wants = inputs["has_snapshots"].astype(bool) if "has_snapshots" in inputs else np.zeros(n, bool)
     dev = _worker_device(device)
-    snapshot_rows = np.flatnonzero(wants)
-    if not wants.any():
-        result = solve(members, numerics, device=dev)
-    elif wants.all():
-        result = solve(members, numerics, device=dev, snapshot_times=spec.snapshots.times)
-    else:
-        plain = solve(members.subset(~wants), numerics, device=dev)
-        snap = solve(members.subset(wants), numerics, device=dev, snapshot_times=spec.snapshots.times)
-        result = _merge(plain, snap, wants)
-    storage.write_batch(root, batch, result, inputs, snapshot_rows)
+    parts = []
+    for picked, snapshots in solve_groups(spec, inputs, wants):
+        part = {k: v[picked] for k, v in inputs.items()}
+        solver_in = solve_inputs(spec, part, rows.start + picked, t_max=spec.numerics.numerics.t_max)
+        extra = {"snapshot_times": spec.snapshots.times} if snapshots else {}
+        parts.append((picked, solve(solver_in.members, spec.numerics.numerics, device=dev,
+                                    **solver_in.kwargs(), **extra)))
+    result = parts[0][1] if len(parts) == 1 else _merge(parts, n)
+    storage.write_batch(root, batch, result, inputs, np.flatnonzero(wants))
     status = np.asarray(result.status)
-    return {"batch": batch, "members": rows.stop - rows.start, "seconds": time.perf_counter() - t0,
+    return {"batch": batch, "members": n, "seconds": time.perf_counter() - t0,
             "worker": _worker_address(), "status": np.bincount(status, minlength=len(Status)).tolist(),
             "failed": [(int(rows.start + k), Reason(int(result.reason[k])).name.lower())
                        for k in np.flatnonzero(status == Status.FAILED)]}
 
 
-def _merge(plain: SolveResult, snap: SolveResult, wants: np.ndarray) -> SolveResult:
-    """One batch's result from the members without (``plain``) and with snapshots (``snap``,
-    whose ``snapshots`` it keeps)."""
-    n = wants.size
+def solve_groups(spec: EnsembleSpec, inputs: dict, wants: np.ndarray) -> list[tuple[np.ndarray, bool]]:
+    """The solves of one batch: (positions in the batch, record snapshots), one per distinct
+    (variant, bed covariance, snapshots) in batch order of first appearance."""
+    keys = solve_group_keys(spec, inputs) * 2 + wants.astype(np.int64)
+    _, first = np.unique(keys, return_index=True)
+    return [(np.flatnonzero(keys == keys[i]), bool(wants[i])) for i in sorted(first)]
+
+
+def _merge(parts: list[tuple[np.ndarray, SolveResult]], n: int) -> SolveResult:
+    """One batch's result from the results of its solves (``parts``: (positions in the batch,
+    result)), field by field: every (member,) result, the deposit (padded with NaN to the
+    widest grid) and the snapshots of the one part that has them."""
     merged = {}
     for name in storage.RESULTS:
-        a, b = np.asarray(getattr(plain, name)), np.asarray(getattr(snap, name))
-        out = np.empty(n, dtype=np.result_type(a, b))
-        out[~wants], out[wants] = a, b
+        values = [np.asarray(getattr(r, name)) for _, r in parts]
+        out = np.empty(n, dtype=np.result_type(*values))
+        for (picked, _), v in zip(parts, values):
+            out[picked] = v
         merged[name] = out
-    width = max(plain.deposit.shape[1], snap.deposit.shape[1])
+    width = max(r.deposit.shape[1] for _, r in parts)
     deposit = np.full((n, width), np.nan)
-    deposit[~wants, : plain.deposit.shape[1]] = plain.deposit
-    deposit[wants, : snap.deposit.shape[1]] = snap.deposit
-    x = plain.x if plain.x.size >= snap.x.size else snap.x
-    return SolveResult(**merged, x=x, deposit=deposit, precision=plain.precision, device=plain.device,
-                       runout_threshold=plain.runout_threshold, geometry=plain.geometry,
-                       snapshots=snap.snapshots)
+    for picked, r in parts:
+        deposit[picked, : r.deposit.shape[1]] = r.deposit
+    x = max((r.x for _, r in parts), key=lambda a: a.size)
+    with_snapshots = [r for _, r in parts if r.snapshots is not None]
+    if len(with_snapshots) > 1:
+        snapshots = _merge_snapshots([(p, r) for p, r in parts if r.snapshots is not None])
+    else:
+        snapshots = with_snapshots[0].snapshots if with_snapshots else None
+    first = parts[0][1]
+    return SolveResult(**merged, x=x, deposit=deposit, precision=first.precision, device=first.device,
+                       runout_threshold=first.runout_threshold, geometry=first.geometry,
+                       snapshots=snapshots, friction_law=first.friction_law,
+                       shape_factor=first.shape_factor)
+
+
+def _merge_snapshots(parts):
+    """Snapshots of several solves, in the order of their members' positions in the batch
+    (storage.batch_values places them at the sorted positions of the snapshot members)."""
+    from .solver import Snapshots
+    order = np.argsort(np.concatenate([p for p, _ in parts]), kind="stable")
+    width = max(r.snapshots.h.shape[2] for _, r in parts)
+
+    def cat(field, pad):
+        arrays = []
+        for _, r in parts:
+            a = getattr(r.snapshots, field)
+            if pad and a.shape[2] < width:
+                a = np.concatenate([a, np.full(a.shape[:2] + (width - a.shape[2],), np.nan)], axis=2)
+            arrays.append(a)
+        return np.concatenate(arrays)[order]
+
+    s0 = parts[0][1].snapshots
+    x = max((r.snapshots.x for _, r in parts), key=lambda a: a.size)
+    return Snapshots(times=s0.times, x=x, h=cat("h", True), u=cat("u", True), front=cat("front", False),
+                     tip=cat("tip", False))
 
 
 def _worker_device(device: str) -> str:

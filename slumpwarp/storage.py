@@ -39,14 +39,17 @@ from pathlib import Path
 import numpy as np
 import zarr
 
-from .ensemble import EnsembleSpec, Samples, parse_spec
+from .ensemble import BED_INPUTS, CLOSURE_INPUTS, EnsembleSpec, Samples, parse_spec
 from .parameters import ParameterError
 from .solver import Reason, SolveResult, Status
 
 log = logging.getLogger(__name__)
 
 SCHEMA = "slumpwarp-ensemble"
-SCHEMA_VERSION = 2  # 2: batch_digest, snapshots
+SCHEMA_VERSION = 3  # 2: batch_digest, snapshots; 3: refailure results, closure inputs, variants
+# versions a run may resume: a version-2 store lacks the arrays of version 3, and every
+# reader and writer keys off which arrays the store has
+RESUMABLE_VERSIONS = (2, 3)
 
 
 class StoreError(ParameterError):
@@ -96,6 +99,15 @@ INPUTS = {
     "eps": ("float64", "1", "friction number eps, real cube root of eq. 2.10 (< 0 where delta < theta)"),
 }
 
+TIME_UNITS = "x0/sqrt(K g cos(theta) h0)"
+
+# closure and bed inputs, stored only when the ensemble uses them (EnsembleSpec.closure_inputs):
+# name: (units, long name); float64 (member,), NaN where the member's law does not use it
+CLOSURE_INPUT_ATTRS = {**{k: (ci.units, ci.long_name) for k, ci in CLOSURE_INPUTS.items()},
+                       **{name: (units, long_name) for name, units, long_name in BED_INPUTS.values()}}
+VARIANT_ARRAYS = ("variant_name", "variant_law", "variant_shape_factor", "variant_refailure_min_rest",
+                  "variant_t_max_factor")
+
 # name: (dtype, fill value, units, long name). All (member,), chunked by batch; dimensionless units
 # of the paper: lengths / x0, depths / h0, times / (x0 / sqrt(K g cos(theta) h0)).
 RESULTS = {
@@ -112,6 +124,18 @@ RESULTS = {
     "steps": ("int64", -1, "1", "time steps taken (-1: not run)"),
     "status": ("int8", -1, "1", "solver status (-1: not run)"),
     "reason": ("int8", -1, "1", "why the member stopped (-1: not run)"),
+    # refailure detection and the front's first arrest (SolveResult.REFAILURE_FIELDS)
+    "refailure_count": ("int32", -1, "1", "times a deposited region started moving again (-1: not run)"),
+    "t_refailure": ("float64", np.nan, TIME_UNITS, "start of the first refailure (NaN: none)"),
+    "x_refailure": ("float64", np.nan, "x0", "centre of the first remobilised cell (NaN: no refailure)"),
+    "refailure_x_min": ("float64", np.nan, "x0", "upslope edge reached by the first refailure's region"),
+    "refailure_x_max": ("float64", np.nan, "x0", "downslope edge reached by the first refailure's region"),
+    "t_refailure_end": ("float64", np.nan, TIME_UNITS, "time the first refailure's region came to rest"),
+    "runout_first_arrest": ("float64", np.nan, "x0", "threshold runout when the front first came to rest"),
+    "t_first_arrest": ("float64", np.nan, TIME_UNITS, "time the front first came to rest"),
+    "runout_extension": ("float64", np.nan, "x0", "final runout minus runout_first_arrest"),
+    "deposit_peak_x": ("float64", np.nan, "x0", "position of the deposit's highest interior maximum (NaN: none)"),
+    "deposit_peak_rise": ("float64", np.nan, "h0", "rise of that maximum above the deposit upslope of it"),
 }
 
 # name: (units, long name); (member, time, x) in the run precision, chunks (batch_size, 1, n_x)
@@ -120,7 +144,6 @@ SNAPSHOT_PROFILES = {"snapshot_h": ("h0", "depth h/h0 at the snapshot times"),
 # name: (units, long name); (member, time) float64, chunks (batch_size, n_time)
 SNAPSHOT_POSITIONS = {"snapshot_front": ("x0", "front: far edge of the last cell deeper than runout_threshold"),
                       "snapshot_tip": ("x0", "tip: far edge of the wetted region (h > h_dry)")}
-TIME_UNITS = "x0/sqrt(K g cos(theta) h0)"
 
 CASE_ARRAYS = ("case_name", "case_material", "case_slope_deg", "case_aspect_ratio",
                "case_members", "case_first_member")
@@ -204,6 +227,26 @@ def create_template(path: str | Path, spec: EnsembleSpec, samples: Samples, grid
         fill = -1 if dtype.startswith("int") else np.nan
         _array(root, name, (n,), (b,), dtype, fill, ["member"],
                {"long_name": long_name, "units": units, "role": "input"})
+    for name in spec.closure_inputs:
+        units, long_name = CLOSURE_INPUT_ATTRS[name]
+        _array(root, name, (n,), (b,), "float64", np.nan, ["member"],
+               {"long_name": long_name + " (NaN: not used by the member's law)", "units": units,
+                "role": "input"})
+    if spec.has_variants:
+        _array(root, "variant", (n,), (b,), "int32", -1, ["member"],
+               {"long_name": "index of the member's closure variant along dimension variant",
+                "units": "1", "role": "input"})
+        n_var = spec.n_variants
+        for name, dtype, fill, attrs in (
+                ("variant_name", str, "", {"long_name": "variant name"}),
+                ("variant_law", str, "", {"long_name": "friction law (slumpwarp.rheology.FrictionLaw)"}),
+                ("variant_shape_factor", "float64", np.nan, {"long_name": "momentum shape factor beta",
+                                                             "units": "1"}),
+                ("variant_refailure_min_rest", "float64", np.nan,
+                 {"long_name": "rest time before a cell counts as deposited", "units": TIME_UNITS}),
+                ("variant_t_max_factor", "float64", np.nan,
+                 {"long_name": "time limit / default time limit", "units": "1"})):
+            _array(root, name, (n_var,), (n_var,), dtype, fill, ["variant"], attrs)
     for name, (dtype, fill, units, long_name) in RESULTS.items():
         attrs = {"long_name": long_name, "units": units, "role": "result"}
         if name in ("status", "reason"):
@@ -254,6 +297,14 @@ def write_inputs(root: zarr.Group, spec: EnsembleSpec, samples: Samples, grid: G
     root["case_first_member"][:] = offsets[:-1]
     for name in INPUTS:
         root[name][:] = getattr(samples, name)
+    _write_closure_inputs(root, spec, samples, slice(None))
+    if spec.has_variants:
+        variants = spec.variants
+        root["variant_name"][:] = np.array([v.name for v in variants])
+        root["variant_law"][:] = np.array([v.rheology.law for v in variants])
+        root["variant_shape_factor"][:] = np.array([v.rheology.shape_factor for v in variants])
+        root["variant_refailure_min_rest"][:] = np.array([v.rheology.refailure_min_rest for v in variants])
+        root["variant_t_max_factor"][:] = np.array([v.t_max_factor for v in variants])
     if spec.snapshots is not None:
         root["time"][:] = np.asarray(spec.snapshots.times)
         root["has_snapshots"][:] = spec.snapshot_mask(samples.member).astype(np.uint8)
@@ -264,8 +315,16 @@ def rewrite_inputs(root: zarr.Group, spec: EnsembleSpec, samples: Samples, rows:
     """Write the seeded inputs of ``rows`` again (repair of damaged input chunks)."""
     for name in INPUTS:
         root[name][rows] = getattr(samples, name)
+    _write_closure_inputs(root, spec, samples, rows)
     if spec.snapshots is not None:
         root["has_snapshots"][rows] = spec.snapshot_mask(samples.member).astype(np.uint8)
+
+
+def _write_closure_inputs(root: zarr.Group, spec: EnsembleSpec, samples: Samples, rows: slice) -> None:
+    for name in spec.closure_inputs:
+        root[name][rows] = samples.closure[name]
+    if spec.has_variants:
+        root["variant"][rows] = samples.variant
 
 
 def existing_batch_size(path: str | Path, spec: EnsembleSpec) -> int | None:
@@ -296,7 +355,7 @@ def open_store(path: str | Path, spec: EnsembleSpec, samples_factory, device: st
         same = ours and root.attrs.get("ensemble_sha256") == spec.fingerprint
         if same and not overwrite and root.attrs.get("inputs_complete", False):
             version = root.attrs.get("schema_version")
-            if version != SCHEMA_VERSION:
+            if version not in RESUMABLE_VERSIONS:
                 raise StoreError(f"output {str(path)!r} was written with store schema version {version} "
                                  f"(this is version {SCHEMA_VERSION}); pass --overwrite to rebuild it")
             _note_device(root, device)
@@ -354,13 +413,15 @@ def batch_slice(root: zarr.Group, batch: int) -> slice:
 
 
 def input_names(root: zarr.Group) -> list[str]:
-    """The (member,) input arrays of the store (the snapshot flag too when present)."""
-    return list(INPUTS) + (["has_snapshots"] if "has_snapshots" in root else [])
+    """The (member,) input arrays of the store: the sampled inputs, the closure inputs and the
+    variant index when the ensemble uses them, the snapshot flag when present."""
+    extra = [n for n in list(CLOSURE_INPUT_ATTRS) + ["variant"] if n in root]
+    return list(INPUTS) + extra + (["has_snapshots"] if "has_snapshots" in root else [])
 
 
 def result_names(root: zarr.Group) -> list[str]:
-    """Every array a batch writes, along ``member``."""
-    names = list(RESULTS) + (["deposit"] if "deposit" in root else [])
+    """Every array a batch writes, along ``member`` (a version-2 store has no refailure results)."""
+    names = [n for n in RESULTS if n in root] + (["deposit"] if "deposit" in root else [])
     if "time" in root:
         names += list(SNAPSHOT_PROFILES) + list(SNAPSHOT_POSITIONS)
     return names
@@ -400,7 +461,8 @@ def batch_values(root: zarr.Group, batch: int, result: SolveResult, snapshot_row
     positions ``snapshot_rows`` of the batch (default: all of them)."""
     rows = batch_slice(root, batch)
     n = rows.stop - rows.start
-    out = {name: np.asarray(getattr(result, name)).astype(RESULTS[name][0]) for name in RESULTS}
+    out = {name: np.asarray(getattr(result, name)).astype(RESULTS[name][0]) for name in RESULTS
+           if name in root}
     if "deposit" in root:
         out["deposit"] = _padded(result.deposit, root["deposit"].shape[1], root["deposit"].dtype,
                                  batch, "deposit")

@@ -6,9 +6,10 @@
 
 Every batch marked done must be readable (every chunk decodes), must hash to
 the digest it wrote (any changed, deleted or truncated chunk fails), must hold
-a status and a step count for each member, and its stored ``eps3`` must be the
-F - G recomputed from the stored inputs. For every member, stored inputs must
-equal a fresh sample from the stored ensemble text and seed, and ``K`` and
+a status and a step count (and a refailure count) for each member, and its stored
+``eps3`` must be the F - G recomputed from the stored inputs (with the friction law's base
+angle, ensemble.solve_inputs). For every member, stored inputs (closure, bed and
+variant inputs included) must equal a fresh sample from the stored ensemble text and seed, and ``K`` and
 ``eps`` must equal eq. 2.11 and 2.10 recomputed from the stored delta, phi,
 theta, x0 and h0.
 """
@@ -23,8 +24,8 @@ import numpy as np
 import zarr
 
 from . import storage
-from .ensemble import sample_members
-from .parameters import MemberParameters, ParameterError, earth_pressure_coefficient, eps_cubed
+from .ensemble import sample_members, solve_group_keys, solve_inputs
+from .parameters import ParameterError, earth_pressure_coefficient, eps_cubed
 from .solver import Reason, Status
 
 log = logging.getLogger(__name__)
@@ -72,6 +73,11 @@ def _consistency(root, spec, batch: int, inputs: dict, expected) -> str | None:
     for name in storage.INPUTS:
         if not np.array_equal(inputs[name], getattr(expected, name), equal_nan=True):
             return f"input {name} differs from the sample of the stored seed"
+    for name in spec.closure_inputs:
+        if name not in inputs or not np.array_equal(inputs[name], expected.closure[name], equal_nan=True):
+            return f"input {name} differs from the sample of the stored seed"
+    if spec.has_variants and ("variant" not in inputs or not np.array_equal(inputs["variant"], expected.variant)):
+        return "input variant differs from the ensemble's variant layout"
     if "has_snapshots" in inputs and not np.array_equal(
             inputs["has_snapshots"], spec.snapshot_mask(expected.member).astype(np.uint8)):
         return "input has_snapshots differs from the ensemble's snapshot request"
@@ -100,14 +106,20 @@ def _batch_problem(root, spec, batch: int, values: dict) -> str | None:
         return "a member has no final status"
     if not np.all(np.isin(reason, [int(r) for r in Reason])) or np.any(steps < 0):
         return "a member has no reason or step count"
-    try:
-        members = MemberParameters.from_dimensional(
-            values["slope_deg"], values["lock_length"], values["lock_height"], values["delta_deg"],
-            values["chute_length"], values["K"], t_max=1.0)
-    except ParameterError as err:
-        return f"inputs out of range ({err})"
-    if not np.array_equal(members.eps3, values["eps3"]):
-        return "eps3 differs from F - G recomputed from the stored inputs"
+    if "refailure_count" in values and np.any(values["refailure_count"] < 0):
+        return "a member has no refailure count"
+    inputs = {name: values[name] for name in storage.input_names(root)}
+    rows = storage.batch_slice(root, batch)
+    keys = solve_group_keys(spec, inputs)
+    for key in np.unique(keys):
+        picked = np.flatnonzero(keys == key)
+        try:
+            members = solve_inputs(spec, {k: v[picked] for k, v in inputs.items()}, rows.start + picked,
+                                   t_max=1.0).members
+        except ParameterError as err:
+            return f"inputs out of range ({err})"
+        if not np.array_equal(members.eps3, values["eps3"][picked]):
+            return "eps3 differs from F - G recomputed from the stored inputs"
     return None
 
 
@@ -130,7 +142,7 @@ def verify_store(path_or_root, *, resample: bool = True) -> VerifyReport:
             try:
                 values[name] = root[name][rows]
             except Exception as err:  # noqa: BLE001 - a chunk that does not decode, whatever the codec says
-                if name in storage.INPUTS or name == "has_snapshots":
+                if name in storage.input_names(root):
                     report.damaged_inputs.append(batch)
                 if done[batch]:
                     report.damaged[batch] = f"{name}: unreadable ({type(err).__name__})"

@@ -21,7 +21,7 @@ from matplotlib.figure import Figure
 from .profiles import DepositProfiles
 from .reference import (FullModelCurve, RescaledSolution, h_inf_asymptote, runout_mass_conservation,
                         runout_model)
-from .statistics import QUANTITIES, GroupStatistics, Summary
+from .statistics import QUANTITIES, GroupStatistics, RefailureSummary, Summary
 
 log = logging.getLogger(__name__)
 
@@ -194,4 +194,25 @@ def histograms(summary: Summary, quantity: str) -> Figure:
     for ax in axes[len(cases):]:
         ax.set_axis_off()
     fig.suptitle(f"{summary.ensemble_name}: {q.long_name} ({q.members} members; line: median)", fontsize=9)
+    return fig
+
+
+def refailure_probability(refailure: RefailureSummary) -> Figure:
+    """Probability of refailure per case (one series per variant), bars one standard error."""
+    fig = _figure(max(6.0, 0.5 * len(refailure.groups) + 2.0), 4.5)
+    ax = fig.add_subplot()
+    cases = list(dict.fromkeys(g.case for g in refailure.groups))
+    variants = list(refailure.variants) if refailure.variants is not None else [None]
+    width = 0.8 / len(variants)
+    for j, variant in enumerate(variants):
+        sel = [g for g in refailure.groups if g.variant == variant]
+        x = np.array([cases.index(g.case) for g in sel]) + (j - (len(variants) - 1) / 2) * width
+        ax.errorbar(x, [g.probability for g in sel], yerr=[g.standard_error for g in sel], fmt="o",
+                    capsize=3, label=variant)
+    ax.set_xticks(range(len(cases)), cases, rotation=45, ha="right", fontsize=8)
+    ax.set_ylim(-0.05, 1.05)
+    ax.set_ylabel("P(refailure)")
+    ax.set_title("Probability of refailure per case (bars: one standard error)")
+    if refailure.variants is not None:
+        ax.legend(title="variant", fontsize=8)
     return fig

@@ -29,8 +29,9 @@ def _slug(text: str) -> str:
 
 def write_store_figures(ds: xr.Dataset, outdir: str | Path, *, summary: statistics.Summary | None = None,
                         full_model: bool = True, profile_groups=None, device: str = "cpu") -> FigureReport:
-    """Figs. 4 and 5, the histograms of h_inf and runout, and a deposit-profile figure per
-    (material, slope) group (Figs. 3 and 6 are two such groups), as PNG and PDF in ``outdir``.
+    """Figs. 4 and 5, the histograms of h_inf and runout, a deposit-profile figure per
+    (material, slope) group (Figs. 3 and 6 are two such groups) and, when the store has the
+    refailure results, the probability of refailure per case, as PNG and PDF in ``outdir``.
 
     Skipped, with the reason in the report: everything but the status counts when no member
     arrested; the profiles when the store has no deposits. ``full_model``: add the full-model
@@ -45,6 +46,8 @@ def write_store_figures(ds: xr.Dataset, outdir: str | Path, *, summary: statisti
         figures.save_figure(fig, outdir / stem)
         report.written.append(outdir / stem)
 
+    if summary.refailure is not None:
+        save(figures.refailure_probability(summary.refailure), "refailure_probability")
     if summary.n_arrested == 0:
         for name in ("fig4_h_inf", "fig5_runout", "hist_h_inf", "hist_runout", "deposit_profiles"):
             report.skipped[name] = "no arrested member"

@@ -22,6 +22,13 @@ into one chunk (8 bytes a member) and passed to ``np.nanpercentile``;
 approximate above that (``dask.array.percentile``, which merges per-chunk
 percentiles). ``GroupStatistics.quantile_method`` says which was used.
 
+Refailure (stores with the refailure results, ``summarize_refailure``): per (case,
+variant) group and over all members, the probability of refailure (refailure_count > 0)
+among the members run (status >= 0), its standard error (p (1 - p) / n)^(1/2), and the
+distribution of ``runout_extension`` [m] (final runout minus the runout when the front
+first came to rest, times x0) over the members run whose front came to rest (finite
+value). Members stopped at the time limit are in both (their extension is a lower bound).
+
 Sensitivity (which sampled input explains the variance of h_inf and runout):
 ``S1``, a first-order variance-based (Sobol) index estimated as the bias-
 corrected correlation ratio: the input's range is cut into equal-width bins,
@@ -178,6 +185,7 @@ class Summary:
     cases: tuple[GroupStatistics, ...]
     all: GroupStatistics
     attrs: dict = field(default_factory=dict)
+    refailure: "RefailureSummary | None" = None  # when the store has the refailure results
 
     @property
     def n_arrested(self) -> int:
@@ -188,6 +196,7 @@ class Summary:
                 "quantiles": list(QUANTILES), "std_ddof": 1,
                 "membership": {n: q.members for n, q in QUANTITIES.items()},
                 "cases": [c.to_dict(histogram) for c in self.cases], "all": self.all.to_dict(histogram),
+                **({"refailure": self.refailure.to_dict()} if self.refailure is not None else {}),
                 **{k: self.attrs[k] for k in ("seed", "precision", "device", "cells_per_lock") if k in self.attrs}}
 
 
@@ -401,7 +410,8 @@ def summarize(ds: xr.Dataset, *, quantile_method: QuantileMethod = "auto",
         out.append(_group(g, name, r, meta, m, s, quantiles[g], exact[g], hist_edges, input_names, sens))
     attrs = dict(ds.attrs)
     return Summary(ensemble_name=str(attrs.get("ensemble_name", "")), store=store,
-                   cases=tuple(out[:-1]), all=out[-1], attrs=attrs)
+                   cases=tuple(out[:-1]), all=out[-1], attrs=attrs,
+                   refailure=summarize_refailure(ds, quantile_method=quantile_method))
 
 
 def _quantiles(table: da.Array, exact: bool) -> da.Array:
@@ -479,3 +489,116 @@ def quantity_values(ds: xr.Dataset, name: str, rows: slice | None = None) -> da.
     """One quantity's lazy (member,) values (NaN outside its membership) for ``rows``."""
     v = member_quantities(ds)[name]
     return v if rows is None else v[rows]
+
+
+# --------------------------------------------------------------------------- refailure
+
+REFAILURE_COLUMNS = ("refailed", "runout_extension")
+EXTENSION = Quantity("m", "runout extension after the front's first arrest", "run")
+
+
+@dataclass(frozen=True)
+class RefailureStatistics:
+    """Refailure in one (case, variant) group, or over all members (case "all").
+
+    ``members``: members run (status >= 0); ``refailed``: those with refailure_count > 0;
+    ``probability`` = refailed / members, ``standard_error`` = (p (1 - p) / members)^(1/2);
+    ``extension``: runout_extension [m] over the members run with a finite value."""
+
+    case: str
+    variant: str | None
+    members: int
+    refailed: int
+    probability: float
+    standard_error: float
+    extension: QuantityStatistics
+
+    def to_dict(self) -> dict:
+        out = {"case": self.case, "members_run": self.members, "refailed": self.refailed,
+               "probability": _num(self.probability), "standard_error": _num(self.standard_error),
+               "runout_extension": self.extension.to_dict(EXTENSION.units, EXTENSION.members, False)}
+        if self.variant is not None:
+            out["variant"] = self.variant
+        return out
+
+
+@dataclass(frozen=True)
+class RefailureSummary:
+    groups: tuple[RefailureStatistics, ...]  # (case, variant) in store order
+    all: RefailureStatistics
+    variants: tuple[str, ...] | None  # None: the ensemble has no [[variant]] tables
+
+    def to_dict(self) -> dict:
+        return {"groups": [g.to_dict() for g in self.groups], "all": self.all.to_dict()}
+
+
+def _refailure_block(status, count, extension, x0) -> np.ndarray:
+    """One chunk -> (member, 2): refailed (1/0) and runout extension [m], NaN if not run."""
+    run = status >= 0
+    refailed = np.where(run, (count > 0).astype(float), np.nan)
+    ext = np.where(run, extension * x0, np.nan)
+    return np.stack([refailed, ext], axis=1)
+
+
+def refailure_table(ds: xr.Dataset) -> da.Array:
+    """Lazy (member, 2) table of REFAILURE_COLUMNS (one task per member chunk)."""
+    arrays = [_dask(ds[n]) for n in ("status", "refailure_count", "runout_extension", "lock_length")]
+    chunks = arrays[0].chunks[0]
+    arrays = [a.rechunk((chunks,)) for a in arrays]
+    return da.map_blocks(_refailure_block, *arrays, new_axis=1, chunks=(chunks, (2,)), dtype=float)
+
+
+def summarize_refailure(ds: xr.Dataset, *, quantile_method: QuantileMethod = "auto") -> RefailureSummary | None:
+    """Refailure statistics per (case, variant) and overall (see the module docstring); None
+    when the store has no refailure results. One pass of per-chunk moments (the probability
+    is the mean of the 0/1 column) and the quantiles of the extension."""
+    if "refailure_count" not in ds or "runout_extension" not in ds:
+        return None
+    table = refailure_table(ds)
+    chunks = table.chunks[0]
+    cases = case_table(ds)
+    has_variants = "variant" in ds
+    names = [str(v) for v in ds["variant_name"].values] if has_variants else [None]
+    V = len(names)
+    case = _dask(ds["case_index"]).rechunk((chunks,)).astype(np.int64)
+    group = case * V + (_dask(ds["variant"]).rechunk((chunks,)).astype(np.int64) if has_variants else 0)
+    status = _dask(ds["status"]).rechunk((chunks,))
+    none = da.zeros((table.shape[0], 0), chunks=(chunks, 0))
+    n_group = len(cases) * V
+    parts = [dask.delayed(_moments_block)(t, x, g, st, n_group) for t, x, g, st in
+             zip(table.to_delayed().ravel(), none.to_delayed().ravel(), group.to_delayed().ravel(),
+                 status.to_delayed().ravel())]
+    rows = []
+    for meta in cases:
+        r, per = meta["rows"], (meta["rows"].stop - meta["rows"].start) // V
+        rows += [slice(r.start + v * per, r.start + (v + 1) * per) for v in range(V)]
+    rows.append(slice(0, ds.sizes["member"]))
+    exact = [quantile_method == "exact" or (quantile_method == "auto" and r.stop - r.start
+                                            <= EXACT_QUANTILE_MAX_MEMBERS) for r in rows]
+    quantiles = [_quantiles(table[r, 1:], e) for r, e in zip(rows, exact)]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        m, quantiles = dask.compute(dask.delayed(_combine_moments)(parts), quantiles)
+    out = []
+    for g, r in enumerate(rows):
+        name = cases[g // V]["name"] if g < n_group else "all"
+        variant = names[g % V] if g < n_group else None
+        out.append(_refailure_group(m, g, name, variant, np.asarray(quantiles[g])[:, 0]))
+    return RefailureSummary(groups=tuple(out[:-1]), all=out[-1],
+                            variants=tuple(names) if has_variants else None)
+
+
+def _refailure_group(m, g, name, variant, quantiles) -> RefailureStatistics:
+    n = int(m["n"][g, 0])
+    p = float(m["mean"][g, 0]) if n else math.nan
+    count = int(m["n"][g, 1])
+    if count:
+        ext = QuantityStatistics(count, float(m["mean"][g, 1]),
+                                 math.sqrt(m["M2"][g, 1] / (count - 1)) if count > 1 else math.nan,
+                                 float(m["min"][g, 1]), float(m["max"][g, 1]),
+                                 {q: float(v) for q, v in zip(QUANTILES, quantiles)}, None)
+    else:
+        ext = QuantityStatistics(0, math.nan, math.nan, math.nan, math.nan, {q: math.nan for q in QUANTILES}, None)
+    return RefailureStatistics(case=name, variant=variant, members=n, refailed=int(round(p * n)) if n else 0,
+                               probability=p, standard_error=math.sqrt(p * (1 - p) / n) if n else math.nan,
+                               extension=ext)

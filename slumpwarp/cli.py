@@ -44,6 +44,9 @@ def main(argv: list[str] | None = None) -> int:
         return int(args.func(args) or 0)
     except (ParameterError, UsageError) as err:
         print(f"slumpwarp {args.command}: error: {err}", file=sys.stderr)
+        # zarr's I/O tasks still pending after a failed write (a full disk) are reported by
+        # asyncio when the interpreter exits, with tracebacks: noise after the one-line error
+        logging.getLogger("asyncio").setLevel(logging.CRITICAL)
         return 2
     except KeyboardInterrupt:
         print(f"slumpwarp {args.command}: interrupted", file=sys.stderr)

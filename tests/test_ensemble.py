@@ -5,9 +5,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from slumpwarp.ensemble import (LogNormal, Normal, TruncatedNormal, Uniform, friction_warnings,
-                                load_spec, member_uniforms, parse_distribution, parse_spec,
-                                sample_members)
+from slumpwarp.distributions import LogNormal, Normal, TruncatedNormal, Uniform, parse_distribution
+from slumpwarp.ensemble import friction_warnings, load_spec, member_uniforms, parse_spec, sample_members
 from slumpwarp.parameters import MATERIALS, ParameterError
 
 from ensemble_fixtures import tiny_text

@@ -14,7 +14,7 @@ from slumpwarp.cli_analysis import format_summary
 from slumpwarp.ensemble import Samples, parse_spec, sample_members, solve_group_keys, solve_inputs
 from slumpwarp.parameters import ParameterError
 from slumpwarp.runner import run_ensemble
-from slumpwarp.solver import Status, solve
+from slumpwarp.solver import solve
 
 from ensemble_fixtures import tiny_text
 

@@ -1,7 +1,6 @@
 """Each @wp.func alone against a NumPy oracle."""
 
 import numpy as np
-import pytest
 import warp as wp
 
 from slumpwarp import physics

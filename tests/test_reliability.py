@@ -10,14 +10,12 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
 import zarr
 
 from slumpwarp import cli, runner, storage, store_lock, verify
-from slumpwarp.ensemble import parse_spec
 from slumpwarp.parameters import MemberParameters, Numerics, ParameterError
 from slumpwarp.runner import run_ensemble
 from slumpwarp.solver import Reason, Status, solve

@@ -17,6 +17,7 @@ from __future__ import annotations
 import logging
 import math
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Literal
 
 import numpy as np
@@ -183,8 +184,9 @@ class SlumpCase:
                    phi_deg=mat.phi_deg if phi_deg is None else phi_deg,
                    material=material, **kwargs)
 
-    @property
+    @cached_property
     def K(self) -> float:
+        """Eq. 2.11 (or the fixed value), computed once: its delta > phi warning is logged once."""
         return float(earth_pressure_coefficient(self.phi_deg, self.delta_deg, self.K_mode, self.K_value))
 
     @property

@@ -88,12 +88,15 @@ class SolveResult:
 
     Arrays have shape (member,) except ``deposit`` (member, cell), the final
     depth profile (NaN beyond a member's chute end), on cell centres ``x``.
-    ``h_inf``: depth at the back wall x = 0 (see :func:`wall_depth`); ``runout``: far edge of the last cell deeper than
-    ``runout_threshold``; ``runout_mass99``: position that holds 99% of the mass
-    in the chute; ``t_wall_arrest``: time the back-wall cell last came to rest
-    (the end of the last step that changed the wall cell's depth or velocity; NaN if none did); ``t_stop``: time the whole layer came to rest
-    (NaN if it did not); ``mass_error``: (mass in chute + mass out - initial) / initial;
-    ``mass_left``: fraction of the mass that passed the chute end.
+
+    * ``h_inf``: depth at the back wall x = 0 (see :func:`wall_depth`);
+    * ``runout``: far edge of the last cell deeper than ``runout_threshold``;
+    * ``runout_mass99``: position that holds 99% of the mass in the chute;
+    * ``t_wall_arrest``: the end of the last step that changed the back-wall cell's
+      depth or velocity (NaN if none did);
+    * ``t_stop``: time the whole layer came to rest (NaN if it did not);
+    * ``mass_error``: (mass in chute + mass out - initial) / initial;
+    * ``mass_left``: fraction of the mass that passed the chute end.
     """
 
     eps3: np.ndarray

@@ -20,10 +20,6 @@ from .api import member_records
 from .parameters import MATERIALS, MemberParameters, Numerics, ParameterError, SlumpCase
 from .solver import solve
 
-RESULT_KEYS = ("eps", "h_inf", "runout", "runout_mass99", "t_wall_arrest", "t_stop",
-               "mass_error", "status")
-
-
 def add_numerics_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--cells-per-lock", type=int, default=100, help="grid cells per lock length")
     p.add_argument("--cfl", type=float, default=0.45, help="CFL number, in (0, 0.5]")

@@ -97,13 +97,18 @@ def fig4_h_inf(summary: Summary, curve: FullModelCurve | None = None) -> Figure:
     if curve is not None and curve.eps.size:
         ax.plot(curve.eps ** 2, curve.h_inf_over_h0, "k--", lw=1.2,
                 label=f"full model ({curve.cells_per_lock} cells/lock)")
-    ax.set_xlabel(r"$\epsilon^2$")
-    ax.set_ylabel(r"$h_\infty / h_0$")
+    _finish_case_axes(ax, r"$\epsilon^2$", r"$h_\infty / h_0$", summary.ensemble_name, n)
+    return fig
+
+
+def _finish_case_axes(ax, xlabel: str, ylabel: str, ensemble_name: str, n_cases: int) -> None:
+    """Labels, origin-anchored limits, title and legend shared by Figs. 4 and 5."""
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
     ax.set_xlim(left=0.0)
     ax.set_ylim(bottom=0.0)
-    ax.set_title(f"{summary.ensemble_name}: {n} cases, median and 5-95% of arrested members", fontsize=9)
+    ax.set_title(f"{ensemble_name}: {n_cases} cases, median and 5-95% of arrested members", fontsize=9)
     ax.legend(fontsize=8)
-    return fig
 
 
 def fig5_runout(summary: Summary, curve: FullModelCurve | None = None) -> Figure:
@@ -119,12 +124,7 @@ def fig5_runout(summary: Summary, curve: FullModelCurve | None = None) -> Figure
     if curve is not None and curve.eps.size:
         ax.plot(curve.eps, curve.runout_eps3, "k--", lw=1.0,
                 label=f"full model, depth threshold ({curve.cells_per_lock} cells/lock)")
-    ax.set_xlabel(r"$\epsilon$")
-    ax.set_ylabel(r"$x_\infty \epsilon^3 / x_0$")
-    ax.set_xlim(left=0.0)
-    ax.set_ylim(bottom=0.0)
-    ax.set_title(f"{summary.ensemble_name}: {n} cases, median and 5-95% of arrested members", fontsize=9)
-    ax.legend(fontsize=8)
+    _finish_case_axes(ax, r"$\epsilon$", r"$x_\infty \epsilon^3 / x_0$", summary.ensemble_name, n)
     return fig
 
 

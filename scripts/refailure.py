@@ -115,7 +115,12 @@ def main(argv=None) -> None:
         " friction law static_dynamic (material at rest needs tan(δ(x) + δs − δ)).",
         "",
         f"Refailure = a deposited cell (at rest ≥ {MIN_REST:g} time units after moving) moving again; runout"
-        " extension = final threshold runout − runout when the front first came to rest.",
+        " extension = final threshold runout − runout_first_arrest, the threshold runout when the"
+        " front cell (last cell deeper than 10⁻³ h0) first stayed put for the same rest time with"
+        " no wet cell at or beyond it moving (a sub-threshold film still moving beyond a resting"
+        " front cell drains it: counting that front as arrested gave extensions of −1 to −3 cells"
+        " in members that never arrested). NaN (left out of the statistics) where the front never"
+        " arrested before the time limit.",
         "",
         "![refailure](refailure.png)",
         "",

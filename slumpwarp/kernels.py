@@ -121,7 +121,7 @@ class Members:
     remob_new_max: wp.array(dtype=wp.int32)
     remob_moving: wp.array(dtype=wp.int32)  # per step: remobilised cells still moving
     front_next: wp.array(dtype=wp.int32)  # per step: last cell deeper than runout_threshold
-    moving_deep_end: wp.array(dtype=wp.int32)  # per step: last such cell that moves
+    moving_end: wp.array(dtype=wp.int32)  # per step: last wet cell (h > h_dry) that moves
     refailure_count: wp.array(dtype=wp.int32)
     in_refailure: wp.array(dtype=wp.int32)
     t_refailure: wp.array(dtype=wp.float64)  # start of the first event
@@ -382,7 +382,11 @@ def finish_refailure_step(members: Members, m: int, c: StepConstants, t: wp.floa
     An event starts on a step in which a deposited cell (at rest for at least
     refailure_min_rest after moving) moves again, and ends on the first step in which no
     remobilised cell moves. The front's first arrest: the first time the last cell deeper
-    than runout_threshold has stayed the same, at rest, for refailure_min_rest."""
+    than runout_threshold has stayed the same for refailure_min_rest with no wet cell at or
+    beyond it moving. A moving film thinner than the threshold beyond a resting front cell
+    would still drain it (HLL moves mass between a resting and a moving cell; only between
+    two resting cells is the flux pressure-only), so the front would later retreat below
+    its 'arrested' position: the film must be at rest too."""
     if members.remob_new[m] > 0:
         if members.in_refailure[m] == 0:
             members.refailure_count[m] = members.refailure_count[m] + 1
@@ -397,7 +401,7 @@ def finish_refailure_step(members: Members, m: int, c: StepConstants, t: wp.floa
         members.t_refailure_end[m] = t
     front = members.front_next[m]
     if members.front_arrest_cell[m] < 0:
-        if front >= 0 and members.moving_deep_end[m] < front:
+        if front >= 0 and members.moving_end[m] < front:
             if members.front_rest_cell[m] != front:
                 members.front_rest_cell[m] = front
                 members.front_rest_since[m] = t
@@ -411,7 +415,7 @@ def finish_refailure_step(members: Members, m: int, c: StepConstants, t: wp.floa
     members.remob_new_max[m] = -1
     members.remob_moving[m] = 0
     members.front_next[m] = -1
-    members.moving_deep_end[m] = -1
+    members.moving_end[m] = -1
 
 
 @wp.func
@@ -550,10 +554,10 @@ def record_refailure_cell(members: Members, c: StepConstants, m: int, i: int, h_
         state = CELL_DEPOSITED
         members.rest_start[m, i] = t_end
     members.cell_state[m, i] = state
+    if moving:
+        wp.atomic_max(members.moving_end, m, i)
     if h_new > type(h_new)(c.runout_threshold):
         wp.atomic_max(members.front_next, m, i)
-        if moving:
-            wp.atomic_max(members.moving_deep_end, m, i)
 
 
 @wp.func

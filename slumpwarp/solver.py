@@ -97,6 +97,20 @@ class SolveResult:
     * ``t_stop``: time the whole layer came to rest (NaN if it did not);
     * ``mass_error``: (mass in chute + mass out - initial) / initial;
     * ``mass_left``: fraction of the mass that passed the chute end.
+
+    Refailure fields (``Rheology.track_refailure``; NaN where the event did not happen):
+
+    * ``runout_first_arrest``: far edge of the front cell (the last cell deeper than
+      ``runout_threshold``) the first time it stayed the same for ``refailure_min_rest``
+      with no wet cell (h > h_dry) at or beyond it moving, or when the whole layer
+      arrested; NaN if neither happened (e.g. a film still draining off the chute end at
+      the time limit);
+    * ``t_first_arrest``: the start of that rest;
+    * ``runout_extension``: ``runout`` - ``runout_first_arrest``, whole cells. Positive:
+      material from upslope or a remobilised front pushed the front on. Once the front
+      and everything beyond it are at rest no mass crosses its downslope face until
+      something there moves, so a negative value means the front moved again and spread
+      into cells thinner than the threshold (it thinned; it did not retreat).
     """
 
     eps3: np.ndarray
@@ -388,7 +402,7 @@ class SlumpSolver:
         ms.remob_new_max = i32(np.full(n, -1))
         ms.remob_moving = i32(zeros)
         ms.front_next = i32(np.full(n, -1))
-        ms.moving_deep_end = i32(np.full(n, -1))
+        ms.moving_end = i32(np.full(n, -1))
         ms.refailure_count = i32(zeros)
         ms.in_refailure = i32(zeros)
         ms.t_refailure = f64(np.full(n, np.nan))

@@ -89,3 +89,25 @@ def test_refailure_results_agree_between_kernel_shapes():
                      "refailure_x_max", "t_refailure_end", "runout_first_arrest", "deposit",
                      "deposit_peak_x"):
             np.testing.assert_array_equal(getattr(out[0], name), getattr(other, name), err_msg=name)
+
+
+def test_front_first_arrest_waits_for_the_film_beyond_it():
+    """A deposit whose front cell is at rest next to a thin film (h < runout_threshold) that
+    keeps moving on a weak patch beyond it: HLL drains the resting front cell into the
+    moving film until it drops below the threshold. The front has not arrested while the
+    film beyond it moves, so its first arrest comes after the film stops and the runout
+    extension is not negative (before: first arrest at t = 0.77 with runout 4, final
+    runout 3.95, extension -0.05)."""
+    h0 = np.where(X > EDGE, 5e-4, DEPOSIT)
+    h0[X > 6.0] = 0.0
+    weak_until = 80.0
+    events = [[[0.0, weak_until, EDGE, 8.0, EPS3 + 0.5]]]  # friction below gravity beyond EDGE
+    members = MemberParameters(GRAVITY, np.full(1, GRAVITY + EPS3), 8.0, 150.0)
+    bed = BedFriction(std_deg=0.0, length=0.3, delta_mean_deg=20.0, scale=SCALE, events=events)
+    r = solve(members, Numerics(cells_per_lock=N), device="cpu", initial_depth=h0,
+              initial_deposit=True, bed=bed)
+    front = int(EDGE * N) - 1
+    assert h0[front] > 1e-3 > r.deposit[0, front]  # the resting front cell was drained
+    assert r.runout[0] == pytest.approx(EDGE - 1.0 / N)
+    assert r.runout_first_arrest[0] == r.runout[0] and r.runout_extension[0] == 0.0
+    assert weak_until < r.t_first_arrest[0] <= r.t_stop[0]

@@ -46,6 +46,7 @@ REASON_NOT_FINITE = wp.constant(3)
 REASON_NEGATIVE_DEPTH = wp.constant(4)
 REASON_VELOCITY_BLOWUP = wp.constant(5)
 REASON_ALL_MASS_LEFT = wp.constant(6)
+REASON_NO_MASS_MOVING = wp.constant(8)  # 7 (part of the mass left) is set on the host
 
 # Friction laws (see rheology.FRICTION_LAW_CODES).
 LAW_COULOMB = wp.constant(0)
@@ -93,6 +94,8 @@ class Members:
     wall_changed: wp.array(dtype=wp.int32)  # did the back-wall cell's h or q change this step
     t_wall_arrest: wp.array(dtype=wp.float64)
     t_stop: wp.array(dtype=wp.float64)
+    depth_changed: wp.array(dtype=wp.int32)  # per step: did any cell's depth change
+    depth_steady_since: wp.array(dtype=wp.float64)  # end of the last step that changed a depth
     # reductions over the cells of the step in progress
     speed_next: wp.array(dtype=wp.float64)
     q_abs_max: wp.array(dtype=wp.float64)
@@ -156,6 +159,7 @@ class StepConstants:
     runout_threshold: wp.float64
     collapse_cells: wp.int32  # cells of the lock fed by the collapse source
     mu_i_cutoff: wp.float64  # I / (I0 + I) below which mu(I) = mu_s (see physics.mu_i_friction)
+    steady_depth_time: wp.float64  # no depth change for this long: arrested (0: off)
 
 
 # --------------------------------------------------------------------------- grid functions
@@ -460,6 +464,19 @@ def finish_member_step(members: Members, m: int, c: StepConstants):
         members.was_at_rest[m] = 1
     else:
         members.was_at_rest[m] = 0
+    # No mass moves: with no flux through the back wall, a step that leaves every depth
+    # unchanged had (to round-off) zero mass flux through every face. Cells on a patch
+    # where gravity beats friction can keep q != 0 for ever in such a state (HLL's
+    # numerical viscosity against resting neighbours balancing the excess of gravity,
+    # its mass diffusion balancing the advection): the deposit is static, so it has arrested.
+    if members.depth_changed[m] == 1 or t < members.hold_until[m]:
+        members.depth_steady_since[m] = t
+    elif status == RUNNING and c.steady_depth_time > zero:
+        if t - members.depth_steady_since[m] >= c.steady_depth_time:
+            status = ARRESTED
+            reason = REASON_NO_MASS_MOVING
+            members.t_stop[m] = members.depth_steady_since[m]
+    members.depth_changed[m] = 0
     if not wp.isfinite(speed) or not wp.isfinite(members.h_min[m]):
         status = FAILED
         reason = REASON_NOT_FINITE
@@ -522,6 +539,8 @@ def record_cell_update(members: Members, c: StepConstants, m: int, i: int, n: in
         wp.atomic_max(members.wet_next, m, i)
     if i == 0:
         members.wall_changed[m] = wall_cell_changed(h_old, h_new, q_new)
+    if h_new != h_old:
+        members.depth_changed[m] = 1  # every writer writes 1: no race on the value
     if i == n - 1:
         members.outflow_step[m] = wp.float64(outflow_step)  # one thread per member: no race
     if c.track_refailure != 0:

@@ -104,13 +104,21 @@ class Rheology:
     moving region is not a refailure; ``track_refailure``: keep the per-cell rest/motion
     bookkeeping (two (member, cell) arrays) that refailure detection needs;
     ``mu_i_cutoff``: I / (I0 + I) below which mu(I) is taken as mu_s (so a marginal
-    deposit arrests instead of creeping at I ~ 1e-10; see physics.mu_i_friction)."""
+    deposit arrests instead of creeping at I ~ 1e-10; see physics.mu_i_friction);
+    ``steady_depth_time``: a member none of whose cell depths has changed (bitwise) for
+    this long (dimensionless time) has arrested (status arrested, reason no_mass_moving)
+    even if some cells keep q != 0: with a closed back wall, unchanged depths mean no mass
+    crosses any face. On beds with patches where delta(x) < theta the scheme can hold
+    such a cell at a fixed point with q != 0 for ever (docs/refailure.md); 0 turns the
+    rule off. Slumps on uniform beds arrest by the exact-rest rule first (results
+    unchanged bit for bit)."""
 
     law: FrictionLaw = "coulomb"
     shape_factor: float = 1.0
     refailure_min_rest: float = 1.0
     track_refailure: bool = True
     mu_i_cutoff: float = 1.0e-6
+    steady_depth_time: float = 10.0
 
     def __post_init__(self):
         if self.law not in FRICTION_LAW_CODES:
@@ -119,6 +127,7 @@ class Rheology:
         check_range("shape_factor", self.shape_factor, 1.0, 2.0, low_open=False)
         check_range("mu_i_cutoff", self.mu_i_cutoff, 0.0, 1.0, low_open=False)
         check_range("refailure_min_rest", self.refailure_min_rest, 0.0, None, low_open=False)
+        check_range("steady_depth_time", self.steady_depth_time, 0.0, None, low_open=False)
 
     @property
     def law_code(self) -> int:

@@ -44,6 +44,7 @@ class Reason(IntEnum):
     VELOCITY_BLOWUP = 5
     ALL_MASS_LEFT = 6
     PART_OF_MASS_LEFT = 7
+    NO_MASS_MOVING = 8  # arrested: no depth changed for Rheology.steady_depth_time, some q != 0
 
 
 # --------------------------------------------------------------------------- devices
@@ -361,6 +362,8 @@ class SlumpSolver:
         ms.wall_changed = i32(zeros)
         ms.t_wall_arrest = f64(np.full(n, np.nan))
         ms.t_stop = f64(np.full(n, np.nan))
+        ms.depth_changed = i32(zeros)
+        ms.depth_steady_since = f64(zeros)
         ms.speed_next = f64(zeros)
         ms.q_abs_max = f64(zeros)
         ms.h_min = f64(zeros)
@@ -459,6 +462,7 @@ class SlumpSolver:
         c.runout_threshold = float(numerics.runout_threshold)
         c.collapse_cells = int(numerics.cells_per_lock)
         c.mu_i_cutoff = float(rheology.mu_i_cutoff)
+        c.steady_depth_time = float(rheology.steady_depth_time)
         self.constants = c
         self._graph = None
 

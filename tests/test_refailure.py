@@ -4,8 +4,8 @@ friction drop below what the deposit's surface slope needs, with the wave moving
 import numpy as np
 import pytest
 
-from slumpwarp import MemberParameters, Numerics, Status, solve
-from slumpwarp.rheology import BedFriction
+from slumpwarp import MemberParameters, Numerics, Reason, Status, solve
+from slumpwarp.rheology import BedFriction, Rheology
 
 N = 20  # cells per lock length
 EPS3, GRAVITY, SCALE = 0.2, 2.0, 5.0
@@ -111,3 +111,28 @@ def test_front_first_arrest_waits_for_the_film_beyond_it():
     assert r.runout[0] == pytest.approx(EDGE - 1.0 / N)
     assert r.runout_first_arrest[0] == r.runout[0] and r.runout_extension[0] == 0.0
     assert weak_until < r.t_first_arrest[0] <= r.t_stop[0]
+
+
+def test_cell_on_a_patch_below_gravity_that_moves_no_mass_counts_as_arrested():
+    """One cell whose friction is 0.01 below gravity in the deposit: it slides a little,
+    then sits at a fixed point of the scheme with q != 0 (u ~ 2e-4) and every depth
+    unchanged, bit for bit (no mass crosses any face). Without the steady-depth rule the
+    member runs to its time limit; with it, it is arrested (reason no_mass_moving), with
+    t_stop the start of the steady depths and the same deposit, in every kernel shape."""
+    events = [[[0.0, np.inf, 2.0, 2.0 + 1.0 / N, EPS3 + 0.01]]]
+    bed = BedFriction(std_deg=0.0, length=0.3, delta_mean_deg=20.0, scale=SCALE, events=events)
+    members = MemberParameters(GRAVITY, np.full(1, GRAVITY + EPS3), 8.0, 100.0)
+    run = lambda steady, shape="member": solve(  # noqa: E731
+        members, Numerics(cells_per_lock=N, kernel_shape=shape), device="cpu",
+        initial_depth=DEPOSIT, initial_deposit=True, bed=bed,
+        rheology=Rheology(steady_depth_time=steady), snapshot_times=[50.0, 99.0])
+    off = run(0.0)
+    assert off.status[0] == Status.LIMIT_REACHED
+    assert np.array_equal(off.snapshots.h[0, 0], off.snapshots.h[0, 1])  # static depths ...
+    assert np.count_nonzero(off.snapshots.u[0, 1][:DEPOSIT.size]) == 1  # ... one cell "moving"
+    on = [run(10.0, shape) for shape in ("member", "cell", "cell_split")]
+    for r in on:
+        assert r.status[0] == Status.ARRESTED and r.reason[0] == Reason.NO_MASS_MOVING
+        assert 2.0 < r.t_stop[0] < 10.0
+        np.testing.assert_array_equal(r.deposit, off.deposit)
+        np.testing.assert_array_equal(r.t_stop, on[0].t_stop)

@@ -11,8 +11,12 @@ threads return at once. The host looks at the members only every
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
+import os
+import sys
+import tempfile
 from dataclasses import dataclass, field
 from enum import IntEnum
 from typing import Callable
@@ -54,12 +58,39 @@ _warp_ready = False
 
 
 def init_warp() -> None:
-    """Initialise Warp once, quietly (the library never changes the default device)."""
+    """Initialise Warp once, quietly (the library never changes the default device).
+
+    Warp's native library writes its start-up notes (on a machine without a GPU: "Could
+    not find or load the NVIDIA CUDA driver") straight to file descriptor 2, past Python's
+    logging; they are caught here and logged at INFO (``slumpwarp -v`` shows them)."""
     global _warp_ready
     if not _warp_ready:
         wp.config.log_level = logging.WARNING
-        wp.init()
+        with _native_stderr_logged("warp"):
+            wp.init()
         _warp_ready = True
+
+
+@contextlib.contextmanager
+def _native_stderr_logged(source: str):
+    """Send what native code writes to fd 2 inside the block to the log instead."""
+    try:
+        sys.stderr.flush()
+        saved = os.dup(2)
+    except (OSError, ValueError, AttributeError):  # no usable fd 2: leave it alone
+        yield
+        return
+    with tempfile.TemporaryFile() as caught:
+        os.dup2(caught.fileno(), 2)
+        try:
+            yield
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            caught.seek(0)
+            for line in caught.read().decode(errors="replace").splitlines():
+                if line.strip():
+                    log.info("%s: %s", source, line.strip())
 
 
 def resolve_device(device: str | None = None) -> str:

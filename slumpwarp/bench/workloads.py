@@ -55,6 +55,9 @@ class Measurement:
     wall_s: float
     bytes_per_update: float | None = None
     fraction_of_bandwidth_limit: float | None = None
+    # the CPU run's NumPy baseline on the same workload (one core each)
+    numpy_member_cell_updates_per_s: float | None = None
+    speedup_vs_numpy_per_core: float | None = None
     extra: dict = field(default_factory=dict)
 
 
@@ -152,7 +155,10 @@ def steps_workload(device: str, precisions=("float32", "float64"), shapes=None) 
                                           "copy_bandwidth_bytes_per_s": bandwidth}))
             log.info("%s %s %s: %.3g member-cell updates/s", device, precision, name, rate)
         if kind == "cpu":
-            out[-len(variants)].extra.update(numpy_comparison(precision, sizes, out[-len(variants)]))
+            serial = out[-len(variants)]  # the one-thread member shape, first of the variants
+            serial.extra.update(numpy_comparison(precision, sizes, serial))
+            serial.numpy_member_cell_updates_per_s = serial.extra["numpy_member_cell_updates_per_s"]
+            serial.speedup_vs_numpy_per_core = serial.extra["speedup_vs_numpy_per_core"]
     return out
 
 

@@ -362,19 +362,6 @@ class BedFriction:
         return bool(np.any((self.slip_rate > 0) & (self.slip_window > 0) & (self.slip_drop_deg > 0)))
 
 
-def closure_field_names() -> tuple[str, ...]:
-    return _CLOSURE_FIELDS
-
-
-def dataclass_summary(obj) -> dict:
-    """Plain dict of a frozen dataclass (arrays as lists), for metadata."""
-    out = {}
-    for f in fields(obj):
-        v = getattr(obj, f.name)
-        out[f.name] = v.tolist() if isinstance(v, np.ndarray) else v
-    return out
-
-
 __all__ = ["FrictionLaw", "FieldCovariance", "Rheology", "ClosureParameters", "BedFriction",
            "collapse_time_free_fall", "h_stop", "JOP_MU_S_DEG", "JOP_MU_2_DEG", "JOP_I0",
            "POULIQUEN_BETA", "POULIQUEN_A", "EDWARDS_KAPPA"]

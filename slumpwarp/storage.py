@@ -431,12 +431,6 @@ def read_inputs(root: zarr.Group, rows: slice) -> dict[str, np.ndarray]:
     return {name: root[name][rows] for name in input_names(root)}
 
 
-def read_batch(root: zarr.Group, batch: int) -> dict[str, np.ndarray]:
-    """Every input and result of one batch as stored (raises if a chunk cannot be decoded)."""
-    rows = batch_slice(root, batch)
-    return {name: root[name][rows] for name in input_names(root) + result_names(root)}
-
-
 def digest(values: dict[str, np.ndarray]) -> np.ndarray:
     """sha256 over the arrays (sorted by name; name, dtype, shape and bytes), shape (32,) uint8."""
     h = hashlib.sha256()

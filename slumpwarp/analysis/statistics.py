@@ -485,12 +485,6 @@ def _sensitivity(counts, sums, sx, sxx, sxy, n: int, sst: float, n_bins: int) ->
     return Sensitivity(max(s1, 0.0) if math.isfinite(s1) else s1, min(r2, 1.0), n_bins)
 
 
-def quantity_values(ds: xr.Dataset, name: str, rows: slice | None = None) -> da.Array:
-    """One quantity's lazy (member,) values (NaN outside its membership) for ``rows``."""
-    v = member_quantities(ds)[name]
-    return v if rows is None else v[rows]
-
-
 # --------------------------------------------------------------------------- refailure
 
 REFAILURE_COLUMNS = ("refailed", "runout_extension")

@@ -711,6 +711,18 @@ def stage_two_cell(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
     q[m, i] = q_new
 
 
+@wp.func
+def cell_fluxes(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), members: Members,
+                c: StepConstants, m: int, i: int):
+    """Fluxes (mass, momentum) through cell i's left and right interfaces, from the state (h, q)."""
+    h_dry = type(h[m, i])(c.h_dry)
+    beta = type(h[m, i])(c.shape_factor)
+    n = members.n_cells[m]
+    f_mass_left, f_mom_left = interface_flux(h, q, m, i, n, h_dry, beta)
+    f_mass_right, f_mom_right = interface_flux(h, q, m, i + 1, n, h_dry, beta)
+    return f_mass_left, f_mom_left, f_mass_right, f_mom_right
+
+
 @wp.kernel(enable_backward=False)
 def fused_stage_one_kernel(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
                            h_stage: wp.array2d(dtype=Any), q_stage: wp.array2d(dtype=Any),
@@ -720,11 +732,7 @@ def fused_stage_one_kernel(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
     m, i = wp.tid()
     if cell_is_idle(members, c, m, i):
         return
-    h_dry = type(h[m, i])(c.h_dry)
-    n = members.n_cells[m]
-    beta = type(h[m, i])(c.shape_factor)
-    f_mass_left, f_mom_left = interface_flux(h, q, m, i, n, h_dry, beta)
-    f_mass_right, f_mom_right = interface_flux(h, q, m, i + 1, n, h_dry, beta)
+    f_mass_left, f_mom_left, f_mass_right, f_mom_right = cell_fluxes(h, q, members, c, m, i)
     stage_one_cell(h, q, h_stage, q_stage, drive_stage, members, c, m, i,
                    f_mass_left, f_mom_left, f_mass_right, f_mom_right)
 
@@ -736,11 +744,7 @@ def fused_stage_two_kernel(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
     m, i = wp.tid()
     if cell_is_idle(members, c, m, i):
         return
-    h_dry = type(h[m, i])(c.h_dry)
-    n = members.n_cells[m]
-    beta = type(h[m, i])(c.shape_factor)
-    f_mass_left, f_mom_left = interface_flux(h_stage, q_stage, m, i, n, h_dry, beta)
-    f_mass_right, f_mom_right = interface_flux(h_stage, q_stage, m, i + 1, n, h_dry, beta)
+    f_mass_left, f_mom_left, f_mass_right, f_mom_right = cell_fluxes(h_stage, q_stage, members, c, m, i)
     stage_two_cell(h, q, h_stage, q_stage, drive_stage, members, c, m, i,
                    f_mass_left, f_mom_left, f_mass_right, f_mom_right)
 

@@ -539,7 +539,9 @@ class SlumpSolver:
             return
         if self.device.startswith("cuda") and n_steps == self.numerics.steps_per_sync:
             if self._graph is None:
-                self._launch_cell_step()  # loads the module outside the capture
+                # Load the kernels outside the capture without launching them: a launch here
+                # would advance the state one step more than asked for.
+                wp.load_module(kernels, device=self.device)
                 with wp.ScopedCapture(device=self.device) as capture:
                     for _ in range(n_steps):
                         self._launch_cell_step()

@@ -149,3 +149,20 @@ def test_limits_and_sliding_members_are_reported():
     assert sliding.status_names() == ["left_chute"]
     assert sliding.mass_left[0] > 0.99
     assert abs(sliding.mass_error[0]) < 1e-12
+
+
+@pytest.mark.parametrize("shape", ["cell", "cell_split", "member"])
+def test_advance_makes_exactly_the_steps_asked_for(device, shape):
+    """advance(n) makes n steps, also the first time on CUDA (where it records a graph) and
+    equal to n single steps bitwise."""
+    from slumpwarp.solver import SlumpSolver
+    members = MemberParameters.from_eps([0.5, 0.8])
+    runs = []
+    for chunks in ([6, 6, 6], [1] * 18):
+        numerics = Numerics(cells_per_lock=16, kernel_shape=shape, steps_per_sync=chunks[0])
+        solver = SlumpSolver(members, numerics, device)
+        for n in chunks:
+            solver.advance(n)
+        assert np.all(solver.member_state.step.numpy() == 18)
+        runs.append(solver.h.numpy())
+    np.testing.assert_array_equal(runs[0], runs[1])

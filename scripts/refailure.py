@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from slumpwarp import MemberParameters, Numerics, SlumpCase, solve
-from slumpwarp.rheology import BedFriction, ClosureParameters, Rheology
+from slumpwarp.core.rheology import BedFriction, ClosureParameters, Rheology
 
 log = logging.getLogger("refailure")
 SIGMAS = (0.0, 0.25, 0.5, 1.0)  # degrees

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from slumpwarp import MATERIALS, MemberParameters, Numerics, SlumpCase, solve
-from slumpwarp.rheology import (JOP_MU_2_DEG, JOP_MU_S_DEG, ClosureParameters, Rheology,
+from slumpwarp.core.rheology import (JOP_MU_2_DEG, JOP_MU_S_DEG, ClosureParameters, Rheology,
                                 collapse_time_free_fall)
 
 log = logging.getLogger("runout_variants")
@@ -113,7 +113,7 @@ def main(argv=None) -> None:
     parser.add_argument("--out", default="docs", help="folder for runout.md and the figure")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
-    logging.getLogger("slumpwarp.parameters").setLevel(logging.ERROR)  # PVC: delta > phi, K capped
+    logging.getLogger("slumpwarp.core.parameters").setLevel(logging.ERROR)  # PVC: delta > phi, K capped
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

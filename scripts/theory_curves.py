@@ -18,10 +18,10 @@ from pathlib import Path
 
 import numpy as np
 
-from slumpwarp import theory_curves as tc
+from slumpwarp.theory import theory_curves as tc
 from slumpwarp.analysis import evolution
 from slumpwarp.api import run_slump
-from slumpwarp.parameters import Numerics
+from slumpwarp.core.parameters import Numerics
 
 log = logging.getLogger("theory_curves")
 

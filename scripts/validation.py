@@ -18,8 +18,8 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 
 from slumpwarp import MemberParameters, Numerics, solve
-from slumpwarp.analytic import runout_exact
-from slumpwarp.solver import init_warp
+from slumpwarp.theory.analytic import runout_exact
+from slumpwarp.core.solver import init_warp
 
 EPS = (0.3, 0.5, 0.7, 1.0)
 

@@ -1,8 +1,8 @@
 """slumpwarp: ensembles of granular slumps down slopes (Hogg's shallow-layer theory) in Warp."""
 
-from .parameters import (MATERIALS, Material, MemberParameters, Numerics, ParameterError,
+from .core.parameters import (MATERIALS, Material, MemberParameters, Numerics, ParameterError,
                          SlumpCase, earth_pressure_coefficient, eps_cubed)
-from .solver import Reason, SlumpSolver, SolveResult, Status, solve
+from .core.solver import Reason, SlumpSolver, SolveResult, Status, solve
 
 __version__ = "0.1.0"
 

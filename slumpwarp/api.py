@@ -18,8 +18,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .parameters import MemberParameters, Numerics, ParameterError, Scales, SlumpCase
-from .solver import Snapshots, SolveResult, solve
+from .core.parameters import MemberParameters, Numerics, ParameterError, Scales, SlumpCase
+from .core.solver import Snapshots, SolveResult, solve
 
 #: Per-member result arrays carried into records and datasets.
 RESULT_FIELDS = ("h_inf", "runout", "runout_mass99", "t_wall_arrest", "t_stop", "mass_error",

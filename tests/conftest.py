@@ -3,7 +3,7 @@
 import warp as wp
 import pytest
 
-from slumpwarp.solver import init_warp
+from slumpwarp.core.solver import init_warp
 
 init_warp()
 DEVICES = ["cpu"] + (["cuda:0"] if wp.get_cuda_device_count() > 0 else [])

@@ -11,9 +11,9 @@ import zarr
 
 from slumpwarp import cli, storage
 from slumpwarp.analysis import figures, profiles, reference, report, statistics
-from slumpwarp.parameters import GRAVITY
+from slumpwarp.core.parameters import GRAVITY
 from slumpwarp.runner import run_ensemble
-from slumpwarp.solver import Status
+from slumpwarp.core.solver import Status
 
 TINY = """
 name = "analysis-tiny"

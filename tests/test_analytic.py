@@ -1,9 +1,9 @@
-"""Tests of slumpwarp.analytic: each asserts a property the formulas could fail."""
+"""Tests of slumpwarp.theory.analytic: each asserts a property the formulas could fail."""
 
 import numpy as np
 import pytest
 
-from slumpwarp import analytic as an
+from slumpwarp.theory import analytic as an
 
 
 def _pde_residuals(solution, x, t, dx, dt, eps3=0.0):

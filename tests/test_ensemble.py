@@ -5,9 +5,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from slumpwarp.distributions import LogNormal, Normal, TruncatedNormal, Uniform, parse_distribution
+from slumpwarp.ensemble.distributions import LogNormal, Normal, TruncatedNormal, Uniform, parse_distribution
 from slumpwarp.ensemble import friction_warnings, load_spec, member_uniforms, parse_spec, sample_members
-from slumpwarp.parameters import MATERIALS, ParameterError
+from slumpwarp.core.parameters import MATERIALS, ParameterError
 
 from ensemble_fixtures import tiny_text
 

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 from slumpwarp import MemberParameters, Numerics, solve
-from slumpwarp.friction_fields import friction_increment_field, slip_event_table, unit_field
-from slumpwarp.parameters import ParameterError
-from slumpwarp.rheology import BedFriction, ClosureParameters, Rheology
+from slumpwarp.core.friction_fields import friction_increment_field, slip_event_table, unit_field
+from slumpwarp.core.parameters import ParameterError
+from slumpwarp.core.rheology import BedFriction, ClosureParameters, Rheology
 
 
 def correlation(xi, max_lag):

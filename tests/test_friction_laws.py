@@ -5,9 +5,9 @@ import pytest
 import warp as wp
 
 from slumpwarp import MemberParameters, Numerics, SlumpCase, Status, solve
-from slumpwarp import physics
-from slumpwarp.parameters import ParameterError
-from slumpwarp.rheology import (ClosureParameters, Rheology, collapse_time_free_fall, h_stop)
+from slumpwarp.core import physics
+from slumpwarp.core.parameters import ParameterError
+from slumpwarp.core.rheology import (ClosureParameters, Rheology, collapse_time_free_fall, h_stop)
 
 LAWS = ("static_dynamic", "mu_i", "pouliquen", "hysteresis")
 COMPARED = ("h_inf", "runout", "runout_mass99", "t_wall_arrest", "t_stop", "steps", "deposit",

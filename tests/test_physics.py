@@ -3,7 +3,7 @@
 import numpy as np
 import warp as wp
 
-from slumpwarp import physics
+from slumpwarp.core import physics
 
 
 def hll_oracle(hl, ul, hr, ur, h_dry):

@@ -10,8 +10,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from slumpwarp.ensemble import parse_spec, sample_members
-from slumpwarp.parameters import MemberParameters, Numerics, ParameterError
-from slumpwarp.solver import Status, solve
+from slumpwarp.core.parameters import MemberParameters, Numerics, ParameterError
+from slumpwarp.core.solver import Status, solve
 
 from ensemble_fixtures import tiny_text
 

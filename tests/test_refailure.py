@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from slumpwarp import MemberParameters, Numerics, Reason, Status, solve
-from slumpwarp.rheology import BedFriction, Rheology
+from slumpwarp.core.rheology import BedFriction, Rheology
 
 N = 20  # cells per lock length
 EPS3, GRAVITY, SCALE = 0.2, 2.0, 5.0

@@ -15,10 +15,11 @@ import numpy as np
 import pytest
 import zarr
 
-from slumpwarp import cli, runner, storage, store_lock, verify
-from slumpwarp.parameters import MemberParameters, Numerics, ParameterError
+from slumpwarp import cli, runner, storage
+from slumpwarp.core.parameters import MemberParameters, Numerics, ParameterError
 from slumpwarp.runner import run_ensemble
-from slumpwarp.solver import Reason, Status, solve
+from slumpwarp.core.solver import Reason, Status, solve
+from slumpwarp.ensemble import store_lock, verify
 
 from ensemble_fixtures import tiny_text
 

@@ -1,4 +1,4 @@
-"""Tests of slumpwarp.rescaled, the arrest problem (eqs. 2.18-2.19).
+"""Tests of slumpwarp.theory.rescaled, the arrest problem (eqs. 2.18-2.19).
 
 Resolutions are coarse so the file runs in a few seconds; scripts/rescaled_problem.py
 does the converged study.
@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from slumpwarp import rescaled as rs
+from slumpwarp.theory import rescaled as rs
 
 REPO = Path(__file__).resolve().parents[1]
 

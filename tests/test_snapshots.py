@@ -6,11 +6,11 @@ import json
 import numpy as np
 import pytest
 
-from slumpwarp import analytic as an
+from slumpwarp.theory import analytic as an
 from slumpwarp.api import run_slump, to_dataset
 from slumpwarp.cli import main
-from slumpwarp.parameters import MemberParameters, Numerics, SlumpCase
-from slumpwarp.solver import solve
+from slumpwarp.core.parameters import MemberParameters, Numerics, SlumpCase
+from slumpwarp.core.solver import solve
 
 TIMES = [0.0, 0.25, 0.5, 0.8, 1.3, 2.0]
 

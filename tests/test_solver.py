@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from slumpwarp import MemberParameters, Numerics, SlumpCase, Status, solve
-from slumpwarp.analytic import front_position, ritter_fan, runout_exact
+from slumpwarp.theory.analytic import front_position, ritter_fan, runout_exact
 
 
 def observed_order(values):
@@ -155,7 +155,7 @@ def test_limits_and_sliding_members_are_reported():
 def test_advance_makes_exactly_the_steps_asked_for(device, shape):
     """advance(n) makes n steps, also the first time on CUDA (where it records a graph) and
     equal to n single steps bitwise."""
-    from slumpwarp.solver import SlumpSolver
+    from slumpwarp.core.solver import SlumpSolver
     members = MemberParameters.from_eps([0.5, 0.8])
     runs = []
     for chunks in ([6, 6, 6], [1] * 18):

@@ -11,9 +11,9 @@ import zarr
 
 from slumpwarp import storage
 from slumpwarp.ensemble import parse_spec, sample_members
-from slumpwarp.parameters import MemberParameters, ParameterError
+from slumpwarp.core.parameters import MemberParameters, ParameterError
 from slumpwarp.runner import run_ensemble
-from slumpwarp.solver import solve
+from slumpwarp.core.solver import solve
 
 from ensemble_fixtures import tiny_text
 
@@ -173,7 +173,7 @@ def test_snapshots_for_the_first_members_of_each_case(tmp_path):
         np.testing.assert_array_equal(ds.snapshot_tip.values[k], r.snapshots.tip[0])
         np.testing.assert_array_equal(ds.snapshot_h.values[k, 0, :20], 1.0)  # t = 0: the lock
         assert np.all(ds.snapshot_h.values[k, :, :n] >= 0)
-    from slumpwarp import verify
+    from slumpwarp.ensemble import verify
     assert verify.verify_store(path).ok
 
 

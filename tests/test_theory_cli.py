@@ -6,10 +6,10 @@ import json
 import numpy as np
 import pytest
 
-from slumpwarp import analytic as an
-from slumpwarp import theory_curves as tc
+from slumpwarp.theory import analytic as an
+from slumpwarp.theory import theory_curves as tc
 from slumpwarp.cli import main
-from slumpwarp.parameters import Numerics, ParameterError
+from slumpwarp.core.parameters import Numerics, ParameterError
 
 
 def test_asymptotic_json(tmp_path, capsys):

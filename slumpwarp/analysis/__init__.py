@@ -8,4 +8,6 @@
 
 ``statistics`` and ``profiles`` compute (never plot); ``figures`` plots (never
 computes from the store). See docs/analysis.md.
+
+May import ``slumpwarp.core``, ``slumpwarp.theory`` and ``slumpwarp.ensemble``; never ``cli``.
 """

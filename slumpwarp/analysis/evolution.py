@@ -22,7 +22,7 @@ from matplotlib import animation, cm
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from ..parameters import ParameterError
+from ..core.parameters import ParameterError
 
 log = logging.getLogger(__name__)
 

@@ -18,7 +18,7 @@ import dask.array as da
 import numpy as np
 import xarray as xr
 
-from ..solver import Status
+from ..core.solver import Status
 from .statistics import case_table
 
 #: The common grid x/runout: the deposit and a little beyond its threshold front.

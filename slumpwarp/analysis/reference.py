@@ -12,9 +12,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import rescaled
-from ..parameters import MemberParameters, Numerics
-from ..solver import Status, solve
+from ..core.parameters import MemberParameters, Numerics
+from ..core.solver import Status, solve
+from ..theory import rescaled
 from .statistics import Summary
 
 log = logging.getLogger(__name__)

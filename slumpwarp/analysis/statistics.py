@@ -53,8 +53,8 @@ import dask.array as da
 import numpy as np
 import xarray as xr
 
-from ..parameters import GRAVITY
-from ..solver import Status
+from ..core.parameters import GRAVITY
+from ..core.solver import Status
 
 log = logging.getLogger(__name__)
 

@@ -26,9 +26,9 @@ from pathlib import Path
 import numpy as np
 import warp as wp
 
-from ..parameters import MemberParameters, Numerics
-from ..rheology import Rheology
-from ..solver import SlumpSolver, init_warp, resolve_device
+from ..core.parameters import MemberParameters, Numerics
+from ..core.rheology import Rheology
+from ..core.solver import SlumpSolver, init_warp, resolve_device
 from . import numpy_baseline
 
 log = logging.getLogger(__name__)
@@ -190,7 +190,7 @@ def fig4_workload(device: str, precision: str = "float32", members: int | None =
                   ensemble: str | os.PathLike = "ensembles/fig4.toml") -> Measurement:
     """The Fig. 4 ensemble end to end (in-process, one device): sampling, solving, writing."""
     from ..ensemble import load_spec  # the ensemble machinery is optional for the steps workload
-    from ..runner import run_ensemble
+    from ..ensemble.runner import run_ensemble
 
     spec = resized_spec(load_spec(ensemble), precision, members)
     with tempfile.TemporaryDirectory() as tmp:
@@ -237,7 +237,7 @@ def run(device: str = "auto", workload: str = "steps", precisions=("float32", "f
 
 def memory_report(device: str) -> dict:
     """Bytes per member for the two workloads' grids, and the batches that fit."""
-    from .. import memory
+    from ..core import memory
 
     out = {}
     for label, n_cells in (("steps_2048_cells", STEPS_SIZES["cuda"][1]), ("fig4_4157_cells", 4157)):

@@ -23,9 +23,9 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from ..core.parameters import MemberParameters, Numerics, ParameterError, check_range
+from ..core.solver import SolveResult, Status, solve
 from . import rescaled
-from .parameters import MemberParameters, Numerics, ParameterError, check_range
-from .solver import SolveResult, Status, solve
 
 log = logging.getLogger(__name__)
 

@@ -10,8 +10,8 @@ import sys
 import time
 from pathlib import Path
 
-from . import storage
-from .cli import UsageError
+from ..ensemble import storage
+from .main import UsageError
 
 log = logging.getLogger(__name__)
 
@@ -62,7 +62,7 @@ def _client(address: str | None):
 
 
 def summarize_command(args) -> int:
-    from .analysis import statistics
+    from ..analysis import statistics
     ds = _open(args.store)
     client = _client(args.scheduler)
     try:
@@ -84,7 +84,7 @@ def _fmt(v) -> str:
 
 def format_summary(summary) -> str:
     """Plain-text table: one block per case and one for all members."""
-    from .analysis.statistics import QUANTITIES
+    from ..analysis.statistics import QUANTITIES
     lines = [f"ensemble {summary.ensemble_name!r}: {summary.all.members} members in {len(summary.cases)} cases "
              f"(quantiles: {summary.all.quantile_method}; std with ddof = 1)"]
     for group in list(summary.cases) + [summary.all]:
@@ -123,7 +123,7 @@ def format_refailure(refailure) -> list[str]:
 
 
 def figures_command(args) -> int:
-    from .analysis import report
+    from ..analysis import report
     ds = _open(args.store)
     t0 = time.perf_counter()
     client = _client(args.scheduler)

@@ -9,14 +9,14 @@ import importlib
 import logging
 import sys
 
-from .parameters import ParameterError
+from ..core.parameters import ParameterError
 
 COMMAND_MODULES = (
-    "slumpwarp.cli_solve",
-    "slumpwarp.cli_ensemble",
-    "slumpwarp.cli_analysis",
-    "slumpwarp.cli_bench",
-    "slumpwarp.cli_theory",
+    "slumpwarp.cli.solve",
+    "slumpwarp.cli.ensemble",
+    "slumpwarp.cli.analysis",
+    "slumpwarp.cli.bench",
+    "slumpwarp.cli.theory",
 )
 
 

@@ -9,10 +9,10 @@ import sys
 
 import numpy as np
 
-from . import theory_curves as tc
-from .api import member_records
-from .cli_solve import _check_output_path, add_numerics_arguments, numerics_from
-from .parameters import ParameterError
+from ..api import member_records
+from ..core.parameters import ParameterError
+from ..theory import theory_curves as tc
+from .solve import _check_output_path, add_numerics_arguments, numerics_from
 
 
 def register(sub) -> None:
@@ -46,8 +46,8 @@ def run_asymptotic(args) -> int:
     _check_output_path(args.plot, "--plot", (".png", ".pdf", ".svg"))
     consts = tc.asymptotic_constants(args.cell_width, args.T0)
     if args.plot:
-        from .analysis import figures, reference
-        from . import rescaled
+        from ..analysis import figures, reference
+        from ..theory import rescaled
 
         arrest, profiles = rescaled.arrest_profiles(
             rescaled.RescaledNumerics(cell_width=args.cell_width, T0=args.T0))
@@ -80,7 +80,7 @@ def run_curve(args) -> int:
     eps = np.geomspace(args.eps_min, args.eps_max, args.count)
     curve, result = tc.h_inf_curve(eps, numerics_from(args), device=args.device)
     if args.plot:
-        from .analysis import evolution
+        from ..analysis import evolution
 
         evolution.h_inf_curve_figure(curve, tc.H_INF_COEFFICIENT, tc.T_S,
                                      paper=(tc.PAPER_H_INF_COEFFICIENT, tc.PAPER_T_S)).savefig(args.plot, dpi=150)

@@ -16,9 +16,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .api import member_records
-from .parameters import MATERIALS, MemberParameters, Numerics, ParameterError, SlumpCase
-from .solver import solve
+from ..api import member_records
+from ..core.parameters import MATERIALS, MemberParameters, Numerics, ParameterError, SlumpCase
+from ..core.solver import solve
 
 def add_numerics_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--cells-per-lock", type=int, default=100, help="grid cells per lock length")
@@ -155,7 +155,7 @@ def _member_label(result, k: int, A) -> str:
 
 
 def _write_figures(args, result, scales, A) -> None:
-    from .analysis import evolution
+    from ..analysis import evolution
 
     radial = result.geometry == "axisymmetric"
     snap = result.snapshots

@@ -23,10 +23,10 @@ from pathlib import Path
 import numpy as np
 import zarr
 
+from ..core.parameters import ParameterError, earth_pressure_coefficient, eps_cubed
+from ..core.solver import Reason, Status
 from . import storage
-from .ensemble import sample_members, solve_group_keys, solve_inputs
-from .parameters import ParameterError, earth_pressure_coefficient, eps_cubed
-from .solver import Reason, Status
+from .sampling import sample_members, solve_group_keys, solve_inputs
 
 log = logging.getLogger(__name__)
 

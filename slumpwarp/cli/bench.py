@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import sys
 
-from .bench import workloads
+from ..bench import workloads
 
 
 def register(sub) -> None:

@@ -11,7 +11,7 @@ options (no copy of the scheme):
   dimensionless parameters of the chosen law, the collapse time of the
   initial-collapse model.
 * ``BedFriction`` (one value per member): a stochastic bed-friction field
-  delta(x) = delta_mean + sigma xi(x), drawn on the device (slumpwarp.friction_fields).
+  delta(x) = delta_mean + sigma xi(x), drawn on the device (slumpwarp.core.friction_fields).
 
 Dimensionless friction numbers. With S = x0 / (K h0) the momentum source is
 ``S tan(theta) - S mu sgn(u)`` (gravity_term G = S tan(theta), friction term F = S mu);

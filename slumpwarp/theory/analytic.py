@@ -42,7 +42,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.special import hyp2f1
 
-from .parameters import ParameterError, check_range
+from ..core.parameters import ParameterError, check_range
 
 log = logging.getLogger(__name__)
 

@@ -290,7 +290,7 @@ class SlumpSolver:
     ``snapshot_times``: dimensionless times (>= 0) at which every member's h and u
     are recorded; steps are shortened to land on them exactly.
 
-    Closures (slumpwarp.rheology; the defaults are the paper's model, bit for bit):
+    Closures (slumpwarp.core.rheology; the defaults are the paper's model, bit for bit):
     ``rheology``: the friction law, shape factor and refailure settings shared by all
     members; ``closure``: the law's per-member parameters and collapse times
     (ClosureParameters, one value or one per member); ``bed``: per-member stochastic

@@ -8,7 +8,7 @@ import logging
 import signal
 import sys
 
-from . import runner, storage
+from ..ensemble import runner, storage
 
 
 def register(sub) -> None:
@@ -81,7 +81,7 @@ def _interrupt(signum, frame):
 
 
 def verify_command(args) -> int:
-    from . import store_lock, verify
+    from ..ensemble import store_lock, verify
     report = verify.verify_store(args.store)
     cleared = 0
     if args.repair and (report.damaged or report.damaged_inputs):

@@ -16,7 +16,7 @@ from typing import Union
 import numpy as np
 from scipy import special
 
-from .parameters import ParameterError
+from ..core.parameters import ParameterError
 
 
 def suggest(key: str, allowed) -> str:

@@ -1,0 +1,425 @@
+"""Run an ensemble into its zarr store through dask.distributed, one task per batch.
+
+    summary = run_ensemble("ensembles/quickstart.toml", "quickstart.zarr", device="cpu")
+    ds = storage.open_results("quickstart.zarr")
+
+The main process validates the spec, samples every member's inputs and writes
+them (with the metadata template) before any solving, then warms the Warp
+kernel cache so workers load compiled kernels instead of compiling each. Each
+task reads its members' inputs from the store, solves them, writes its own
+chunks and finally its completion flag, so memory is bounded by one batch per
+worker and an interrupted run resumes with only the missing batches.
+
+By default a LocalCluster is started: one worker process per core on CPU
+(``threads_per_worker=1``; Warp's CPU backend is single-threaded) or one per
+GPU on CUDA. ``scheduler=ADDRESS`` uses an existing cluster instead (its
+workers must have slumpwarp installed and see the store path). ``workers=0``
+runs the batches in this process, without dask (for debugging).
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import signal
+import sys
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+
+from ..core import memory
+from ..core.parameters import MemberParameters, ParameterError  # ParameterError: re-exported for the CLI
+from ..core.solver import Reason, SolveResult, Status, resolve_device, solve
+from . import storage, store_lock, verify
+from .sampling import friction_warnings, sample_members, solve_group_keys, solve_inputs
+from .spec import AUTO_BATCH, EnsembleSpec, load_spec, parse_spec
+
+log = logging.getLogger("slumpwarp.runner")  # the name in the CLI's progress lines; kept across the move
+
+Progress = Literal["bar", "log", "none"]
+
+
+class EnsembleRunError(RuntimeError):
+    """Some batches failed; the others are saved and a re-run retries only the missing ones."""
+
+
+@dataclass
+class RunSummary:
+    """What one call of :func:`run_ensemble` did."""
+
+    store: str
+    members_total: int
+    batches_total: int
+    batches_run: int
+    batches_skipped: int  # already done before this call
+    wall_s: float
+    workers: set[str] = field(default_factory=set)  # dask worker addresses that ran batches
+    status_counts: dict[str, int] = field(default_factory=dict)  # over the whole store
+
+
+# --------------------------------------------------------------------------- the task
+
+
+def run_batch(store_path: str, batch: int, device: str) -> dict:
+    """Solve one batch and write it: results, deposit, snapshots, digest, then (last) its flag.
+
+    A batch is solved as one solve per group of members sharing a closure variant, a bed
+    covariance and whether they record snapshots (:func:`solve_groups`): members that record
+    snapshots have their steps shortened to land on the snapshot times, and a solve shares
+    one Rheology. Members are independent in the solver, so the split never changes a
+    member's result."""
+    t0 = time.perf_counter()
+    root = storage.reopen(store_path)
+    spec = storage.spec_of(root)
+    rows = storage.batch_slice(root, batch)
+    inputs = storage.read_inputs(root, rows)
+    n = rows.stop - rows.start
+    wants = inputs["has_snapshots"].astype(bool) if "has_snapshots" in inputs else np.zeros(n, bool)
+    dev = _worker_device(device)
+    parts = []
+    for picked, snapshots in solve_groups(spec, inputs, wants):
+        part = {k: v[picked] for k, v in inputs.items()}
+        solver_in = solve_inputs(spec, part, rows.start + picked, t_max=spec.numerics.numerics.t_max)
+        extra = {"snapshot_times": spec.snapshots.times} if snapshots else {}
+        parts.append((picked, solve(solver_in.members, spec.numerics.numerics, device=dev,
+                                    **solver_in.kwargs(), **extra)))
+    result = parts[0][1] if len(parts) == 1 else _merge(parts, n)
+    storage.write_batch(root, batch, result, inputs, np.flatnonzero(wants))
+    status = np.asarray(result.status)
+    return {"batch": batch, "members": n, "seconds": time.perf_counter() - t0,
+            "worker": _worker_address(), "status": np.bincount(status, minlength=len(Status)).tolist(),
+            "failed": [(int(rows.start + k), Reason(int(result.reason[k])).name.lower())
+                       for k in np.flatnonzero(status == Status.FAILED)]}
+
+
+def solve_groups(spec: EnsembleSpec, inputs: dict, wants: np.ndarray) -> list[tuple[np.ndarray, bool]]:
+    """The solves of one batch: (positions in the batch, record snapshots), one per distinct
+    (variant, bed covariance, snapshots) in batch order of first appearance."""
+    keys = solve_group_keys(spec, inputs) * 2 + wants.astype(np.int64)
+    _, first = np.unique(keys, return_index=True)
+    return [(np.flatnonzero(keys == keys[i]), bool(wants[i])) for i in sorted(first)]
+
+
+def _merge(parts: list[tuple[np.ndarray, SolveResult]], n: int) -> SolveResult:
+    """One batch's result from the results of its solves (``parts``: (positions in the batch,
+    result)), field by field: every (member,) result, the deposit (padded with NaN to the
+    widest grid) and the snapshots of the one part that has them."""
+    merged = {}
+    for name in storage.RESULTS:
+        values = [np.asarray(getattr(r, name)) for _, r in parts]
+        out = np.empty(n, dtype=np.result_type(*values))
+        for (picked, _), v in zip(parts, values):
+            out[picked] = v
+        merged[name] = out
+    width = max(r.deposit.shape[1] for _, r in parts)
+    deposit = np.full((n, width), np.nan)
+    for picked, r in parts:
+        deposit[picked, : r.deposit.shape[1]] = r.deposit
+    x = max((r.x for _, r in parts), key=lambda a: a.size)
+    with_snapshots = [r for _, r in parts if r.snapshots is not None]
+    if len(with_snapshots) > 1:
+        snapshots = _merge_snapshots([(p, r) for p, r in parts if r.snapshots is not None])
+    else:
+        snapshots = with_snapshots[0].snapshots if with_snapshots else None
+    first = parts[0][1]
+    return SolveResult(**merged, x=x, deposit=deposit, precision=first.precision, device=first.device,
+                       runout_threshold=first.runout_threshold, geometry=first.geometry,
+                       snapshots=snapshots, friction_law=first.friction_law,
+                       shape_factor=first.shape_factor)
+
+
+def _merge_snapshots(parts):
+    """Snapshots of several solves, in the order of their members' positions in the batch
+    (storage.batch_values places them at the sorted positions of the snapshot members)."""
+    from ..core.solver import Snapshots
+    order = np.argsort(np.concatenate([p for p, _ in parts]), kind="stable")
+    width = max(r.snapshots.h.shape[2] for _, r in parts)
+
+    def cat(field, pad):
+        arrays = []
+        for _, r in parts:
+            a = getattr(r.snapshots, field)
+            if pad and a.shape[2] < width:
+                a = np.concatenate([a, np.full(a.shape[:2] + (width - a.shape[2],), np.nan)], axis=2)
+            arrays.append(a)
+        return np.concatenate(arrays)[order]
+
+    s0 = parts[0][1].snapshots
+    x = max((r.snapshots.x for _, r in parts), key=lambda a: a.size)
+    return Snapshots(times=s0.times, x=x, h=cat("h", True), u=cat("u", True), front=cat("front", False),
+                     tip=cat("tip", False))
+
+
+def _worker_device(device: str) -> str:
+    """On CUDA, LocalCluster worker i (named i) takes GPU i modulo the GPU count."""
+    if device != "cuda":
+        return device
+    import warp as wp
+    try:
+        from distributed import get_worker
+        name = get_worker().name
+    except (ImportError, ValueError):
+        return "cuda:0"
+    count = max(wp.get_cuda_device_count(), 1)
+    return f"cuda:{int(name) % count}" if isinstance(name, int) or str(name).isdigit() else "cuda:0"
+
+
+def _worker_address() -> str:
+    try:
+        from distributed import get_worker
+        return get_worker().address
+    except (ImportError, ValueError):
+        return "main"
+
+
+# --------------------------------------------------------------------------- orchestration
+
+
+def default_workers(device: str) -> int:
+    if device.startswith("cuda"):
+        import warp as wp
+        return max(wp.get_cuda_device_count(), 1)
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:
+        return os.cpu_count() or 1
+
+
+def warm_kernel_cache(spec: EnsembleSpec, device: str) -> None:
+    """Compile (or load) the solver's kernels for this precision and device once, here, so
+    worker processes sharing the kernel cache only load them."""
+    t0 = time.perf_counter()
+    probe = MemberParameters.from_eps([1.0], domain_length=1.5, t_max=0.01)
+    solve(probe, spec.numerics.numerics, device=device)
+    log.debug("kernel cache warm in %.2f s", time.perf_counter() - t0)
+
+
+def _as_spec(spec_or_path) -> EnsembleSpec:
+    if isinstance(spec_or_path, EnsembleSpec):
+        return spec_or_path
+    if isinstance(spec_or_path, (str, Path)) and Path(spec_or_path).suffix == ".toml":
+        return load_spec(spec_or_path)
+    if isinstance(spec_or_path, str) and "\n" in spec_or_path:
+        return parse_spec(spec_or_path)
+    return load_spec(spec_or_path)
+
+
+def auto_batch_size(spec, store_path, sample, device: str, workers: int | None, overwrite: bool) -> int:
+    """``batch_size = "auto"``: the batch size of the store being resumed; for a new store the
+    largest batch that uses at most half the device's free memory, capped so one deposit chunk
+    stays under ~256 MB and so every worker gets at least four batches (load balance)."""
+    existing = storage.existing_batch_size(store_path, spec) if not overwrite else None
+    if existing:
+        return existing
+    samples, _ = sample()
+    n_x = storage.Grid.of(spec, samples).n_x
+    num = spec.numerics.numerics
+    n_snap = 0 if spec.snapshots is None else len(spec.snapshots.times)
+    by_memory = memory.max_batch_size(n_x, num.precision, device, n_snapshots=n_snap)
+    itemsize = 4 if num.precision == "float32" else 8
+    by_chunk = max(1, (256 << 20) // (n_x * itemsize))
+    n_workers = 1 if workers == 0 else (workers or default_workers("cuda" if device.startswith("cuda") else "cpu"))
+    by_balance = max(1, -(-spec.n_members // (4 * n_workers)))
+    size = int(min(by_memory, by_chunk, by_balance))
+    log.info("batch_size auto: %d (memory %d, chunk %d, balance %d)", size, by_memory, by_chunk, by_balance)
+    return size
+
+
+def run_ensemble(spec_or_path, store_path, *, device: str | None = "auto", workers: int | None = None,
+                 scheduler: str | None = None, progress: Progress | None = None,
+                 overwrite: bool = False) -> RunSummary:
+    """Run every batch of the ensemble that the store at ``store_path`` does not yet hold.
+
+    ``spec_or_path``: an EnsembleSpec, a path to a TOML file, or TOML text. ``device``:
+    auto, cpu or cuda. ``workers``: LocalCluster size (default one per core / GPU; 0: no
+    dask, batches run here). ``scheduler``: address of an existing dask scheduler.
+    ``progress``: "bar" (tqdm), "log" (a line per batch), "none"; default a bar on a
+    terminal, else log lines. Ctrl-C keeps every finished batch and raises KeyboardInterrupt.
+    """
+    t_start = time.perf_counter()
+    spec = _as_spec(spec_or_path)
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 0):
+        raise ParameterError(f"workers = {workers!r} must be an integer >= 0 (0: no dask)")
+    if progress is not None and progress not in ("bar", "log", "none"):
+        raise ParameterError(f"progress = {progress!r} is unknown; allowed: bar, log, none")
+    device = resolve_device(device)
+    device_kind = "cuda" if device.startswith("cuda") else "cpu"
+    store_path = str(store_path)
+    storage.check_output_path(store_path)
+    with store_lock.store_lock(store_path):
+        try:
+            summary = _run_locked(spec, store_path, device, device_kind, workers, scheduler, progress,
+                                  overwrite)
+        except OSError as err:
+            raise storage.write_error(err, store_path) or err from None
+    summary.wall_s = time.perf_counter() - t_start
+    return summary
+
+
+def _run_locked(spec, store_path, device, device_kind, workers, scheduler, progress, overwrite) -> RunSummary:
+    cached = []
+
+    def sample():
+        if not cached:
+            samples = sample_members(spec)
+            cached.append((samples, friction_warnings(spec, samples)))
+        return cached[0]
+
+    if spec.batch_size == AUTO_BATCH:
+        spec = replace(spec, batch_size=auto_batch_size(spec, store_path, sample, device, workers,
+                                                        overwrite))
+
+    root = storage.open_store(store_path, spec, sample, device, overwrite=overwrite)
+    for line in root.attrs.get("sampling_warnings", []):
+        log.warning("%s", line)
+    if storage.done_batches(root).any():  # resume: redo whatever was damaged since it was written
+        report = verify.verify_store(root)
+        if report.damaged or report.damaged_inputs:
+            verify.repair(root, report)
+    done = storage.done_batches(root)
+    todo = [int(b) for b in np.flatnonzero(~done)]
+    summary = RunSummary(store=store_path, members_total=spec.n_members, batches_total=spec.n_batches,
+                         batches_run=0, batches_skipped=int(done.sum()), wall_s=0.0)
+    if progress is None:
+        progress = "bar" if sys.stderr.isatty() else "log"
+    if todo:
+        if summary.batches_skipped:
+            log.info("resuming %s: %d of %d batches already done", store_path, summary.batches_skipped,
+                     spec.n_batches)
+        warm_kernel_cache(spec, device)
+        members_done = int(sum(len(spec.batch_range(b)) for b in np.flatnonzero(done)))
+        tracker = _Tracker(spec, members_done, progress)
+        try:
+            if workers == 0 and scheduler is None:
+                for b in todo:
+                    try:
+                        info = run_batch(store_path, b, device_kind)
+                    except OSError as err:
+                        raise storage.write_error(err, store_path) or err from None
+                    tracker.update(info, summary)
+            else:
+                _run_distributed(spec, store_path, todo, device_kind, workers, scheduler, tracker, summary)
+        except (KeyboardInterrupt, storage.StoreError):
+            tracker.close()
+            left = spec.n_batches - int(storage.done_batches(storage.reopen(store_path)).sum())
+            log.warning("stopped: %d of %d batches saved in %s; run the same command again to "
+                        "resume (%d batches left)", spec.n_batches - left, spec.n_batches, store_path, left)
+            raise
+        tracker.close()
+    summary.status_counts = storage.store_summary(store_path)["status_counts"]
+    return summary
+
+
+def _start_local_cluster(n: int):
+    """A LocalCluster whose worker processes ignore SIGINT: Ctrl-C in a terminal reaches the
+    whole process group, and only this process should handle it (it cancels the batches in
+    flight and closes the cluster); otherwise every worker prints a KeyboardInterrupt
+    traceback. Workers are spawned while SIGINT is ignored here and inherit that."""
+    from distributed import LocalCluster
+
+    main_thread = signal.getsignal(signal.SIGINT) is not None and _is_main_thread()
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main_thread else None
+    try:
+        # workers log only critical problems: a task's error comes back with its future, and
+        # their comm errors while a cluster closes are noise
+        return LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                            dashboard_address=None, silence_logs=logging.CRITICAL)
+    finally:
+        if main_thread:
+            signal.signal(signal.SIGINT, previous)
+
+
+def _quiet_distributed() -> None:
+    for name in list(logging.root.manager.loggerDict):
+        if name.split(".")[0] in ("distributed", "tornado", "asyncio"):
+            logging.getLogger(name).setLevel(logging.CRITICAL + 1)
+
+
+def _is_main_thread() -> bool:
+    import threading
+    return threading.current_thread() is threading.main_thread()
+
+
+def _run_distributed(spec, store_path, todo, device_kind, workers, scheduler, tracker, summary) -> None:
+    from distributed import Client, as_completed
+
+    cluster = None
+    if scheduler is None:
+        n = workers if workers is not None else default_workers(device_kind)
+        if n < 1:
+            raise ParameterError(f"workers = {n} is outside the allowed range [1, inf) (0: no dask)")
+        cluster = _start_local_cluster(n)
+        client = Client(cluster)
+    else:
+        client = Client(scheduler)
+    failures = []
+    futures = []
+    try:
+        # a batch on a worker that dies is retried on another (distributed.scheduler.allowed-failures)
+        futures = [client.submit(run_batch, store_path, b, device_kind, pure=False, key=f"batch-{b}")
+                   for b in todo]
+        for future in as_completed(futures):
+            if future.status == "error":
+                err = future.exception()
+                stop = storage.write_error(err, store_path)
+                if stop is not None:  # the output cannot take more: stop now, keep what is saved
+                    raise stop
+                failures.append((future.key, err))
+                log.error("%s failed: %s: %s", future.key, type(err).__name__, err)
+                continue
+            if future.status == "cancelled":
+                continue
+            tracker.update(future.result(), summary)
+    except KeyboardInterrupt:
+        _quiet_distributed()  # closing a cluster mid-task logs comm errors: noise after Ctrl-C
+        raise
+    finally:
+        for f in futures:
+            if not f.done():
+                f.cancel()
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    if failures:
+        key, err = failures[0]
+        raise EnsembleRunError(f"{len(failures)} of {len(todo)} batches failed (first: {key}: "
+                               f"{type(err).__name__}: {err}); the others are saved, run again to retry")
+
+
+class _Tracker:
+    """Progress: a tqdm bar (members done, rate, time left) or a log line per batch."""
+
+    def __init__(self, spec: EnsembleSpec, members_done: int, mode: Progress):
+        self.spec, self.mode = spec, mode
+        self.done = members_done
+        self.start_done = members_done
+        self.t0 = time.perf_counter()
+        self.bar = None
+        if mode == "bar":
+            from tqdm import tqdm
+            self.bar = tqdm(total=spec.n_members, initial=members_done, unit="member", desc=spec.name,
+                            dynamic_ncols=True, smoothing=0.1)
+
+    def update(self, info: dict, summary: RunSummary) -> None:
+        summary.batches_run += 1
+        summary.workers.add(info["worker"])
+        self.done += info["members"]
+        for member, reason in info.get("failed", []):
+            log.warning("member %d failed (%s); stored with status failed", member, reason)
+        if self.bar is not None:
+            self.bar.update(info["members"])
+        elif self.mode == "log":
+            elapsed = time.perf_counter() - self.t0
+            rate = (self.done - self.start_done) / elapsed if elapsed > 0 else float("nan")
+            left = (self.spec.n_members - self.done) / rate if rate > 0 else float("nan")
+            log.info("batch %d done (%d members, %.2f s on %s): %d/%d members, %.1f members/s, "
+                     "%.0f s left", info["batch"], info["members"], info["seconds"], info["worker"],
+                     self.done, self.spec.n_members, rate, left)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None

@@ -1,0 +1,525 @@
+"""The zarr v3 results store of an ensemble: schema, template, region writes, resume.
+
+Layout (documented in full in docs/ensembles.md):
+
+* dimensions ``member`` (one per realization), ``x`` (the common dimensionless
+  grid x/x0: cell centres (i + 1/2)/cells_per_lock, long enough for the
+  longest chute of the ensemble), ``case`` and ``batch``;
+* inputs (member,), written by the main process before any solving;
+* results (member,) and ``deposit`` (member, x), written by the batch that
+  owns those members: chunks along ``member`` are exactly the batches, so a
+  batch writes only its own chunks;
+* snapshots (when the ensemble asks for them): ``time`` (time,), the flag
+  ``has_snapshots`` (member,), ``snapshot_h``/``snapshot_u`` (member, time, x)
+  chunked (batch_size, 1, n_x) and ``snapshot_front``/``snapshot_tip``
+  (member, time); NaN for members without snapshots;
+* ``batch_digest`` (batch, 32): sha256 of every value the batch owns (its
+  inputs as it read them, its results, deposit and snapshots), written just
+  before the flag, so ``slumpwarp verify`` and a resume find damaged chunks;
+* ``batch_done`` (batch,), one chunk per batch, set to 1 after every other
+  array of that batch is written. A batch without its flag is redone on resume
+  (chunk existence proves nothing: all-fill chunks are never stored).
+
+Writing order: metadata-only template (every array, no data), then the
+coordinates and inputs, then root attr ``inputs_complete = true``; then batches.
+"""
+
+from __future__ import annotations
+
+import datetime
+import errno
+import hashlib
+import logging
+import os
+import platform
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import zarr
+
+from ..core.parameters import ParameterError
+from ..core.solver import Reason, SolveResult, Status
+from .bed_spec import BED_INPUTS
+from .closure_spec import CLOSURE_INPUTS
+from .sampling import Samples
+from .spec import EnsembleSpec, parse_spec
+
+log = logging.getLogger(__name__)
+
+SCHEMA = "slumpwarp-ensemble"
+SCHEMA_VERSION = 3  # 2: batch_digest, snapshots; 3: refailure results, closure inputs, variants
+# versions a run may resume: a version-2 store lacks the arrays of version 3, and every
+# reader and writer keys off which arrays the store has
+RESUMABLE_VERSIONS = (2, 3)
+
+
+class StoreError(ParameterError):
+    """The output store cannot be used (locked by another run, unwritable, disk full, not
+    ours): a one-line message; the CLI exits with status 2. Finished batches stay saved."""
+
+
+# errno values that mean "this output cannot be written", not a bug: reported in one line
+WRITE_ERRNOS = {errno.ENOSPC: "the disk is full", errno.EDQUOT: "the disk quota is exceeded",
+                errno.EROFS: "the file system is read-only", errno.EACCES: "permission denied",
+                errno.EPERM: "operation not permitted", errno.ENOTDIR: "a parent is not a directory",
+                errno.ENOENT: "a parent directory does not exist"}
+
+
+def write_error(err: BaseException, path) -> StoreError | None:
+    """The one-line StoreError for an OSError from writing ``path``; None for other errors."""
+    if isinstance(err, OSError) and err.errno in WRITE_ERRNOS:
+        where = f" ({err.filename})" if getattr(err, "filename", None) else ""
+        return StoreError(f"cannot write {str(path)!r}: {WRITE_ERRNOS[err.errno]}{where}")
+    return None
+
+
+def check_output_path(path) -> None:
+    """Refuse an output whose parent is missing, not a directory or not writable."""
+    parent = Path(path).absolute().parent
+    if not parent.exists():
+        raise StoreError(f"output {str(path)!r}: directory {str(parent)!r} does not exist")
+    if not parent.is_dir():
+        raise StoreError(f"output {str(path)!r}: {str(parent)!r} is not a directory")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise StoreError(f"output {str(path)!r}: directory {str(parent)!r} is not writable")
+    if Path(path).exists() and not Path(path).is_dir():
+        raise StoreError(f"output {str(path)!r} is a file, not a zarr store directory")
+
+# name: (dtype, units, long name). All (member,), chunked by batch.
+INPUTS = {
+    "case_index": ("int32", "1", "index of the member's case along dimension case"),
+    "slope_deg": ("float64", "degree", "slope angle theta"),
+    "lock_length": ("float64", "m", "lock length x0"),
+    "lock_height": ("float64", "m", "lock height h0"),
+    "area": ("float64", "m2", "lock area per unit width x0 h0"),
+    "aspect_ratio": ("float64", "1", "lock aspect ratio a = h0/x0"),
+    "chute_length": ("float64", "m", "chute length from the back wall"),
+    "delta_deg": ("float64", "degree", "bed friction angle delta"),
+    "phi_deg": ("float64", "degree", "internal friction angle phi"),
+    "K": ("float64", "1", "Earth-pressure coefficient (eq. 2.11, delta capped at phi, or fixed)"),
+    "eps": ("float64", "1", "friction number eps, real cube root of eq. 2.10 (< 0 where delta < theta)"),
+}
+
+TIME_UNITS = "x0/sqrt(K g cos(theta) h0)"
+
+# closure and bed inputs, stored only when the ensemble uses them (EnsembleSpec.closure_inputs):
+# name: (units, long name); float64 (member,), NaN where the member's law does not use it
+CLOSURE_INPUT_ATTRS = {**{k: (ci.units, ci.long_name) for k, ci in CLOSURE_INPUTS.items()},
+                       **{name: (units, long_name) for name, units, long_name in BED_INPUTS.values()}}
+VARIANT_ARRAYS = ("variant_name", "variant_law", "variant_shape_factor", "variant_refailure_min_rest",
+                  "variant_t_max_factor")
+
+# name: (dtype, fill value, units, long name). All (member,), chunked by batch; dimensionless units
+# of the paper: lengths / x0, depths / h0, times / (x0 / sqrt(K g cos(theta) h0)).
+RESULTS = {
+    "eps3": ("float64", np.nan, "1", "eps^3 as used by the solver (friction_term - gravity_term)"),
+    "h_inf": ("float64", np.nan, "h0", "deposit depth at the back wall x = 0"),
+    "runout": ("float64", np.nan, "x0", "far edge of the last cell deeper than runout_threshold"),
+    "runout_mass99": ("float64", np.nan, "x0", "position holding 99% of the mass in the chute"),
+    "t_wall_arrest": ("float64", np.nan, "x0/sqrt(K g cos(theta) h0)",
+                      "time the back-wall cell last came to rest (NaN: it never moved)"),
+    "t_stop": ("float64", np.nan, "x0/sqrt(K g cos(theta) h0)",
+               "time the whole layer came to rest (NaN: it did not)"),
+    "mass_error": ("float64", np.nan, "1", "(mass in chute + mass out - initial) / initial"),
+    "mass_left": ("float64", np.nan, "1", "fraction of the mass that passed the chute end"),
+    "steps": ("int64", -1, "1", "time steps taken (-1: not run)"),
+    "status": ("int8", -1, "1", "solver status (-1: not run)"),
+    "reason": ("int8", -1, "1", "why the member stopped (-1: not run)"),
+    # refailure detection and the front's first arrest (SolveResult.REFAILURE_FIELDS)
+    "refailure_count": ("int32", -1, "1", "times a deposited region started moving again (-1: not run)"),
+    "t_refailure": ("float64", np.nan, TIME_UNITS, "start of the first refailure (NaN: none)"),
+    "x_refailure": ("float64", np.nan, "x0", "centre of the first remobilised cell (NaN: no refailure)"),
+    "refailure_x_min": ("float64", np.nan, "x0", "upslope edge reached by the first refailure's region"),
+    "refailure_x_max": ("float64", np.nan, "x0", "downslope edge reached by the first refailure's region"),
+    "t_refailure_end": ("float64", np.nan, TIME_UNITS, "time the first refailure's region came to rest"),
+    "runout_first_arrest": ("float64", np.nan, "x0", "threshold runout when the front first came to rest"),
+    "t_first_arrest": ("float64", np.nan, TIME_UNITS, "time the front first came to rest"),
+    "runout_extension": ("float64", np.nan, "x0", "final runout minus runout_first_arrest"),
+    "deposit_peak_x": ("float64", np.nan, "x0", "position of the deposit's highest interior maximum (NaN: none)"),
+    "deposit_peak_rise": ("float64", np.nan, "h0", "rise of that maximum above the deposit upslope of it"),
+}
+
+# name: (units, long name); (member, time, x) in the run precision, chunks (batch_size, 1, n_x)
+SNAPSHOT_PROFILES = {"snapshot_h": ("h0", "depth h/h0 at the snapshot times"),
+                     "snapshot_u": ("sqrt(K g cos(theta) h0)", "depth-averaged velocity u at the snapshot times")}
+# name: (units, long name); (member, time) float64, chunks (batch_size, n_time)
+SNAPSHOT_POSITIONS = {"snapshot_front": ("x0", "front: far edge of the last cell deeper than runout_threshold"),
+                      "snapshot_tip": ("x0", "tip: far edge of the wetted region (h > h_dry)")}
+
+CASE_ARRAYS = ("case_name", "case_material", "case_slope_deg", "case_aspect_ratio",
+               "case_members", "case_first_member")
+
+
+@dataclass(frozen=True)
+class Grid:
+    """The common deposit grid: ``n_x`` cell centres x/x0 = (i + 1/2) / cells_per_lock."""
+
+    cells_per_lock: int
+    n_x: int
+
+    @property
+    def x(self) -> np.ndarray:
+        return (np.arange(self.n_x) + 0.5) / self.cells_per_lock
+
+    @classmethod
+    def of(cls, spec: EnsembleSpec, samples: Samples) -> "Grid":
+        """As many cells as the solver gives the longest chute (in lock lengths) of the ensemble."""
+        cpl = spec.numerics.numerics.cells_per_lock
+        cells = np.maximum(np.rint(samples.chute_length / samples.lock_length * cpl), cpl)
+        return cls(cpl, int(cells.max()))
+
+
+def _array(group, name, shape, chunks, dtype, fill, dims, attrs):
+    return group.create_array(name, shape=shape, chunks=chunks, dtype=dtype, fill_value=fill,
+                              dimension_names=dims, attributes=attrs)
+
+
+def provenance(spec: EnsembleSpec, device: str) -> dict:
+    from .. import __version__
+    import warp
+    return {
+        "schema": SCHEMA, "schema_version": SCHEMA_VERSION,
+        "ensemble_name": spec.name, "ensemble_description": spec.description,
+        "ensemble_text": spec.text, "ensemble_sha256": spec.fingerprint, "seed": spec.seed,
+        "n_members": spec.n_members, "batch_size": spec.batch_size, "n_batches": spec.n_batches,
+        "case_names": [c.name for c in spec.cases],
+        "precision": spec.numerics.numerics.precision,
+        "cells_per_lock": spec.numerics.numerics.cells_per_lock,
+        "K_mode": spec.numerics.K_mode,
+        "device": device, "package_version": __version__, "warp_version": warp.__version__,
+        "numpy_version": np.__version__, "zarr_version": zarr.__version__,
+        "python_version": platform.python_version(), "host": platform.node(),
+        "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "units": "results in the paper's dimensionless units; inputs SI and degrees",
+        "status_values": {s.name.lower(): int(s) for s in Status},
+        "reason_values": {r.name.lower(): int(r) for r in Reason},
+        "inputs_complete": False,
+    }
+
+
+def create_template(path: str | Path, spec: EnsembleSpec, samples: Samples, grid: Grid,
+                    device: str, warnings: list[str] = ()) -> zarr.Group:
+    """Metadata-only store: every array, no data. Then :func:`write_inputs` fills the inputs."""
+    root = zarr.open_group(str(path), mode="w", zarr_format=3)
+    attrs = provenance(spec, device)
+    attrs["sampling_warnings"] = list(warnings)
+    root.attrs.update(attrs)
+    n, b = spec.n_members, spec.batch_size
+    _array(root, "member", (n,), (b,), "int64", 0, ["member"],
+           {"long_name": "global member index (the sampling stream is (seed, member))", "units": "1"})
+    _array(root, "x", (grid.n_x,), (grid.n_x,), "float64", np.nan, ["x"],
+           {"long_name": "cell centre x/x0 of the deposit grid", "units": "x0",
+            "cells_per_lock": grid.cells_per_lock})
+    n_case = len(spec.cases)
+    _array(root, "case", (n_case,), (n_case,), "int32", 0, ["case"], {"long_name": "case index", "units": "1"})
+    _array(root, "case_name", (n_case,), (n_case,), str, "", ["case"], {"long_name": "case name"})
+    _array(root, "case_material", (n_case,), (n_case,), str, "", ["case"],
+           {"long_name": "Table I material key"})
+    _array(root, "case_slope_deg", (n_case,), (n_case,), "float64", np.nan, ["case"],
+           {"long_name": "nominal slope (centre of its distribution)", "units": "degree"})
+    _array(root, "case_aspect_ratio", (n_case,), (n_case,), "float64", np.nan, ["case"],
+           {"long_name": "nominal aspect ratio h0/x0 (from the centres of the lock distributions)",
+            "units": "1"})
+    _array(root, "case_members", (n_case,), (n_case,), "int64", 0, ["case"],
+           {"long_name": "members of the case", "units": "1"})
+    _array(root, "case_first_member", (n_case,), (n_case,), "int64", 0, ["case"],
+           {"long_name": "first member of the case (members are contiguous per case)", "units": "1"})
+    for name, (dtype, units, long_name) in INPUTS.items():
+        fill = -1 if dtype.startswith("int") else np.nan
+        _array(root, name, (n,), (b,), dtype, fill, ["member"],
+               {"long_name": long_name, "units": units, "role": "input"})
+    for name in spec.closure_inputs:
+        units, long_name = CLOSURE_INPUT_ATTRS[name]
+        _array(root, name, (n,), (b,), "float64", np.nan, ["member"],
+               {"long_name": long_name + " (NaN: not used by the member's law)", "units": units,
+                "role": "input"})
+    if spec.has_variants:
+        _array(root, "variant", (n,), (b,), "int32", -1, ["member"],
+               {"long_name": "index of the member's closure variant along dimension variant",
+                "units": "1", "role": "input"})
+        n_var = spec.n_variants
+        for name, dtype, fill, attrs in (
+                ("variant_name", str, "", {"long_name": "variant name"}),
+                ("variant_law", str, "", {"long_name": "friction law (slumpwarp.rheology.FrictionLaw)"}),
+                ("variant_shape_factor", "float64", np.nan, {"long_name": "momentum shape factor beta",
+                                                             "units": "1"}),
+                ("variant_refailure_min_rest", "float64", np.nan,
+                 {"long_name": "rest time before a cell counts as deposited", "units": TIME_UNITS}),
+                ("variant_t_max_factor", "float64", np.nan,
+                 {"long_name": "time limit / default time limit", "units": "1"})):
+            _array(root, name, (n_var,), (n_var,), dtype, fill, ["variant"], attrs)
+    for name, (dtype, fill, units, long_name) in RESULTS.items():
+        attrs = {"long_name": long_name, "units": units, "role": "result"}
+        if name in ("status", "reason"):
+            enum = Status if name == "status" else Reason
+            attrs["flag_values"] = [int(e) for e in enum]
+            attrs["flag_meanings"] = " ".join(e.name.lower() for e in enum)
+        _array(root, name, (n,), (b,), dtype, fill, ["member"], attrs)
+    dtype = spec.numerics.numerics.precision
+    if spec.store_deposit:
+        _array(root, "deposit", (n, grid.n_x), (b, grid.n_x), dtype, np.nan, ["member", "x"],
+               {"long_name": "final depth h/h0 on x (NaN beyond the member's chute end)",
+                "units": "h0", "role": "result"})
+    if spec.snapshots is not None:
+        n_t = len(spec.snapshots.times)
+        _array(root, "time", (n_t,), (n_t,), "float64", np.nan, ["time"],
+               {"long_name": "snapshot time (dimensionless, the same for every member)",
+                "units": TIME_UNITS})
+        _array(root, "has_snapshots", (n,), (b,), "uint8", 0, ["member"],
+               {"long_name": "1 where the member records snapshots", "units": "1", "role": "input",
+                "members_per_case": spec.snapshots.members_per_case or "all"})
+        for name, (units, long_name) in SNAPSHOT_PROFILES.items():
+            _array(root, name, (n, n_t, grid.n_x), (b, 1, grid.n_x), dtype, np.nan,
+                   ["member", "time", "x"], {"long_name": long_name + " (NaN: no snapshot, beyond the "
+                                             "chute end, or a time the member did not reach)",
+                                             "units": units, "role": "result"})
+        for name, (units, long_name) in SNAPSHOT_POSITIONS.items():
+            _array(root, name, (n, n_t), (b, n_t), "float64", np.nan, ["member", "time"],
+                   {"long_name": long_name, "units": units, "role": "result"})
+    _array(root, "batch_digest", (spec.n_batches, 32), (1, 32), "uint8", 0, ["batch", "digest_byte"],
+           {"long_name": "sha256 of the batch's inputs and results as written (see storage.digest)",
+            "units": "1"})
+    _array(root, "batch_done", (spec.n_batches,), (1,), "uint8", 0, ["batch"],
+           {"long_name": "1 once every array of the batch is written (written last)", "units": "1",
+            "batch_size": b})
+    return root
+
+
+def write_inputs(root: zarr.Group, spec: EnsembleSpec, samples: Samples, grid: Grid) -> None:
+    root["member"][:] = samples.member
+    root["x"][:] = grid.x
+    offsets = spec.case_offsets
+    root["case"][:] = np.arange(len(spec.cases), dtype=np.int32)
+    root["case_name"][:] = np.array([c.name for c in spec.cases])
+    root["case_material"][:] = np.array([c.material for c in spec.cases])
+    root["case_slope_deg"][:] = np.array([c.slope_deg.nominal for c in spec.cases])
+    root["case_aspect_ratio"][:] = np.array([c.nominal_aspect_ratio for c in spec.cases])
+    root["case_members"][:] = np.diff(offsets)
+    root["case_first_member"][:] = offsets[:-1]
+    for name in INPUTS:
+        root[name][:] = getattr(samples, name)
+    _write_closure_inputs(root, spec, samples, slice(None))
+    if spec.has_variants:
+        variants = spec.variants
+        root["variant_name"][:] = np.array([v.name for v in variants])
+        root["variant_law"][:] = np.array([v.rheology.law for v in variants])
+        root["variant_shape_factor"][:] = np.array([v.rheology.shape_factor for v in variants])
+        root["variant_refailure_min_rest"][:] = np.array([v.rheology.refailure_min_rest for v in variants])
+        root["variant_t_max_factor"][:] = np.array([v.t_max_factor for v in variants])
+    if spec.snapshots is not None:
+        root["time"][:] = np.asarray(spec.snapshots.times)
+        root["has_snapshots"][:] = spec.snapshot_mask(samples.member).astype(np.uint8)
+    root.attrs["inputs_complete"] = True
+
+
+def rewrite_inputs(root: zarr.Group, spec: EnsembleSpec, samples: Samples, rows: slice) -> None:
+    """Write the seeded inputs of ``rows`` again (repair of damaged input chunks)."""
+    for name in INPUTS:
+        root[name][rows] = getattr(samples, name)
+    _write_closure_inputs(root, spec, samples, rows)
+    if spec.snapshots is not None:
+        root["has_snapshots"][rows] = spec.snapshot_mask(samples.member).astype(np.uint8)
+
+
+def _write_closure_inputs(root: zarr.Group, spec: EnsembleSpec, samples: Samples, rows: slice) -> None:
+    for name in spec.closure_inputs:
+        root[name][rows] = samples.closure[name]
+    if spec.has_variants:
+        root["variant"][rows] = samples.variant
+
+
+def existing_batch_size(path: str | Path, spec: EnsembleSpec) -> int | None:
+    """Batch size of the store at ``path`` if it holds this very ensemble (for a resume)."""
+    path = Path(path)
+    if not path.exists():
+        return None
+    root = _existing_store(path)
+    if root is None or root.attrs.get("ensemble_sha256") != spec.fingerprint:
+        return None
+    return int(root.attrs["batch_size"])
+
+
+def open_store(path: str | Path, spec: EnsembleSpec, samples_factory, device: str,
+               overwrite: bool = False) -> zarr.Group:
+    """The store for ``spec`` at ``path``: reopened for resume when it holds the same ensemble
+    text, created otherwise. ``samples_factory()`` -> (Samples, warnings) is called only when
+    the inputs must be written. Refuses a path holding anything else unless ``overwrite``.
+
+    A new store is built (template and inputs) in ``PATH.partial`` and renamed to ``path``
+    once its inputs are complete, so a run killed meanwhile leaves nothing at ``path``.
+    Call it under the store's lock (:mod:`slumpwarp.ensemble.store_lock`)."""
+    path = Path(path)
+    check_output_path(path)
+    if path.exists():
+        root = _existing_store(path)
+        ours = root is not None and root.attrs.get("schema") == SCHEMA
+        same = ours and root.attrs.get("ensemble_sha256") == spec.fingerprint
+        if same and not overwrite and root.attrs.get("inputs_complete", False):
+            version = root.attrs.get("schema_version")
+            if version not in RESUMABLE_VERSIONS:
+                raise StoreError(f"output {str(path)!r} was written with store schema version {version} "
+                                 f"(this is version {SCHEMA_VERSION}); pass --overwrite to rebuild it")
+            _note_device(root, device)
+            return root
+        if not same and not overwrite:
+            what = (f"ensemble {root.attrs.get('ensemble_name')!r} from another ensemble text "
+                    f"(seed {root.attrs.get('seed')})" if ours
+                    else "something other than a slumpwarp ensemble store")
+            raise StoreError(f"output {str(path)!r} holds {what}; pass --overwrite to replace it")
+        if root is None and path.is_dir() and any(path.iterdir()):
+            raise StoreError(f"output {str(path)!r} is a non-empty directory that is not a zarr store; "
+                             "not deleting it, even with --overwrite")
+    partial = path.with_name(path.name + ".partial")
+    try:
+        if partial.exists():
+            shutil.rmtree(partial)
+        samples, warnings = samples_factory()
+        grid = Grid.of(spec, samples)
+        create_template(partial, spec, samples, grid, device, warnings)
+        write_inputs(zarr.open_group(str(partial), mode="r+", zarr_format=3), spec, samples, grid)
+        if path.is_dir():
+            shutil.rmtree(path)
+        elif path.exists():
+            path.unlink()
+        os.replace(partial, path)
+    except OSError as err:
+        raise write_error(err, path) or err from None
+    return zarr.open_group(str(path), mode="r+", zarr_format=3)
+
+
+def _note_device(root: zarr.Group, device: str) -> None:
+    if root.attrs.get("device") != device:
+        log.warning("store was started on %s; resuming on %s", root.attrs.get("device"), device)
+        used = set(root.attrs.get("devices_used", [root.attrs.get("device")]))
+        root.attrs["devices_used"] = sorted(used | {device})
+
+
+def _existing_store(path: Path) -> zarr.Group | None:
+    if not (path / "zarr.json").is_file():
+        return None
+    try:
+        return zarr.open_group(str(path), mode="r+", zarr_format=3)
+    except Exception:  # noqa: BLE001 - any unreadable store is "not ours"
+        return None
+
+
+def done_batches(root: zarr.Group) -> np.ndarray:
+    """Flags, shape (batch,): True where the batch finished (every chunk written)."""
+    return root["batch_done"][:].astype(bool)
+
+
+def batch_slice(root: zarr.Group, batch: int) -> slice:
+    b, n = int(root.attrs["batch_size"]), int(root.attrs["n_members"])
+    return slice(batch * b, min((batch + 1) * b, n))
+
+
+def input_names(root: zarr.Group) -> list[str]:
+    """The (member,) input arrays of the store: the sampled inputs, the closure inputs and the
+    variant index when the ensemble uses them, the snapshot flag when present."""
+    extra = [n for n in list(CLOSURE_INPUT_ATTRS) + ["variant"] if n in root]
+    return list(INPUTS) + extra + (["has_snapshots"] if "has_snapshots" in root else [])
+
+
+def result_names(root: zarr.Group) -> list[str]:
+    """Every array a batch writes, along ``member`` (a version-2 store has no refailure results)."""
+    names = [n for n in RESULTS if n in root] + (["deposit"] if "deposit" in root else [])
+    if "time" in root:
+        names += list(SNAPSHOT_PROFILES) + list(SNAPSHOT_POSITIONS)
+    return names
+
+
+def read_inputs(root: zarr.Group, rows: slice) -> dict[str, np.ndarray]:
+    return {name: root[name][rows] for name in input_names(root)}
+
+
+def digest(values: dict[str, np.ndarray]) -> np.ndarray:
+    """sha256 over the arrays (sorted by name; name, dtype, shape and bytes), shape (32,) uint8."""
+    h = hashlib.sha256()
+    for name in sorted(values):
+        a = np.ascontiguousarray(values[name])
+        h.update(f"{name}|{a.dtype.str}|{a.shape}|".encode())
+        h.update(a.tobytes())
+    return np.frombuffer(h.digest(), dtype=np.uint8).copy()
+
+
+def _padded(values: np.ndarray, width: int, dtype, batch: int, what: str) -> np.ndarray:
+    if values.shape[-1] > width:
+        raise RuntimeError(f"batch {batch}: {what} has {values.shape[-1]} cells, store grid {width}")
+    out = np.full(values.shape[:-1] + (width,), np.nan, dtype=dtype)
+    out[..., : values.shape[-1]] = values
+    return out
+
+
+def batch_values(root: zarr.Group, batch: int, result: SolveResult, snapshot_rows=None) -> dict[str, np.ndarray]:
+    """The values one batch writes, name -> array in the store's dtype and region shape.
+    ``result`` covers every member of the batch; ``result.snapshots`` only the members at
+    positions ``snapshot_rows`` of the batch (default: all of them)."""
+    rows = batch_slice(root, batch)
+    n = rows.stop - rows.start
+    out = {name: np.asarray(getattr(result, name)).astype(RESULTS[name][0]) for name in RESULTS
+           if name in root}
+    if "deposit" in root:
+        out["deposit"] = _padded(result.deposit, root["deposit"].shape[1], root["deposit"].dtype,
+                                 batch, "deposit")
+    if "time" in root:
+        _, n_t, n_x = root["snapshot_h"].shape
+        snap = result.snapshots
+        picked = np.arange(n) if snapshot_rows is None else np.asarray(snapshot_rows, dtype=np.int64)
+        for name, field in (("snapshot_h", "h"), ("snapshot_u", "u")):
+            full = np.full((n, n_t, n_x), np.nan, dtype=root[name].dtype)
+            if picked.size:
+                full[picked] = _padded(getattr(snap, field), n_x, root[name].dtype, batch, name)
+            out[name] = full
+        for name, field in (("snapshot_front", "front"), ("snapshot_tip", "tip")):
+            full = np.full((n, n_t), np.nan)
+            if picked.size:
+                full[picked] = getattr(snap, field)
+            out[name] = full
+    return out
+
+
+def write_batch(root: zarr.Group, batch: int, result: SolveResult, inputs: dict[str, np.ndarray],
+                snapshot_rows=None) -> None:
+    """Write one batch's results into its own chunks, then its digest (over ``inputs``, as the
+    batch read them, and the results), then (last) its completion flag."""
+    rows = batch_slice(root, batch)
+    values = batch_values(root, batch, result, snapshot_rows)
+    for name, v in values.items():
+        root[name][rows] = v
+    root["batch_digest"][batch] = digest({**inputs, **values})
+    root["batch_done"][batch] = 1
+
+
+def open_results(path: str | Path):
+    """The store as an xarray Dataset (lazy dask arrays; ``consolidated=False``)."""
+    import xarray as xr
+    return xr.open_zarr(str(path), consolidated=False)
+
+
+def store_summary(path: str | Path) -> dict:
+    """Members and batches done, and the count per status among done members."""
+    path = Path(path)
+    root = _existing_store(path)
+    if root is None or root.attrs.get("schema") != SCHEMA:
+        raise ParameterError(f"store {str(path)!r} is not a slumpwarp ensemble store")
+    done = done_batches(root)
+    b, n = int(root.attrs["batch_size"]), int(root.attrs["n_members"])
+    member_done = np.repeat(done, b)[:n]
+    status = root["status"][:][member_done]
+    counts = {s.name.lower(): int(np.count_nonzero(status == s)) for s in Status}
+    return {"store": str(path), "ensemble_name": root.attrs["ensemble_name"], "seed": root.attrs["seed"],
+            "members_done": int(member_done.sum()), "members_total": n,
+            "batches_done": int(done.sum()), "batches_total": int(done.size),
+            "complete": bool(done.all()), "status_counts": counts,
+            "precision": root.attrs["precision"], "device": root.attrs["device"]}
+
+
+def reopen(path: str | Path) -> zarr.Group:
+    """The store for writing batches (workers call this)."""
+    return zarr.open_group(str(path), mode="r+", zarr_format=3)
+
+
+def spec_of(root: zarr.Group) -> EnsembleSpec:
+    return parse_spec(root.attrs["ensemble_text"], source="store attrs")

@@ -325,41 +325,14 @@ class SlumpSolver:
         if shape == "auto":
             shape = "cell" if self.device.startswith("cuda") else "member"
         self.kernel_shape = shape
-        npdt = np.float32 if numerics.precision == "float32" else np.float64
 
-        dx = numerics.dx
-        self.n_cells = np.maximum(np.rint(members.domain_length * numerics.cells_per_lock),
-                                  numerics.cells_per_lock).astype(np.int32)
-        n_max = int(self.n_cells.max())
-        self.x = (np.arange(n_max) + 0.5) * dx
-        n = members.n_members
-
-        if initial_depth is None:
-            h0 = np.zeros((n, n_max), dtype=npdt)
-            h0[:, : numerics.cells_per_lock] = 1.0
-        else:
-            h0 = np.broadcast_to(np.asarray(initial_depth, dtype=npdt), (n, n_max)).copy()
-        q0 = (np.zeros((n, n_max), dtype=npdt) if initial_discharge is None else
-              np.broadcast_to(np.asarray(initial_discharge, dtype=npdt), (n, n_max)).copy())
-        outside = np.arange(n_max)[None, :] >= self.n_cells[:, None]
-        if np.any(h0[outside] != 0):
-            raise ParameterError("initial_depth must be zero beyond each member's chute end")
-        if np.any(h0 < 0) or not np.all(np.isfinite(h0)):
-            raise ParameterError("initial_depth must be finite and >= 0")
-        h_dry = numerics.dry_depth
-        lock_profile = h0.astype(np.float64)
-        if np.any(collapsing):
-            h0[collapsing, :] = 0.0  # the collapse source adds the lock's material over t_c
-        wet = h0 > h_dry
-        wet_end = np.where(wet.any(axis=1), n_max - 1 - np.argmax(wet[:, ::-1], axis=1), 0)
-        self.cell_volume = cell_volumes(self.x, dx, numerics.geometry)
-        self.lock_mass = layer_mass(lock_profile, self.cell_volume, dx)
-        speed0 = (np.abs(np.divide(q0, h0, out=np.zeros_like(q0), where=wet)) + np.sqrt(h0)).max(axis=1)
-
+        state = build_initial_state(members, numerics, initial_depth, initial_discharge, collapsing)
+        self.n_cells, self.x = state.n_cells, state.x
+        self.cell_volume, self.lock_mass = state.cell_volume, state.lock_mass
+        n, n_max = state.h0.shape
         d = self.device
-        arr = lambda a, dt: wp.array(np.ascontiguousarray(a), dtype=dt, device=d)  # noqa: E731
-        self.h = arr(h0, self.dtype)
-        self.q = arr(q0, self.dtype)
+        self.h = _device_array(state.h0, self.dtype, d)
+        self.q = _device_array(state.q0, self.dtype, d)
         self.h_stage = wp.zeros_like(self.h)
         self.q_stage = wp.zeros_like(self.h)
         self.drive_stage = wp.zeros_like(self.h)
@@ -367,134 +340,14 @@ class SlumpSolver:
             self.f_mass = wp.zeros((n, n_max + 1), dtype=self.dtype, device=d)
             self.f_mom = wp.zeros((n, n_max + 1), dtype=self.dtype, device=d)
 
-        ms = kernels.Members()
-        f64 = lambda a: arr(np.asarray(a, dtype=np.float64), wp.float64)  # noqa: E731
-        i32 = lambda a: arr(np.asarray(a, dtype=np.int32), wp.int32)  # noqa: E731
-        zeros = np.zeros(n)
-        ms.gravity_term = f64(members.gravity_term)
-        ms.friction_term = f64(members.friction_term)
-        ms.n_cells = i32(self.n_cells)
-        ms.t_max = f64(members.t_max)
-        ms.lock_mass = f64(self.lock_mass)
-        ms.t = f64(zeros)
-        with np.errstate(divide="ignore"):
-            dt0 = np.minimum(numerics.cfl * dx / speed0, members.t_max)
-        dt0 = np.where(collapsing, np.minimum(dt0, numerics.cfl * dx / 3.0), dt0)
-        ms.dt = f64(dt0)
-        ms.step = i32(zeros)
-        ms.status = i32(zeros)
-        ms.reason = i32(zeros)
-        ms.wet_end = i32(wet_end)
-        ms.mass_out = f64(zeros)
-        ms.outflow_step = f64(zeros)
-        ms.was_at_rest = i32(np.all(q0 == 0, axis=1))
-        ms.rest_since = f64(zeros)
-        ms.wall_moving = i32(q0[:, 0] != 0)
-        ms.wall_changed = i32(zeros)
-        ms.t_wall_arrest = f64(np.full(n, np.nan))
-        ms.t_stop = f64(np.full(n, np.nan))
-        ms.depth_changed = i32(zeros)
-        ms.depth_steady_since = f64(zeros)
-        ms.speed_next = f64(zeros)
-        ms.q_abs_max = f64(zeros)
-        ms.h_min = f64(zeros)
-        ms.wet_next = i32(zeros)
-        for name in ("static_increment", "friction_increment", "inertial_scale",
-                     "inertial_number_0", "froude_scale", "flow_rule_beta", "stop_length",
-                     "hysteresis_exponent", "collapse_time"):
-            setattr(ms, name, f64(getattr(closure, name)))
-        if np.any(collapsing):  # keep the wet region over the lock while it is fed
-            ms.wet_end = i32(np.where(collapsing, numerics.cells_per_lock - 1, wet_end))
-        if bed is not None:
-            ms.friction_field = friction_fields.friction_increment_field(bed, self.n_cells, dx, d)
-        else:
-            ms.friction_field = wp.zeros((n, 1), dtype=wp.float64, device=d)
-        n_slip = 0
-        hold = closure.collapse_time.copy()
-        if bed is not None and bed.has_slips:
-            table = friction_fields.slip_event_table(bed, members.domain_length)
-            n_slip = table.shape[1] // 5
-            ms.slip_events = f64(table)
-            ends = table[:, 1::5]
-            hold = np.maximum(hold, np.where(np.isfinite(ends), ends, 0.0).max(axis=1))
-        else:
-            ms.slip_events = wp.zeros((n, 5), dtype=wp.float64, device=d)
-        ms.hold_until = f64(hold)
-        self.n_slip_events = n_slip
-        track = int(rheology.track_refailure)
-        cell_shape = (n, n_max) if track else (n, 1)
-        if track and initial_deposit:
-            state = np.where(h0 > h_dry, kernels.CELL_DEPOSITED, kernels.CELL_UNTOUCHED)
-            ms.cell_state = i32(state)
-            ms.rest_start = f64(np.full(cell_shape, -np.inf))
-        else:
-            ms.cell_state = wp.zeros(cell_shape, dtype=wp.int32, device=d)
-            ms.rest_start = wp.zeros(cell_shape, dtype=wp.float64, device=d)
-        none = np.full(n, kernels.NO_CELL)
-        ms.remob_new = i32(zeros)
-        ms.remob_new_min = i32(none)
-        ms.remob_new_max = i32(np.full(n, -1))
-        ms.remob_moving = i32(zeros)
-        ms.front_next = i32(np.full(n, -1))
-        ms.moving_end = i32(np.full(n, -1))
-        ms.refailure_count = i32(zeros)
-        ms.in_refailure = i32(zeros)
-        ms.t_refailure = f64(np.full(n, np.nan))
-        ms.refailure_start_cell = i32(np.full(n, -1))
-        ms.refailure_min_cell = i32(none)
-        ms.refailure_max_cell = i32(np.full(n, -1))
-        ms.t_refailure_end = f64(np.full(n, np.nan))
-        ms.front_rest_cell = i32(np.full(n, -1))
-        ms.front_rest_since = f64(zeros)
-        ms.front_arrest_cell = i32(np.full(n, -1))
-        ms.t_front_arrest = f64(np.full(n, np.nan))
-
-        times = np.sort(np.atleast_1d(np.asarray([] if snapshot_times is None else snapshot_times,
-                                                 dtype=np.float64)))
-        if times.size and (not np.all(np.isfinite(times)) or times[0] < 0):
-            raise ParameterError("snapshot_times must be finite and >= 0")
-        self.snapshot_times = times
-        n_snap = times.size
-        shape3 = (n, max(n_snap, 1), n_max if n_snap else 1)
-        self.snapshot_h = wp.full(shape3, np.nan, dtype=self.dtype, device=d)
-        self.snapshot_q = wp.full(shape3, np.nan, dtype=self.dtype, device=d)
-        initial = np.count_nonzero(times == 0.0)  # t = 0: the initial state, copied here
-        if initial:
-            start = np.full(shape3, np.nan, dtype=npdt)
-            start[:, :initial, :] = h0[:, None, :]
-            self.snapshot_h = arr(start, self.dtype)
-            start[:, :initial, :] = q0[:, None, :]
-            self.snapshot_q = arr(start, self.dtype)
-        ms.next_snapshot = i32(np.full(n, initial))
-        ms.landing = i32(zeros)
-        ms.snapshot_pending = i32(np.full(n, -1))
-        if initial < n_snap:  # the first step may already have to land on a snapshot
-            first_dt = ms.dt.numpy()
-            land = first_dt >= times[initial]
-            ms.dt = f64(np.where(land, times[initial], first_dt))
-            ms.landing = i32(land)
+        ms = build_member_struct(members, numerics, closure, state, collapsing, d)
+        self.n_slip_events = add_bed_fields(ms, bed, closure, members, state.n_cells, numerics.dx, d)
+        add_refailure_fields(ms, rheology, initial_deposit, state.h0, numerics.dry_depth, d)
+        self.snapshot_times, self.snapshot_h, self.snapshot_q = add_snapshot_fields(
+            ms, snapshot_times, state, self.dtype, d)
         self.member_state = ms
-
-        c = kernels.StepConstants()
-        c.dx = dx
-        c.cfl = numerics.cfl
-        c.h_dry = h_dry
-        c.max_steps = min(int(numerics.max_steps), 2**31 - 1)
-        c.velocity_blowup = numerics.velocity_blowup
-        c.axisymmetric = int(numerics.geometry == "axisymmetric")
-        c.n_snapshots = n_snap
-        c.snapshot_times = f64(times if n_snap else np.zeros(1))
-        c.friction_law = rheology.law_code
-        c.shape_factor = float(rheology.shape_factor)
-        c.has_field = int(bed is not None)
-        c.n_slip_max = n_slip
-        c.track_refailure = track
-        c.refailure_min_rest = float(rheology.refailure_min_rest)
-        c.runout_threshold = float(numerics.runout_threshold)
-        c.collapse_cells = int(numerics.cells_per_lock)
-        c.mu_i_cutoff = float(rheology.mu_i_cutoff)
-        c.steady_depth_time = float(rheology.steady_depth_time)
-        self.constants = c
+        self.constants = build_step_constants(numerics, rheology, bed, self.snapshot_times,
+                                              self.n_slip_events, d)
         self._graph = None
 
     # ------------------------------------------------------------------ stepping
@@ -654,6 +507,246 @@ class SlumpSolver:
         unknown = np.isnan(h[:, :, 0])
         return Snapshots(times=times.copy(), x=self.x.copy(), h=h, u=u,
                          front=np.where(unknown, np.nan, front), tip=np.where(unknown, np.nan, tip))
+
+
+# --------------------------------------------------------------------------- SlumpSolver's builders
+# Each builds one part of a solver's device state; SlumpSolver.__init__ calls them in this order.
+
+
+def _device_array(a, dtype, device: str) -> wp.array:
+    return wp.array(np.ascontiguousarray(a), dtype=dtype, device=device)
+
+
+def _f64(a, device: str) -> wp.array:
+    return _device_array(np.asarray(a, dtype=np.float64), wp.float64, device)
+
+
+def _i32(a, device: str) -> wp.array:
+    return _device_array(np.asarray(a, dtype=np.int32), wp.int32, device)
+
+
+@dataclass
+class InitialState:
+    """A batch's initial state on the host. ``h0``, ``q0``: depth and discharge, shape
+    (member, cell) in the solver's precision (zero over a collapsing lock: its source adds
+    the material); ``n_cells``: cells per member, shape (member,); ``x``: cell centres,
+    shape (cell,); ``cell_volume``: shape (cell,); ``lock_mass``: each member's initial
+    mass (the lock's, collapsing or not), shape (member,); ``wet_end``: last wet cell,
+    shape (member,); ``speed0``: max |u| + sqrt(h) at t = 0, shape (member,)."""
+
+    h0: np.ndarray
+    q0: np.ndarray
+    n_cells: np.ndarray
+    x: np.ndarray
+    cell_volume: np.ndarray
+    lock_mass: np.ndarray
+    wet_end: np.ndarray
+    speed0: np.ndarray
+
+
+def build_initial_state(members: MemberParameters, numerics: Numerics, initial_depth=None,
+                        initial_discharge=None, collapsing=None) -> InitialState:
+    """The dam-break lock (h = 1 on 0 < x < 1) or the given profiles, checked."""
+    npdt = np.float32 if numerics.precision == "float32" else np.float64
+    n = members.n_members
+    collapsing = np.zeros(n, dtype=bool) if collapsing is None else collapsing
+    dx = numerics.dx
+    n_cells = np.maximum(np.rint(members.domain_length * numerics.cells_per_lock),
+                         numerics.cells_per_lock).astype(np.int32)
+    n_max = int(n_cells.max())
+    x = (np.arange(n_max) + 0.5) * dx
+
+    if initial_depth is None:
+        h0 = np.zeros((n, n_max), dtype=npdt)
+        h0[:, : numerics.cells_per_lock] = 1.0
+    else:
+        h0 = np.broadcast_to(np.asarray(initial_depth, dtype=npdt), (n, n_max)).copy()
+    q0 = (np.zeros((n, n_max), dtype=npdt) if initial_discharge is None else
+          np.broadcast_to(np.asarray(initial_discharge, dtype=npdt), (n, n_max)).copy())
+    outside = np.arange(n_max)[None, :] >= n_cells[:, None]
+    if np.any(h0[outside] != 0):
+        raise ParameterError("initial_depth must be zero beyond each member's chute end")
+    if np.any(h0 < 0) or not np.all(np.isfinite(h0)):
+        raise ParameterError("initial_depth must be finite and >= 0")
+    lock_profile = h0.astype(np.float64)
+    if np.any(collapsing):
+        h0[collapsing, :] = 0.0  # the collapse source adds the lock's material over t_c
+    wet = h0 > numerics.dry_depth
+    wet_end = np.where(wet.any(axis=1), n_max - 1 - np.argmax(wet[:, ::-1], axis=1), 0)
+    cell_volume = cell_volumes(x, dx, numerics.geometry)
+    lock_mass = layer_mass(lock_profile, cell_volume, dx)
+    speed0 = (np.abs(np.divide(q0, h0, out=np.zeros_like(q0), where=wet)) + np.sqrt(h0)).max(axis=1)
+    return InitialState(h0=h0, q0=q0, n_cells=n_cells, x=x, cell_volume=cell_volume,
+                        lock_mass=lock_mass, wet_end=wet_end, speed0=speed0)
+
+
+def build_member_struct(members: MemberParameters, numerics: Numerics, closure: ClosureParameters,
+                        state: InitialState, collapsing, device: str) -> kernels.Members:
+    """The per-member arrays every kernel reads: parameters, clocks, status and the closure's
+    per-member parameters. The bed, refailure and snapshot fields are added by
+    ``add_bed_fields``, ``add_refailure_fields`` and ``add_snapshot_fields``."""
+    f64 = lambda a: _f64(a, device)  # noqa: E731
+    i32 = lambda a: _i32(a, device)  # noqa: E731
+    n = members.n_members
+    dx = numerics.dx
+    q0 = state.q0
+    ms = kernels.Members()
+    zeros = np.zeros(n)
+    ms.gravity_term = f64(members.gravity_term)
+    ms.friction_term = f64(members.friction_term)
+    ms.n_cells = i32(state.n_cells)
+    ms.t_max = f64(members.t_max)
+    ms.lock_mass = f64(state.lock_mass)
+    ms.t = f64(zeros)
+    with np.errstate(divide="ignore"):
+        dt0 = np.minimum(numerics.cfl * dx / state.speed0, members.t_max)
+    dt0 = np.where(collapsing, np.minimum(dt0, numerics.cfl * dx / 3.0), dt0)
+    ms.dt = f64(dt0)
+    ms.step = i32(zeros)
+    ms.status = i32(zeros)
+    ms.reason = i32(zeros)
+    ms.wet_end = i32(state.wet_end)
+    ms.mass_out = f64(zeros)
+    ms.outflow_step = f64(zeros)
+    ms.was_at_rest = i32(np.all(q0 == 0, axis=1))
+    ms.rest_since = f64(zeros)
+    ms.wall_moving = i32(q0[:, 0] != 0)
+    ms.wall_changed = i32(zeros)
+    ms.t_wall_arrest = f64(np.full(n, np.nan))
+    ms.t_stop = f64(np.full(n, np.nan))
+    ms.depth_changed = i32(zeros)
+    ms.depth_steady_since = f64(zeros)
+    ms.speed_next = f64(zeros)
+    ms.q_abs_max = f64(zeros)
+    ms.h_min = f64(zeros)
+    ms.wet_next = i32(zeros)
+    for name in ("static_increment", "friction_increment", "inertial_scale",
+                 "inertial_number_0", "froude_scale", "flow_rule_beta", "stop_length",
+                 "hysteresis_exponent", "collapse_time"):
+        setattr(ms, name, f64(getattr(closure, name)))
+    if np.any(collapsing):  # keep the wet region over the lock while it is fed
+        ms.wet_end = i32(np.where(collapsing, numerics.cells_per_lock - 1, state.wet_end))
+    return ms
+
+
+def add_bed_fields(ms: kernels.Members, bed: BedFriction | None, closure: ClosureParameters,
+                   members: MemberParameters, n_cells: np.ndarray, dx: float, device: str) -> int:
+    """The bed-friction field, the slip-event table and the time until which a member may not
+    stop (collapse, slips); placeholders without a bed. Returns the slip events per member."""
+    n = members.n_members
+    if bed is not None:
+        ms.friction_field = friction_fields.friction_increment_field(bed, n_cells, dx, device)
+    else:
+        ms.friction_field = wp.zeros((n, 1), dtype=wp.float64, device=device)
+    n_slip = 0
+    hold = closure.collapse_time.copy()
+    if bed is not None and bed.has_slips:
+        table = friction_fields.slip_event_table(bed, members.domain_length)
+        n_slip = table.shape[1] // 5
+        ms.slip_events = _f64(table, device)
+        ends = table[:, 1::5]
+        hold = np.maximum(hold, np.where(np.isfinite(ends), ends, 0.0).max(axis=1))
+    else:
+        ms.slip_events = wp.zeros((n, 5), dtype=wp.float64, device=device)
+    ms.hold_until = _f64(hold, device)
+    return n_slip
+
+
+def add_refailure_fields(ms: kernels.Members, rheology: Rheology, initial_deposit: bool,
+                         h0: np.ndarray, h_dry: float, device: str) -> None:
+    """Per-cell rest bookkeeping (only when the rheology tracks refailure) and the per-member
+    refailure and front-arrest records."""
+    i32 = lambda a: _i32(a, device)  # noqa: E731
+    f64 = lambda a: _f64(a, device)  # noqa: E731
+    n, n_max = h0.shape
+    zeros = np.zeros(n)
+    track = int(rheology.track_refailure)
+    cell_shape = (n, n_max) if track else (n, 1)
+    if track and initial_deposit:
+        state = np.where(h0 > h_dry, kernels.CELL_DEPOSITED, kernels.CELL_UNTOUCHED)
+        ms.cell_state = i32(state)
+        ms.rest_start = f64(np.full(cell_shape, -np.inf))
+    else:
+        ms.cell_state = wp.zeros(cell_shape, dtype=wp.int32, device=device)
+        ms.rest_start = wp.zeros(cell_shape, dtype=wp.float64, device=device)
+    none = np.full(n, kernels.NO_CELL)
+    ms.remob_new = i32(zeros)
+    ms.remob_new_min = i32(none)
+    ms.remob_new_max = i32(np.full(n, -1))
+    ms.remob_moving = i32(zeros)
+    ms.front_next = i32(np.full(n, -1))
+    ms.moving_end = i32(np.full(n, -1))
+    ms.refailure_count = i32(zeros)
+    ms.in_refailure = i32(zeros)
+    ms.t_refailure = f64(np.full(n, np.nan))
+    ms.refailure_start_cell = i32(np.full(n, -1))
+    ms.refailure_min_cell = i32(none)
+    ms.refailure_max_cell = i32(np.full(n, -1))
+    ms.t_refailure_end = f64(np.full(n, np.nan))
+    ms.front_rest_cell = i32(np.full(n, -1))
+    ms.front_rest_since = f64(zeros)
+    ms.front_arrest_cell = i32(np.full(n, -1))
+    ms.t_front_arrest = f64(np.full(n, np.nan))
+
+
+def add_snapshot_fields(ms: kernels.Members, snapshot_times, state: InitialState, dtype,
+                        device: str) -> tuple[np.ndarray, wp.array, wp.array]:
+    """Snapshot buffers, shape (member, snapshot, cell) (NaN until recorded; t = 0 copied from
+    the initial state), and each member's snapshot cursor; a first step that would pass the
+    first snapshot is shortened to land on it. Returns (sorted times, h buffer, q buffer)."""
+    i32 = lambda a: _i32(a, device)  # noqa: E731
+    h0, q0 = state.h0, state.q0
+    n, n_max = h0.shape
+    times = np.sort(np.atleast_1d(np.asarray([] if snapshot_times is None else snapshot_times,
+                                             dtype=np.float64)))
+    if times.size and (not np.all(np.isfinite(times)) or times[0] < 0):
+        raise ParameterError("snapshot_times must be finite and >= 0")
+    n_snap = times.size
+    shape3 = (n, max(n_snap, 1), n_max if n_snap else 1)
+    snapshot_h = wp.full(shape3, np.nan, dtype=dtype, device=device)
+    snapshot_q = wp.full(shape3, np.nan, dtype=dtype, device=device)
+    initial = np.count_nonzero(times == 0.0)  # t = 0: the initial state, copied here
+    if initial:
+        start = np.full(shape3, np.nan, dtype=h0.dtype)
+        start[:, :initial, :] = h0[:, None, :]
+        snapshot_h = _device_array(start, dtype, device)
+        start[:, :initial, :] = q0[:, None, :]
+        snapshot_q = _device_array(start, dtype, device)
+    ms.next_snapshot = i32(np.full(n, initial))
+    ms.landing = i32(np.zeros(n))
+    ms.snapshot_pending = i32(np.full(n, -1))
+    if initial < n_snap:  # the first step may already have to land on a snapshot
+        first_dt = ms.dt.numpy()
+        land = first_dt >= times[initial]
+        ms.dt = _f64(np.where(land, times[initial], first_dt), device)
+        ms.landing = i32(land)
+    return times, snapshot_h, snapshot_q
+
+
+def build_step_constants(numerics: Numerics, rheology: Rheology, bed: BedFriction | None,
+                         snapshot_times: np.ndarray, n_slip: int, device: str) -> kernels.StepConstants:
+    """The scalars every member of a solve shares (kernel arguments)."""
+    n_snap = snapshot_times.size
+    c = kernels.StepConstants()
+    c.dx = numerics.dx
+    c.cfl = numerics.cfl
+    c.h_dry = numerics.dry_depth
+    c.max_steps = min(int(numerics.max_steps), 2**31 - 1)
+    c.velocity_blowup = numerics.velocity_blowup
+    c.axisymmetric = int(numerics.geometry == "axisymmetric")
+    c.n_snapshots = n_snap
+    c.snapshot_times = _f64(snapshot_times if n_snap else np.zeros(1), device)
+    c.friction_law = rheology.law_code
+    c.shape_factor = float(rheology.shape_factor)
+    c.has_field = int(bed is not None)
+    c.n_slip_max = n_slip
+    c.track_refailure = int(rheology.track_refailure)
+    c.refailure_min_rest = float(rheology.refailure_min_rest)
+    c.runout_threshold = float(numerics.runout_threshold)
+    c.collapse_cells = int(numerics.cells_per_lock)
+    c.mu_i_cutoff = float(rheology.mu_i_cutoff)
+    c.steady_depth_time = float(rheology.steady_depth_time)
+    return c
 
 
 def cell_volumes(x: np.ndarray, dx: float, geometry: str) -> np.ndarray:

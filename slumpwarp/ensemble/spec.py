@@ -1,19 +1,13 @@
-"""Ensemble specifications (``ensembles/*.toml``) and their seeded sampling.
+"""Ensemble specifications (``ensembles/*.toml``): parsing and validation.
 
     spec = load_spec("ensembles/quickstart.toml")     # validated, frozen
-    samples = sample_members(spec)                    # every member's inputs, (member,) arrays
+    samples = sample_members(spec)                    # (ensemble.sampling) every member's inputs
     samples.member_parameters()                       # -> MemberParameters for the solver
 
-Reproducibility: member k (its global index in the ensemble) draws its inputs
-from its own stream ``np.random.default_rng([seed, k])``: ``N_UNIFORMS``
-uniforms in (0, 1), one column per uncertain input (see ``COLUMNS``), mapped
-through each distribution's inverse CDF. Batch size, batch order and worker
-count therefore never change a member's inputs, and changing one input's
-distribution leaves the other inputs' draws alone.
-
-The file format is documented in docs/ensembles.md.
+The closure, bed and variant tables are parsed in ``closure_spec``, ``bed_spec`` and
+``variant_spec``; how members draw their inputs is in ``sampling``. The file format is
+documented in docs/ensembles.md.
 """
-
 
 from __future__ import annotations
 

@@ -16,7 +16,7 @@ import numpy as np
 import warp as wp
 
 from slumpwarp import MemberParameters, Numerics, solve
-from slumpwarp.solver import SlumpSolver, init_warp
+from slumpwarp.core.solver import SlumpSolver, init_warp
 
 
 def agreement(eps, cells_per_lock, precision, shapes):

@@ -1,15 +1,30 @@
 #!/usr/bin/env bash
 # Every GPU check and timing in one go (device tool: run after the wheels are installed).
 #   bash scripts/gpu_session.sh OUTDIR
-# Writes: the card, the solver tests on CUDA, CPU/CUDA agreement and kernel-shape timings,
-# a CUDA `slumpwarp solve`, and the benchmark JSON (steps workload both precisions, fig4 float32).
+# Writes OUTDIR/gpu_session.tar.gz (the card, the CUDA tests, CPU/CUDA agreement, the benchmark
+# JSON with the JAX baseline, the Fig. 4 run end to end through the CLI, an Nsight Compute
+# profile of the fused stage kernels) and prints a digest.
 set -uo pipefail
 out=${1:-$OUT}
-export PYTHONUNBUFFERED=1 WARP_CACHE_PATH=/tmp/warpcache
-nvidia-smi --query-gpu=name,memory.total,clocks.max.memory --format=csv > "$out/card.txt" 2>&1
-timeout 120 python3 -m pytest -q -x tests/test_solver.py tests/test_physics.py -k "cuda" -p no:cacheprovider > "$out/pytest_cuda.log" 2>&1; echo "pytest rc=$?" >> "$out/pytest_cuda.log"
-timeout 60 python3 scripts/gpu_check.py --out "$out" > "$out/gpu_check.log" 2>&1
-timeout 40 python3 -m slumpwarp.cli solve --eps 0.3 0.5 0.8 --device cuda --precision float32 --json --no-deposit > "$out/solve_cuda.json" 2> "$out/solve_cuda.err"
-timeout 100 python3 -m slumpwarp.cli bench --device cuda --workload steps --json > "$out/bench_cuda.json" 2> "$out/bench_cuda.err"
-timeout 60 python3 -m slumpwarp.cli bench --device cuda --workload fig4 --precision float32 --json > "$out/bench_cuda_fig4.json" 2> "$out/bench_cuda_fig4.err"
-tail -3 "$out/pytest_cuda.log"; cat "$out/card.txt"; tail -5 "$out/gpu_check.log"; tail -3 "$out/bench_cuda.err" "$out/bench_cuda_fig4.err"
+w=$(mktemp -d)
+export PYTHONUNBUFFERED=1 WARP_CACHE_PATH=/tmp/warpcache XLA_PYTHON_CLIENT_PREALLOCATE=false
+step() { local name=$1 limit=$2; shift 2; local t0=$(date +%s.%N)
+  timeout "$limit" "$@" > "$w/$name.out" 2> "$w/$name.err"; local rc=$?
+  echo "$name rc=$rc wall_s=$(echo "$(date +%s.%N) - $t0" | bc)" | tee -a "$w/steps.txt"; }
+nvidia-smi --query-gpu=name,memory.total,clocks.max.memory,clocks.max.sm --format=csv > "$w/card.txt" 2>&1
+python3 -c "import jax; print(jax.__version__, jax.devices())" > "$w/jax.txt" 2>&1
+step pytest_cuda 150 python3 -m pytest -q -x tests -k cuda -p no:cacheprovider
+step gpu_check 200 python3 scripts/gpu_check.py --out "$w"
+step bench_steps 200 python3 -m slumpwarp.cli bench --device cuda --workload steps --json
+step fig4_cli 120 python3 -m slumpwarp.cli run ensembles/fig4.toml --out /tmp/fig4.zarr --device cuda --overwrite
+step fig4_summary 60 python3 -m slumpwarp.cli summarize /tmp/fig4.zarr
+NCU=$(command -v ncu || ls /usr/local/cuda*/bin/ncu /opt/nvidia/nsight-compute/*/ncu 2>/dev/null | head -1)
+if [[ -n "$NCU" ]]; then
+  step ncu 150 "$NCU" --kernel-name regex:fused_stage --launch-skip 4 --launch-count 2 \
+    --section SpeedOfLight --section Occupancy --section MemoryWorkloadAnalysis --section LaunchStats \
+    python3 scripts/profile_steps.py --shape cell --precision float32
+else echo "ncu not found" > "$w/ncu.out"; fi
+tar -czf "$out/gpu_session.tar.gz" -C "$w" .
+cat "$w/card.txt" "$w/jax.txt" "$w/steps.txt"; tail -3 "$w/pytest_cuda.out"
+grep -h '"name"\|member_cell_updates_per_s"\|speedup\|jax' "$w/bench_steps.out" | head -60
+tail -5 "$w/fig4_cli.err"; grep -i "throughput\|dram\|occupancy\|duration" "$w/ncu.out" | head -30

@@ -1,5 +1,6 @@
 """The benchmark's NumPy baseline is the same scheme as the solver: bitwise equal results."""
 
+import numpy as np
 import pytest
 
 from slumpwarp.bench import workloads
@@ -11,3 +12,22 @@ def test_numpy_baseline_equals_the_solver(precision):
     out = workloads.numpy_comparison(precision, (6, 96, 8), dummy)
     assert out["numpy_equal_to_solver"] is True
     assert out["numpy_max_abs_depth_difference"] == 0.0
+
+
+@pytest.mark.parametrize("precision", ["float64", "float32"])
+def test_jax_baseline_equals_the_numpy_baseline(precision):
+    """The JAX baseline (optional: skipped without JAX) runs the NumPy baseline's lines."""
+    pytest.importorskip("jax")
+    from slumpwarp.bench import jax_baseline, numpy_baseline
+    n_members, n_cells, steps = 8, 128, 12
+    dtype = np.float32 if precision == "float32" else np.float64
+    x = (np.arange(n_cells) + 0.5) / 32
+    h0 = np.broadcast_to(np.where(x < 1.0, 1.0, 0.05).astype(dtype), (n_members, n_cells)).copy()
+    gravity, friction = np.full(n_members, 0.1), np.linspace(0.2, 1.0, n_members)
+    args = (1 / 32, 0.45, 1e-6, steps)
+    _, h_jax, q_jax = jax_baseline.time_advance(h0, gravity, friction, *args, repeats=1)
+    h, q = h0.copy(), np.zeros_like(h0)
+    numpy_baseline.advance(h, q, gravity, friction, args[0], args[1], dtype(args[2]), steps)
+    tol = 1e-5 if precision == "float32" else 1e-12
+    np.testing.assert_allclose(h_jax, h, atol=tol)
+    np.testing.assert_allclose(q_jax, q, atol=tol)

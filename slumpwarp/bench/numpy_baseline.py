@@ -6,6 +6,9 @@ never calls it. Same scheme as slumpwarp.kernels: MUSCL (minmod) on h and u,
 HLL with dry-front speeds, a pressure-only flux between resting cells, Heun
 stages with Coulomb friction as a bounded impulse, reflecting wall, open end.
 Every member takes its own CFL step; all cells are updated every step.
+
+The functions take the array namespace ``xp`` (NumPy by default), so that
+``jax_baseline`` runs the same lines under ``jax.jit``: no in-place updates.
 """
 
 from __future__ import annotations
@@ -13,85 +16,93 @@ from __future__ import annotations
 import numpy as np
 
 
-def _minmod(a, b):
-    return np.where(a * b <= 0, 0.0, np.where(np.abs(a) < np.abs(b), a, b)).astype(a.dtype)
+def _minmod(a, b, xp=np):
+    return xp.where(a * b <= 0, 0.0, xp.where(xp.abs(a) < xp.abs(b), a, b)).astype(a.dtype)
 
 
-def _with_ghosts(h, q):
+def _with_ghosts(h, q, xp=np):
     """Two ghost cells each side: mirror at the wall, copy (no inflow) at the end."""
-    h_g = np.concatenate([h[:, 1::-1], h, h[:, -1:], h[:, -1:]], axis=1)
-    q_end = np.maximum(q[:, -1:], 0)
-    q_g = np.concatenate([-q[:, 1::-1], q, q_end, q_end], axis=1)
+    h_g = xp.concatenate([h[:, 1::-1], h, h[:, -1:], h[:, -1:]], axis=1)
+    q_end = xp.maximum(q[:, -1:], 0)
+    q_g = xp.concatenate([-q[:, 1::-1], q, q_end, q_end], axis=1)
     return h_g, q_g
 
 
-def _velocity(h, q, h_dry):
-    return np.where(h > h_dry, q / np.where(h > h_dry, h, 1), 0).astype(h.dtype)
+def _velocity(h, q, h_dry, xp=np):
+    return xp.where(h > h_dry, q / xp.where(h > h_dry, h, 1), 0).astype(h.dtype)
 
 
-def interface_fluxes(h, q, h_dry):
+def interface_fluxes(h, q, h_dry, xp=np):
     """Mass and momentum fluxes through the n + 1 interfaces of every member, (member, n + 1)."""
-    h_g, q_g = _with_ghosts(h, q)
-    u_g = _velocity(h_g, q_g, h_dry)
+    h_g, q_g = _with_ghosts(h, q, xp)
+    u_g = _velocity(h_g, q_g, h_dry, xp)
     half = h.dtype.type(0.5)
+    n = h.shape[1]
     # interface i sits between ghosted cells b = i + 1 and c = i + 2
-    ha, hb, hc, hd = (h_g[:, k:k + h.shape[1] + 1] for k in range(4))
-    ua, ub, uc, ud = (u_g[:, k:k + h.shape[1] + 1] for k in range(4))
-    qb, qc = q_g[:, 1:h.shape[1] + 2], q_g[:, 2:h.shape[1] + 3]
-    hl = hb + half * _minmod(hb - ha, hc - hb)
-    ul = ub + half * _minmod(ub - ua, uc - ub)
-    hr = hc - half * _minmod(hc - hb, hd - hc)
-    ur = uc - half * _minmod(uc - ub, ud - uc)
+    ha, hb, hc, hd = (h_g[:, k:k + n + 1] for k in range(4))
+    ua, ub, uc, ud = (u_g[:, k:k + n + 1] for k in range(4))
+    qb, qc = q_g[:, 1:n + 2], q_g[:, 2:n + 3]
+    hl = hb + half * _minmod(hb - ha, hc - hb, xp)
+    ul = ub + half * _minmod(ub - ua, uc - ub, xp)
+    hr = hc - half * _minmod(hc - hb, hd - hc, xp)
+    ur = uc - half * _minmod(uc - ub, ud - uc, xp)
     zero = h.dtype.type(0)
-    cl, cr = np.sqrt(np.maximum(hl, zero)), np.sqrt(np.maximum(hr, zero))
-    sl = np.minimum(ul - cl, ur - cr)
-    sr = np.maximum(ul + cl, ur + cr)
-    sl = np.where(hl <= h_dry, ur - 2 * cr, sl)
-    sr = np.where(hr <= h_dry, ul + 2 * cl, sr)
+    cl, cr = xp.sqrt(xp.maximum(hl, zero)), xp.sqrt(xp.maximum(hr, zero))
+    sl = xp.minimum(ul - cl, ur - cr)
+    sr = xp.maximum(ul + cl, ur + cr)
+    sl = xp.where(hl <= h_dry, ur - 2 * cr, sl)
+    sr = xp.where(hr <= h_dry, ul + 2 * cl, sr)
     fml, fql = hl * ul, hl * ul * ul + half * hl * hl
     fmr, fqr = hr * ur, hr * ur * ur + half * hr * hr
     with np.errstate(divide="ignore", invalid="ignore"):
         inv = 1 / (sr - sl)
-        fm = np.where(sl >= 0, fml, np.where(sr <= 0, fmr, (sr * fml - sl * fmr + sl * sr * (hr - hl)) * inv))
-        fq = np.where(sl >= 0, fql, np.where(sr <= 0, fqr,
+        fm = xp.where(sl >= 0, fml, xp.where(sr <= 0, fmr, (sr * fml - sl * fmr + sl * sr * (hr - hl)) * inv))
+        fq = xp.where(sl >= 0, fql, xp.where(sr <= 0, fqr,
                                              (sr * fql - sl * fqr + sl * sr * (hr * ur - hl * ul)) * inv))
     dry = (hl <= h_dry) & (hr <= h_dry)
-    fm = np.where(dry, zero, fm)
-    fq = np.where(dry, zero, fq)
+    fm = xp.where(dry, zero, fm)
+    fq = xp.where(dry, zero, fq)
     rest = (qb == 0) & (qc == 0)
     h_face = half * (hb + hc)
-    fm = np.where(rest, zero, fm)
-    fq = np.where(rest, half * h_face * h_face, fq)
-    fm[:, 0] = zero
+    wall = xp.arange(n + 1)[None, :] == 0  # no mass through the back wall
+    fm = xp.where(rest | wall, zero, fm)
+    fq = xp.where(rest, half * h_face * h_face, fq)
     return fm.astype(h.dtype), fq.astype(h.dtype)
 
 
-def _friction(q_driven, impulse):
-    return np.where(np.abs(q_driven) <= impulse, 0, q_driven - np.sign(q_driven) * impulse).astype(q_driven.dtype)
+def _friction(q_driven, impulse, xp=np):
+    return xp.where(xp.abs(q_driven) <= impulse, 0,
+                    q_driven - xp.sign(q_driven) * impulse).astype(q_driven.dtype)
+
+
+def heun_step(h, q, G, F, dx, cfl, h_dry, xp=np):
+    """One Heun step of every member: (h, q, dt in float64). G, F: (member, 1) in h's dtype."""
+    dtype = h.dtype.type
+    half = dtype(0.5)
+    speed = (xp.abs(_velocity(h, q, h_dry, xp)) + xp.sqrt(xp.maximum(h, 0))).max(axis=1).astype(xp.float64)
+    dt64 = cfl * dx / speed
+    dt = dt64.astype(h.dtype)[:, None]
+    ratio = dt / dtype(dx)
+    fm, fq = interface_fluxes(h, q, h_dry, xp)
+    h1 = h - ratio * (fm[:, 1:] - fm[:, :-1])
+    drive0 = -ratio * (fq[:, 1:] - fq[:, :-1]) + dt * G * h
+    q1 = _friction(q + drive0, dt * F * h, xp)
+    q1 = xp.where(h1 <= h_dry, 0, q1).astype(h.dtype)
+    fm, fq = interface_fluxes(h1, q1, h_dry, xp)
+    h_new = half * (h + h1 - ratio * (fm[:, 1:] - fm[:, :-1]))
+    drive1 = -ratio * (fq[:, 1:] - fq[:, :-1]) + dt * G * h1
+    q_new = _friction(q + half * (drive0 + drive1), dt * F * (half * (h + h1)), xp)
+    q_new = xp.where(h_new <= h_dry, 0, q_new).astype(h.dtype)
+    return h_new, q_new, dt64
 
 
 def advance(h, q, gravity_term, friction_term, dx, cfl, h_dry, n_steps):
     """n_steps Heun steps of every member in place; returns the members' elapsed time."""
-    dtype = h.dtype.type
     G = gravity_term.astype(h.dtype)[:, None]
     F = friction_term.astype(h.dtype)[:, None]
-    half = dtype(0.5)
     t = np.zeros(h.shape[0])
     for _ in range(n_steps):
-        speed = (np.abs(_velocity(h, q, h_dry)) + np.sqrt(np.maximum(h, 0))).max(axis=1).astype(np.float64)
-        dt64 = cfl * dx / speed
-        dt = dt64.astype(h.dtype)[:, None]
-        ratio = dt / dtype(dx)
-        fm, fq = interface_fluxes(h, q, h_dry)
-        h1 = h - ratio * (fm[:, 1:] - fm[:, :-1])
-        drive0 = -ratio * (fq[:, 1:] - fq[:, :-1]) + dt * G * h
-        q1 = _friction(q + drive0, dt * F * h)
-        q1 = np.where(h1 <= h_dry, 0, q1).astype(h.dtype)
-        fm, fq = interface_fluxes(h1, q1, h_dry)
-        h_new = half * (h + h1 - ratio * (fm[:, 1:] - fm[:, :-1]))
-        drive1 = -ratio * (fq[:, 1:] - fq[:, :-1]) + dt * G * h1
-        q_new = _friction(q + half * (drive0 + drive1), dt * F * (half * (h + h1)))
-        q[:] = np.where(h_new <= h_dry, 0, q_new)
-        h[:] = h_new
+        h_new, q_new, dt64 = heun_step(h, q, G, F, dx, cfl, h_dry)
+        h[:], q[:] = h_new, q_new
         t += dt64
     return t

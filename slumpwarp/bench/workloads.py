@@ -29,7 +29,7 @@ import warp as wp
 from ..core.parameters import MemberParameters, Numerics
 from ..core.rheology import Rheology
 from ..core.solver import SlumpSolver, init_warp, resolve_device
-from . import numpy_baseline
+from . import jax_baseline, numpy_baseline
 
 log = logging.getLogger(__name__)
 
@@ -154,6 +154,9 @@ def steps_workload(device: str, precisions=("float32", "float64"), shapes=None) 
                                    extra={"members": n_members, "cells": n_cells, "steps": steps,
                                           "copy_bandwidth_bytes_per_s": bandwidth}))
             log.info("%s %s %s: %.3g member-cell updates/s", device, precision, name, rate)
+        if kind == "cuda" and jax_baseline.available():
+            fastest = max(out[-len(variants):], key=lambda m: m.member_cell_updates_per_s)
+            out.append(jax_measurement(device, precision, sizes, fastest))
         if kind == "cpu":
             serial = out[-len(variants)]  # the one-thread member shape, first of the variants
             serial.extra.update(numpy_comparison(precision, sizes, serial))
@@ -184,6 +187,30 @@ def numpy_comparison(precision: str, sizes, warp_measurement: Measurement) -> di
     return {"numpy_member_cell_updates_per_s": rate,
             "speedup_vs_numpy_per_core": warp_measurement.member_cell_updates_per_s / rate,
             "numpy_equal_to_solver": same, "numpy_max_abs_depth_difference": max_diff}
+
+
+def jax_measurement(device: str, precision: str, sizes, fastest: Measurement) -> Measurement:
+    """The JAX baseline (GPU) on the steps workload, checked against the NumPy baseline on a
+    slice of the members (the first 64, the same steps)."""
+    n_members, n_cells, steps = sizes
+    members, h0 = steps_members(n_members, n_cells)
+    dtype = np.float32 if precision == "float32" else np.float64
+    h_start = np.broadcast_to(h0.astype(dtype), (n_members, n_cells)).copy()
+    numerics = Numerics(cells_per_lock=CELLS_PER_LOCK, precision=precision)
+    args = (members.gravity_term, members.friction_term, numerics.dx, numerics.cfl,
+            float(numerics.dry_depth), steps)
+    wall, h_jax, _ = jax_baseline.time_advance(h_start, *args)
+    k = min(64, n_members)
+    h_np, q_np = h_start[:k].copy(), np.zeros_like(h_start[:k])
+    numpy_baseline.advance(h_np, q_np, members.gravity_term[:k], members.friction_term[:k],
+                           numerics.dx, numerics.cfl, dtype(numerics.dry_depth), steps)
+    rate = n_members * n_cells * steps / wall
+    return Measurement(name="jax-baseline", device=device, precision=precision, workload="steps",
+                       member_cell_updates_per_s=rate, members_per_s=n_members / wall, wall_s=wall,
+                       extra={"members": n_members, "cells": n_cells, "steps": steps,
+                              "max_abs_depth_difference_to_numpy": float(np.max(np.abs(h_jax[:k] - h_np))),
+                              "fastest_warp_variant": fastest.name,
+                              "warp_speedup_vs_jax": fastest.member_cell_updates_per_s / rate})
 
 
 def fig4_workload(device: str, precision: str = "float32", members: int | None = None,

@@ -13,14 +13,14 @@ step() { local name=$1 limit=$2; shift 2; local t0=$(date +%s.%N)
   echo "$name rc=$rc wall_s=$(echo "$(date +%s.%N) - $t0" | bc)" | tee -a "$w/steps.txt"; }
 nvidia-smi --query-gpu=name,memory.total,clocks.max.memory,clocks.max.sm --format=csv > "$w/card.txt" 2>&1
 python3 -c "import jax; print(jax.__version__, jax.devices())" > "$w/jax.txt" 2>&1
-step pytest_cuda 150 python3 -m pytest -q -x tests -k cuda -p no:cacheprovider
-step gpu_check 200 python3 scripts/gpu_check.py --out "$w"
-step bench_steps 200 python3 -m slumpwarp.cli bench --device cuda --workload steps --json
-step fig4_cli 120 python3 -m slumpwarp.cli run ensembles/fig4.toml --out /tmp/fig4.zarr --device cuda --overwrite
-step fig4_summary 60 python3 -m slumpwarp.cli summarize /tmp/fig4.zarr
+step pytest_cuda 90 python3 -m pytest -q -x tests -k cuda -p no:cacheprovider
+step gpu_check 150 python3 scripts/gpu_check.py --out "$w"
+step bench_steps 150 python3 -m slumpwarp.cli bench --device cuda --workload steps --json
+step fig4_cli 70 python3 -m slumpwarp.cli run ensembles/fig4.toml --out /tmp/fig4.zarr --device cuda --overwrite
+step fig4_summary 20 python3 -m slumpwarp.cli summarize /tmp/fig4.zarr
 NCU=$(command -v ncu || ls /usr/local/cuda*/bin/ncu /opt/nvidia/nsight-compute/*/ncu 2>/dev/null | head -1)
 if [[ -n "$NCU" ]]; then
-  step ncu 150 "$NCU" --kernel-name regex:fused_stage --launch-skip 4 --launch-count 2 \
+  step ncu 70 "$NCU" --kernel-name regex:fused_stage --launch-skip 4 --launch-count 2 \
     --section SpeedOfLight --section Occupancy --section MemoryWorkloadAnalysis --section LaunchStats \
     python3 scripts/profile_steps.py --shape cell --precision float32
 else echo "ncu not found" > "$w/ncu.out"; fi

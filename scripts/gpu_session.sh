@@ -10,7 +10,7 @@ w=$(mktemp -d)
 export PYTHONUNBUFFERED=1 WARP_CACHE_PATH=/tmp/warpcache XLA_PYTHON_CLIENT_PREALLOCATE=false
 step() { local name=$1 limit=$2; shift 2; local t0=$(date +%s.%N)
   timeout "$limit" "$@" > "$w/$name.out" 2> "$w/$name.err"; local rc=$?
-  echo "$name rc=$rc wall_s=$(echo "$(date +%s.%N) - $t0" | bc)" | tee -a "$w/steps.txt"; }
+  echo "$name rc=$rc wall_s=$(python3 -c "import time; print(round(time.time() - $t0, 1))")" | tee -a "$w/steps.txt"; }
 nvidia-smi --query-gpu=name,memory.total,clocks.max.memory,clocks.max.sm --format=csv > "$w/card.txt" 2>&1
 python3 -c "import jax; print(jax.__version__, jax.devices())" > "$w/jax.txt" 2>&1
 step pytest_cuda 90 python3 -m pytest -q -x tests -k cuda -p no:cacheprovider

@@ -152,6 +152,11 @@ def test_failed_and_unfinished_members_are_counted(store, tmp_path):
     root["status"][:] = status
     root["h_inf"][:] = h_inf
     root["batch_done"][1] = 0
+    # a run that had ended this way would have written batch 0's digest over these values
+    # (summarize refuses a batch whose content differs from its digest, issue 19)
+    rows = storage.batch_slice(root, 0)
+    root["batch_digest"][0] = storage.digest(
+        {n: root[n][rows] for n in storage.input_names(root) + storage.result_names(root)})
     s = statistics.summarize(storage.open_results(str(broken)))
     c0 = s.cases[0].status_counts
     assert c0["failed"] == 2 and c0["limit_reached"] == 1 and c0["not_run"] == 8

@@ -29,6 +29,7 @@ def register(sub) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--histograms", action="store_true", help="with --json: include the histograms")
     p.add_argument("--scheduler", metavar="ADDRESS", help="reduce on an existing dask cluster")
+    _add_damage_argument(p)
     p.set_defaults(func=summarize_command)
 
     f = sub.add_parser("figures", help="write every figure the store's contents allow (PNG and PDF)",
@@ -41,17 +42,66 @@ def register(sub) -> None:
                    help="skip the full-model curve (deterministic solves, about a second on a CPU)")
     f.add_argument("--theory", action="store_true", help="also Fig. 2 (the rescaled problem)")
     f.add_argument("--scheduler", metavar="ADDRESS", help="reduce on an existing dask cluster")
+    _add_damage_argument(f)
     f.set_defaults(func=figures_command)
 
 
-def _open(path: str):
+def _add_damage_argument(p) -> None:
+    p.add_argument("--exclude-damaged", action="store_true",
+                   help="leave out the finished batches whose chunks are lost or changed (found by "
+                        "their digests; counted as not_run) instead of refusing the store")
+
+
+def _open(path: str, exclude_damaged: bool = False):
+    """The store as a Dataset, after checking every finished batch against its digest: a
+    damaged store is refused (exit 2) unless ``exclude_damaged``, which counts its damaged
+    batches as not run."""
+    from ..ensemble import verify
+    if not Path(path).exists():
+        raise UsageError(f"store {path!r} does not exist")
     if not (Path(path) / "zarr.json").is_file():
         raise UsageError(f"store {path!r} is not a zarr store (no zarr.json)")
     info = storage.store_summary(path)  # raises ParameterError for a store that is not ours
+    damaged = verify.damaged_batches(verify.open_for_verify(path))
+    if damaged and not exclude_damaged:
+        first = min(damaged)
+        raise UsageError(f"store {path!r} is damaged: {len(damaged)} finished batch(es) are lost, "
+                         f"changed or unreadable ({verify.ranges(damaged)}; batch {first}: {damaged[first]}); run "
+                         f"`slumpwarp verify --repair {path}` and `slumpwarp run` again, or pass "
+                         f"--exclude-damaged")
     if not info["complete"]:
         log.warning("%s is incomplete: %d of %d members done; not-run members are counted as not_run",
                     path, info["members_done"], info["members_total"])
-    return storage.open_results(path)
+    ds = storage.open_results(path)
+    if damaged:
+        ds = exclude_batches(ds, sorted(damaged), int(ds.attrs["batch_size"]))
+        members = int(sum(min(ds.attrs["batch_size"], ds.sizes["member"] - b * ds.attrs["batch_size"])
+                          for b in damaged))
+        print(f"slumpwarp: excluding {len(damaged)} damaged batch(es) ({verify.ranges(damaged)}; "
+              f"{members} members, counted as not_run)", file=sys.stderr)
+    return ds
+
+
+def exclude_batches(ds, batches, batch_size: int):
+    """``ds`` with the members of ``batches`` marked not run (status -1, results NaN)."""
+    import numpy as np
+    import xarray as xr
+    keep = np.ones(ds.sizes["member"], dtype=bool)
+    for b in batches:
+        keep[b * batch_size:(b + 1) * batch_size] = False
+    keep = xr.DataArray(keep, dims=["member"])
+    out = ds.copy()
+    for name, var in ds.data_vars.items():
+        if "member" not in var.dims or var.attrs.get("role") != "result":
+            continue
+        if name == "status":
+            out[name] = var.where(keep, -1).astype(var.dtype)
+        elif np.issubdtype(var.dtype, np.floating):
+            out[name] = var.where(keep)
+        else:
+            out[name] = var.where(keep, -1).astype(var.dtype)
+        out[name].attrs = var.attrs
+    return out
 
 
 def _client(address: str | None):
@@ -63,7 +113,7 @@ def _client(address: str | None):
 
 def summarize_command(args) -> int:
     from ..analysis import statistics
-    ds = _open(args.store)
+    ds = _open(args.store, args.exclude_damaged)
     client = _client(args.scheduler)
     try:
         summary = statistics.summarize(ds, store=args.store)
@@ -124,7 +174,7 @@ def format_refailure(refailure) -> list[str]:
 
 def figures_command(args) -> int:
     from ..analysis import report
-    ds = _open(args.store)
+    ds = _open(args.store, args.exclude_damaged)
     t0 = time.perf_counter()
     client = _client(args.scheduler)
     try:

@@ -187,3 +187,31 @@ def ranges(batches) -> str:
         out.append(str(batches[i]) if i == j else f"{batches[i]}-{batches[j]}")
         i = j + 1
     return ", ".join(out)
+
+
+def damaged_batches(path_or_root) -> dict[int, str]:
+    """The finished batches whose chunks do not decode or do not hash to their digest
+    (batch -> problem): the cheap part of :func:`verify_store` that readers (``summarize``,
+    ``figures``) run before answering. Read-only; memory: one batch."""
+    root = open_for_verify(path_or_root) if not isinstance(path_or_root, zarr.Group) else path_or_root
+    try:
+        done = storage.done_batches(root)
+    except Exception as err:  # noqa: BLE001
+        raise storage.StoreError(f"store: batch_done is unreadable ({type(err).__name__})") from None
+    has_digest = "batch_digest" in root
+    digests = root["batch_digest"][:] if has_digest else None
+    names = storage.input_names(root) + storage.result_names(root)
+    out: dict[int, str] = {}
+    for batch in np.flatnonzero(done):
+        rows = storage.batch_slice(root, int(batch))
+        values = {}
+        for name in names:
+            try:
+                values[name] = root[name][rows]
+            except Exception as err:  # noqa: BLE001 - a chunk that does not decode
+                out[int(batch)] = f"{name}: unreadable ({type(err).__name__})"
+                break
+        else:
+            if has_digest and not np.array_equal(digests[batch], storage.digest(values)):
+                out[int(batch)] = "content differs from its digest (a changed, lost or truncated chunk)"
+    return out

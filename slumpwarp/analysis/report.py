@@ -21,6 +21,7 @@ class FigureReport:
 
     written: list[Path] = field(default_factory=list)
     skipped: dict[str, str] = field(default_factory=dict)
+    captions: dict[str, str] = field(default_factory=dict)  # figure stem: caption text
 
 
 def _slug(text: str) -> str:
@@ -59,8 +60,11 @@ def write_store_figures(ds: xr.Dataset, outdir: str | Path, *, summary: statisti
             curve = reference.full_model_curve(grid, device=device)
         else:
             report.skipped["full-model curve"] = f"no arrested member with eps >= {reference.EPS_MIN_FULL_MODEL}"
-    save(figures.fig4_h_inf(summary, curve), "fig4_h_inf")
-    save(figures.fig5_runout(summary, curve), "fig5_runout")
+    intervals = statistics.median_intervals(ds)  # Monte Carlo error of each case's medians
+    save(figures.fig4_h_inf(summary, curve, intervals), "fig4_h_inf")
+    save(figures.fig5_runout(summary, curve, intervals), "fig5_runout")
+    for stem in ("fig4_h_inf", "fig5_runout"):
+        report.captions[stem] = figures.caption(stem)
     save(figures.histograms(summary, "h_inf"), "hist_h_inf")
     save(figures.histograms(summary, "runout"), "hist_runout")
     if "deposit" not in ds:

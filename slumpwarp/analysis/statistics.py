@@ -160,6 +160,19 @@ class GroupStatistics:
     quantities: dict[str, QuantityStatistics]
     sensitivity: dict[str, dict[str, Sensitivity]]
     quantile_method: Literal["exact", "approximate"]
+    #: (min, max) over the group's members of each sampled input (e.g. chute_length [m])
+    input_ranges: dict[str, tuple[float, float]] = field(default_factory=dict)
+
+    @property
+    def members_run(self) -> int:
+        """Members with a result (every status but not_run)."""
+        return self.members - self.status_counts.get(NOT_RUN, 0)
+
+    @property
+    def arrested_fraction(self) -> float:
+        """Arrested members over members run (NaN when none was run)."""
+        run = self.members_run
+        return self.status_counts.get("arrested", 0) / run if run else math.nan
 
     def __getitem__(self, name: str) -> QuantityStatistics:
         return self.quantities[name]
@@ -437,6 +450,7 @@ def _bin_range(lo, hi) -> tuple[float, float]:
 
 
 def _group(g, name, rows, meta, m, s, quantiles, exact, hist_edges, input_names, sens) -> GroupStatistics:
+    Q = len(QUANTITY_NAMES)
     quantities = {}
     for q, qname in enumerate(QUANTITY_NAMES):
         count = int(m["n"][g, q])
@@ -466,7 +480,9 @@ def _group(g, name, rows, meta, m, s, quantiles, exact, hist_edges, input_names,
         case=name, material=meta["material"] if meta else None,
         slope_deg=meta["slope_deg"] if meta else None, aspect_ratio=meta["aspect_ratio"] if meta else None,
         members=rows.stop - rows.start, status_counts=counts, quantities=quantities,
-        sensitivity=sensitivity, quantile_method="exact" if exact else "approximate")
+        sensitivity=sensitivity, quantile_method="exact" if exact else "approximate",
+        input_ranges={inp: (float(m["min"][g, Q + i]), float(m["max"][g, Q + i]))
+                      for i, inp in enumerate(input_names) if m["n"][g, Q + i] > 0})
 
 
 def _sensitivity(counts, sums, sx, sxx, sxy, n: int, sst: float, n_bins: int) -> Sensitivity:
@@ -483,6 +499,63 @@ def _sensitivity(counts, sums, sx, sxx, sxy, n: int, sst: float, n_bins: int) ->
     vx = sxx / n - mx * mx
     r2 = (sxy / n) ** 2 / (vx * sst / n) if vx > 0 else math.nan
     return Sensitivity(max(s1, 0.0) if math.isfinite(s1) else s1, min(r2, 1.0), n_bins)
+
+
+# --------------------------------------------------------------------------- Monte Carlo error
+
+#: The Monte Carlo error of a case's median: a percentile-bootstrap interval (resampling the
+#: case's members with replacement, ``BOOTSTRAP_RESAMPLES`` times, fixed seed, so the same
+#: store gives the same interval). It says how well the finite ensemble pins the median down;
+#: the 5-95% quantiles say how much the members differ (the spread over the input
+#: uncertainty), which does not shrink with more members. Cases with more than
+#: ``BOOTSTRAP_MAX_MEMBERS`` values use the distribution-free order-statistic interval of the
+#: median instead (the binomial normal approximation; bootstrap resamples would cost
+#: resamples x members there).
+BOOTSTRAP_RESAMPLES = 2000
+BOOTSTRAP_LEVEL = 0.95
+BOOTSTRAP_SEED = 20
+BOOTSTRAP_MAX_MEMBERS = 100_000
+MEDIAN_INTERVAL_QUANTITIES = ("h_inf_over_h0", "runout_eps3", "eps_arrested")
+
+
+def median_interval(values, *, resamples: int = BOOTSTRAP_RESAMPLES, level: float = BOOTSTRAP_LEVEL,
+                    seed: int = BOOTSTRAP_SEED) -> tuple[float, float]:
+    """``level`` confidence interval of the median of the finite ``values`` (see above):
+    (NaN, NaN) without values; the value itself for one."""
+    x = np.asarray(values, dtype=float)
+    x = x[np.isfinite(x)]
+    n = x.size
+    if n == 0:
+        return math.nan, math.nan
+    if n == 1:
+        return float(x[0]), float(x[0])
+    alpha = (1.0 - level) / 2.0
+    if n > BOOTSTRAP_MAX_MEMBERS:
+        from scipy.stats import norm
+        x = np.sort(x)
+        half = norm.ppf(1.0 - alpha) * math.sqrt(n) / 2.0
+        lo, hi = int(max(math.floor(n / 2 - half), 0)), int(min(math.ceil(n / 2 + half), n - 1))
+        return float(x[lo]), float(x[hi])
+    rng = np.random.default_rng(seed)
+    medians = np.empty(resamples)
+    step = max(1, (1 << 22) // n)  # resamples per draw: at most ~4M indices at once
+    for start in range(0, resamples, step):
+        k = min(step, resamples - start)
+        medians[start:start + k] = np.median(x[rng.integers(0, n, size=(k, n))], axis=1)
+    lo, hi = np.quantile(medians, [alpha, 1.0 - alpha])
+    return float(lo), float(hi)
+
+
+def median_intervals(ds: xr.Dataset, quantities=MEDIAN_INTERVAL_QUANTITIES, **kwargs) -> dict:
+    """{case name: {quantity: (low, high)}}: :func:`median_interval` of each quantity over
+    each case's members (the quantity's membership, as in :func:`summarize`). One dask
+    compute gathers each case's columns (8 bytes a member and quantity)."""
+    table = member_table(ds)
+    cols = [QUANTITY_NAMES.index(q) for q in quantities]
+    cases = case_table(ds)
+    (gathered,) = dask.compute([table[c["rows"]][:, cols] for c in cases])
+    return {c["name"]: {q: median_interval(np.asarray(block)[:, j], **kwargs) for j, q in enumerate(quantities)}
+            for c, block in zip(cases, gathered)}
 
 
 # --------------------------------------------------------------------------- refailure

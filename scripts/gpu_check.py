@@ -40,7 +40,7 @@ def agreement(eps, cells_per_lock, precision, shapes):
 def throughput(device, shape, precision, n_members, n_cells, n_steps, cells_per_lock=64):
     """Member-cell updates per second (whole Heun steps) with every cell wet and active."""
     rng = np.random.default_rng(1)
-    eps = rng.uniform(0.3, 1.0, n_members)
+    eps = rng.uniform(0.2, 0.5, n_members)
     members = MemberParameters(np.zeros(n_members), eps ** 3, n_cells / cells_per_lock, 1e9)
     x = (np.arange(n_cells) + 0.5) / cells_per_lock
     h0 = np.where(x < 1.0, 1.0, 0.05)  # a resting film keeps every cell active

@@ -63,7 +63,7 @@ class Measurement:
 
 def steps_members(n_members: int, n_cells: int) -> tuple[MemberParameters, np.ndarray]:
     rng = np.random.default_rng(1)
-    eps = rng.uniform(0.3, 1.0, n_members)
+    eps = rng.uniform(0.2, 0.5, n_members)  # t_s = 1.28/eps^2 > 5: no member arrests in the run
     members = MemberParameters(np.full(n_members, 0.1), eps ** 3 + 0.1, n_cells / CELLS_PER_LOCK, 1e9)
     x = (np.arange(n_cells) + 0.5) / CELLS_PER_LOCK
     return members, np.where(x < 1.0, 1.0, 0.05)  # a resting film keeps every cell active

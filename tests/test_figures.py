@@ -159,3 +159,49 @@ def test_one_style_everywhere(made):
     fig = figures.fig4_h_inf(summary)
     assert fig.axes[0].xaxis.label.get_fontsize() == figures.STYLE["axes.labelsize"]
     assert fig.axes[0].xaxis._major_tick_kw.get("gridOn", True)
+
+
+# --------------------------------------------------------------------------- solve --plot, curve --plot
+
+
+def test_profiles_figure_defines_u_and_explains_the_fronts():
+    from slumpwarp.analysis import evolution
+    x = np.linspace(0.0, 3.0, 31)
+    h = np.vstack([np.clip(1.0 - x / (1 + t), 0, None) for t in (0.0, 1.0)])
+    s = evolution.ProfileSeries(times=np.array([0.0, 1.0]), x=x, h=h, u=0.1 * h, front=np.array([1.0, 2.0]),
+                                tip=np.array([1.0, 2.0]), label="eps = 0.5",
+                                units={"x": "x / x0", "h": "h / h0", "u": evolution.U_LABEL, "t": "t"})
+    fig = evolution.profiles_figure(s)
+    ax_h, ax_u = fig.axes[0], fig.axes[1]
+    assert "K g" in ax_u.get_ylabel() and "h_0" in ax_u.get_ylabel() and "U" not in ax_u.get_ylabel()
+    assert any("front" in t.get_text() for t in ax_h.get_legend().texts)
+
+
+def test_curve_figure_drops_the_member_that_never_moved():
+    from slumpwarp.analysis import evolution
+    from slumpwarp.theory.theory_curves import HInfCurve
+    eps = np.array([0.1, 0.2, 0.4, 1.2])
+    curve = HInfCurve(eps=eps, h_inf=np.array([1.155 * 0.01, 1.155 * 0.04, 1.2 * 0.16, 1.0]),
+                      t_wall_arrest=np.array([1.27 / 0.01, 1.27 / 0.04, 1.3 / 0.16, np.nan]),
+                      runout=np.full(4, np.nan), runout_mass99=np.full(4, np.nan),
+                      status=("arrested",) * 4, cells_per_lock=20)
+    fig = evolution.h_inf_curve_figure(curve, 1.1545, 1.2652)
+    ax_h, ax_t, ax_r = fig.axes
+    ratio = [line for line in ax_r.lines if line.get_label().startswith("$h")][0]
+    assert 1.2 not in ratio.get_xdata() and np.min(ratio.get_ydata()) > 0.9
+    assert any("never moved" in t.get_text() and "1.2" in t.get_text() for t in ax_r.get_legend().texts)
+    assert "time" in ax_t.get_ylabel() and ax_t.get_xlabel()
+    fig.canvas.draw()
+    for ax in fig.axes:  # only decade labels: no minor tick labels to collide
+        assert not any(t.get_text() for t in ax.get_xticklabels(minor=True))
+
+
+def test_fig2_labels_every_curve():
+    from types import SimpleNamespace
+    T = np.array([0.5, 0.8, 1.27])
+    y = np.linspace(0, 3, 40)
+    prof = SimpleNamespace(T=T, y=y, H_hat=np.ones((3, 40)), V=np.ones((3, 40)))
+    arrest = SimpleNamespace(T_s=1.27, h_inf_coefficient=1.155, cell_width=0.05)
+    fig = figures.fig2_rescaled(SimpleNamespace(profiles=prof, arrest=arrest))
+    texts = [t.get_text() for t in fig.axes[0].get_legend().texts]
+    assert len(texts) == 3 and all(f"T = {t:.3g}" in s for t, s in zip(T, texts))

@@ -21,12 +21,18 @@ import numpy as np
 from matplotlib import animation, cm
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.ticker import LogLocator, NullFormatter
 
 from ..core.parameters import ParameterError
+from .figures import styled
 
 log = logging.getLogger(__name__)
 
 DPI = 150
+#: the dimensionless velocity: u over the velocity scale (K g cos(theta) h0)^(1/2) (eq. 2.8)
+U_LABEL = r"$u\,/\sqrt{K g \cos\theta\, h_0}$"
+T_LABEL = r"$t\,/\,(x_0 / \sqrt{K g \cos\theta\, h_0})$"
 ANIMATION_FORMATS = (".gif", ".mp4")
 
 
@@ -45,7 +51,8 @@ class ProfileSeries:
 
     times: shape (time,); x: cell centres, shape (cell,); h, u: shape (time, cell) (NaN
     outside the chute or at times not reached); front, tip: shape (time,). ``units``: the
-    axis labels' units, e.g. {"x": "x / x0", "h": "h / h0", "u": "u / U", "t": "t"} or SI.
+    axis labels' units, e.g. {"x": "x / x0", "h": "h / h0", "u": U_LABEL, "t": "t"} or SI
+    (U_LABEL: u over the velocity scale (K g cos(theta) h0)^(1/2)).
     ``radial``: x is the radius r (eq. 2.21).
     """
 
@@ -64,7 +71,7 @@ class ProfileSeries:
                        radial: bool = False) -> "ProfileSeries":
         """Member ``k`` of a `solver.Snapshots`, in SI units when ``scales`` (a `Scales`) is given."""
         length = depth = velocity = time = 1.0
-        units = {"x": "r / r0" if radial else "x / x0", "h": "h / h0", "u": "u / U", "t": "t"}
+        units = {"x": "r / r0" if radial else "x / x0", "h": "h / h0", "u": U_LABEL, "t": "t"}
         if scales is not None:
             length, depth = float(scales.length), float(scales.depth)
             velocity, time = float(scales.velocity), float(scales.time)
@@ -79,7 +86,7 @@ class ProfileSeries:
         """Member ``k``'s final deposit of a `solver.SolveResult` as a one-time series
         (at t_stop; velocity zero), in SI units when ``scales`` is given."""
         length = depth = time = 1.0
-        units = {"x": "r / r0" if radial else "x / x0", "h": "h / h0", "u": "u / U", "t": "t"}
+        units = {"x": "r / r0" if radial else "x / x0", "h": "h / h0", "u": U_LABEL, "t": "t"}
         if scales is not None:
             length, depth, time = float(scales.length), float(scales.depth), float(scales.time)
             units = {"x": "r [m]" if radial else "x [m]", "h": "h [m]", "u": "u [m/s]", "t": "t [s]"}
@@ -106,6 +113,7 @@ def _time_colours(n: int):
     return cm.viridis(np.linspace(0.0, 0.95, max(n, 1)))
 
 
+@styled
 def profiles_figure(series: ProfileSeries | list[ProfileSeries], title: str | None = None) -> Figure:
     """h(x) (top) and u(x) (bottom) at each snapshot time, one column per series; the
     threshold front marked on the depth axis."""
@@ -119,21 +127,28 @@ def profiles_figure(series: ProfileSeries | list[ProfileSeries], title: str | No
         lab = s.labels
         x_max = s.x_extent()
         keep = s.x <= x_max
+        fronts = False
         for j, (t, colour) in enumerate(zip(s.times, _time_colours(len(s.times)))):
             ax_h.plot(s.x[keep], s.h[j, keep], color=colour, lw=1.0, label=f"{lab['t']} = {t:.3g}")
             ax_u.plot(s.x[keep], s.u[j, keep], color=colour, lw=1.0)
             if np.isfinite(s.front[j]):
                 ax_h.axvline(s.front[j], color=colour, lw=0.5, ls=":")
+                fronts = True
         ax_h.set_ylabel(lab["h"])
         ax_u.set_ylabel(lab["u"])
         ax_u.set_xlabel(lab["x"])
         ax_h.set_title(s.label, fontsize=9)
-        ax_h.legend(fontsize=7, ncol=2)
+        handles, _ = ax_h.get_legend_handles_labels()
+        if fronts:
+            handles.append(Line2D([], [], color="0.3", lw=0.8, ls=":",
+                                  label="front (depth threshold), same colour as its time"))
+        ax_h.legend(handles=handles, fontsize=7, ncol=2)
     if title:
         fig.suptitle(title, fontsize=10)
     return fig
 
 
+@styled
 def front_figure(series: ProfileSeries | list[ProfileSeries], exact=None) -> Figure:
     """Front (threshold) and tip (wetted edge) against time; ``exact``: optional
     (t, x_f) arrays of a reference trajectory (e.g. 1 + 2t - eps^3 t^2/2)."""
@@ -152,6 +167,7 @@ def front_figure(series: ProfileSeries | list[ProfileSeries], exact=None) -> Fig
     return fig
 
 
+@styled
 def evolution_animation(series: ProfileSeries, interval_ms: int = 200) -> animation.FuncAnimation:
     """One frame per snapshot time: h(x) and u(x) with the front; the earlier frames faint."""
     fig = _figure(6.0, 5.0)
@@ -211,6 +227,7 @@ def save_animation(anim: animation.FuncAnimation, path: str | Path, fps: int = 5
 # --------------------------------------------------------------------------- theory curves
 
 
+@styled
 def h_inf_curve_figure(curve, h_inf_coefficient: float, t_s_coefficient: float,
                        paper=(1.155, 1.278), others=(), thresholds=(0.01, 0.05, 0.10)) -> Figure:
     """Three panels against eps: h_inf with c eps^2; t_wall_arrest with T_s/eps^2; and the two
@@ -230,31 +247,45 @@ def h_inf_curve_figure(curve, h_inf_coefficient: float, t_s_coefficient: float,
     ax_h.axhline(1.0, color="0.5", lw=0.5)
     ax_h.set_xscale("log")
     ax_h.set_yscale("log")
-    ax_h.set_xlabel("eps")
-    ax_h.set_ylabel("h_inf / h0")
+    ax_h.set_xlabel(r"$\epsilon$")
+    ax_h.set_ylabel(r"$h_\infty / h_0$")
     ax_h.legend(fontsize=7)
     ax_t.plot(curve.eps, curve.t_wall_arrest, "k.-", ms=4, label="full model (wall cell at rest)")
     ax_t.plot(e, t_s_coefficient / e**2, "tab:red", lw=1.0, label=f"{t_s_coefficient:.5g} / eps^2")
     ax_t.plot(e, paper[1] / e**2, "tab:red", ls="--", lw=0.8, label=f"paper {paper[1]:g} / eps^2")
     ax_t.set_xscale("log")
     ax_t.set_yscale("log")
-    ax_t.set_xlabel("eps")
-    ax_t.set_ylabel("t_wall_arrest")
+    ax_t.set_xlabel(r"$\epsilon$")
+    ax_t.set_ylabel("wall arrest time " + T_LABEL)
     ax_t.legend(fontsize=7)
-    ax_r.plot(curve.eps, curve.h_inf / (h_inf_coefficient * curve.eps**2), "b.-", ms=4,
-              label="h_inf / (c eps^2)")
-    ax_r.plot(curve.eps, curve.t_wall_arrest * curve.eps**2 / t_s_coefficient, "r.-", ms=4,
-              label="t_wall eps^2 / T_s")
+    # members whose wall material never moved (h_inf = 1, no wall arrest time: large eps) say
+    # nothing about the asymptotes: left out of the ratios, named in the legend
+    moved = np.isfinite(curve.t_wall_arrest) & (curve.h_inf < 1.0)
+    still = ", ".join(f"{e:.3g}" for e in curve.eps[~moved])
+    ax_r.plot(curve.eps[moved], (curve.h_inf / (h_inf_coefficient * curve.eps**2))[moved], "b.-", ms=4,
+              label=r"$h_\infty / (c\,\epsilon^2)$")
+    ax_r.plot(curve.eps[moved], (curve.t_wall_arrest * curve.eps**2 / t_s_coefficient)[moved], "r.-", ms=4,
+              label=r"$t_{wall}\,\epsilon^2 / T_s$")
+    if still:
+        ax_r.plot([], [], " ", label=f"left out (never moved): eps = {still}")
     for k, thr in enumerate(thresholds):
         ax_r.axhspan(1 - thr, 1 + thr, color="0.5", alpha=0.12, lw=0, label="+-1/5/10 %" if k == 0 else None)
     ax_r.axhline(1.0, color="k", lw=0.5)
-    ax_r.set_xlabel("eps")
+    ax_r.set_xscale("log")
+    ax_r.set_xlabel(r"$\epsilon$")
     ax_r.set_ylabel("ratio to the asymptote")
     ax_r.set_ylim(0.6, 1.4)
+    for ax in (ax_h, ax_t, ax_r):  # decades only: minor labels collide on a log axis
+        ax.xaxis.set_major_locator(LogLocator(base=10, numticks=6))
+        ax.xaxis.set_minor_formatter(NullFormatter())
+    for ax in (ax_h, ax_t):
+        ax.yaxis.set_major_locator(LogLocator(base=10, numticks=6))
+        ax.yaxis.set_minor_formatter(NullFormatter())
     ax_r.legend(fontsize=7)
     return fig
 
 
+@styled
 def axisymmetric_figure(sweeps, fit=None) -> Figure:
     """h_inf against A (log-log) with the fitted power law, and h_inf A against A. ``sweeps``:
     `theory_curves.AxisymmetricSweep` objects (one per resolution); ``fit``: a `PowerLawFit`."""

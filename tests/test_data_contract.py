@@ -69,3 +69,107 @@ def test_damaged_batches_are_excluded_only_when_asked(store, tmp_path, capsys):
 def test_summarize_of_a_missing_store_says_it_does_not_exist(tmp_path, capsys):
     assert cli.main(["summarize", str(tmp_path / "missing.zarr")]) == 2
     assert "does not exist" in _one_line(capsys)
+
+
+# ---------------------------------------------------------------- item 4: inputs and outputs
+
+
+def _cli(*argv, **kw):
+    return subprocess.run(CLI + [str(a) for a in argv], capture_output=True, text=True, **kw)
+
+
+def _assert_one_line(r, rc=2):
+    assert r.returncode == rc, (r.returncode, r.stderr)
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
+    return lines[0]
+
+
+@pytest.mark.parametrize("argv, expect", [
+    (["--eps", "0.5", "--K", "-1"], "--K applies only with --material"),
+    (["--eps", "0.5", "--delta-deg", "30"], "--delta-deg applies only with --material"),
+    (["--eps", "0.5", "--chute-length", "2"], "--chute-length applies only with --material"),
+    (["--aspect-parameter", "10", "--phi-deg", "30", "--K-mode", "passive"], "--phi-deg, --K-mode apply only"),
+    (["--material", "ballotini-100", "--slope-deg", "10", "--area", "0.01", "--aspect-ratio", "1",
+      "--K", "0.5", "--K-mode", "passive"], "exclude each other"),
+])
+def test_solve_refuses_inputs_that_cannot_apply(argv, expect, capsys):
+    assert cli.main(["solve", "--device", "cpu", "--cells-per-lock", "8", *argv]) == 2
+    assert expect in _one_line(capsys)
+
+
+def test_solve_checks_the_plot_path_before_solving(capsys):
+    assert cli.main(["solve", "--eps", "0.5", "--device", "cpu", "--json", "--plot", "/proc/x.png"]) == 2
+    out = capsys.readouterr()
+    assert out.out == "" and "/proc is not writable" in out.err
+
+
+def test_a_failing_figure_keeps_the_json(monkeypatch, capsys):
+    from slumpwarp.cli import solve as solve_cli
+
+    def broken(*a, **k):
+        raise OSError(30, "Read-only file system")
+    monkeypatch.setattr(solve_cli, "_write_figures", broken)
+    rc = cli.main(["solve", "--eps", "0.5", "--device", "cpu", "--cells-per-lock", "8", "--json",
+                   "--no-deposit", "--plot", "x.png"])
+    out = capsys.readouterr()
+    assert rc == 1 and json.loads(out.out)["members"][0]["status"] == "arrested"
+    err = out.err.strip().splitlines()
+    assert len(err) == 1 and "x.png could not be written (Read-only file system)" in err[0]
+
+
+def test_figures_outdir_unwritable_is_one_line(store, tmp_path, capsys):
+    (tmp_path / "f").write_text("")
+    for outdir, expect in (("/proc/figs", "cannot be created"), (tmp_path / "f", "is a file")):
+        assert cli.main(["figures", str(store), "--outdir", str(outdir), "--no-full-model"]) == 2
+        assert expect in _one_line(capsys)
+
+
+def test_broken_pipe_and_full_disk_on_stdout_are_one_line(store, monkeypatch, capsys):
+    class Closed:
+        def write(self, s):
+            raise BrokenPipeError(32, "Broken pipe")
+
+        def flush(self):
+            raise BrokenPipeError(32, "Broken pipe")
+
+        def fileno(self):
+            raise OSError("no fileno")
+    monkeypatch.setattr(sys, "stdout", Closed())
+    assert cli.main(["status", str(store)]) == 2
+    monkeypatch.undo()
+    assert "broken pipe" in _one_line(capsys)
+    with open("/dev/full", "w") as full:
+        r = subprocess.run(CLI + ["status", str(store)], stdout=full, stderr=subprocess.PIPE, text=True)
+    assert "the disk is full" in _assert_one_line(r)
+
+
+def test_unreachable_scheduler_fails_fast(store, tmp_path):
+    import time
+    toml = tmp_path / "t.toml"
+    toml.write_text(tiny_text(4))
+    t0 = time.perf_counter()
+    r = _cli("run", toml, "--out", tmp_path / "o.zarr", "--scheduler", "tcp://127.0.0.1:1", "--quiet")
+    assert "no dask scheduler reachable" in _assert_one_line(r)
+    assert not (tmp_path / "o.zarr").exists() and time.perf_counter() - t0 < 20
+    r = _cli("summarize", store, "--scheduler", "tcp://127.0.0.1:1")
+    assert "no dask scheduler reachable" in _assert_one_line(r)
+
+
+def test_store_messages_say_what_is_true(tmp_path, capsys):
+    assert cli.main(["status", str(tmp_path / "missing.zarr")]) == 2
+    assert "does not exist" in _one_line(capsys)
+    other = tmp_path / "notstore"
+    other.mkdir()
+    (other / "keep.txt").write_text("mine")
+    assert cli.main(["status", str(other)]) == 2
+    assert "not a slumpwarp ensemble store" in _one_line(capsys)
+    toml = tmp_path / "t.toml"
+    toml.write_text(tiny_text(4))
+    for extra in ([], ["--overwrite"]):
+        assert cli.main(["run", str(toml), "--out", str(other), "--workers", "0", "--quiet", *extra]) == 2
+        line = _one_line(capsys)
+        assert "not a slumpwarp store" in line and "--overwrite will not delete it" in line
+    assert (other / "keep.txt").read_text() == "mine"
+    assert cli.main(["run", str(toml), "--out", "/proc/x.zarr", "--workers", "0", "--quiet"]) == 2
+    assert "not writable" in _one_line(capsys)

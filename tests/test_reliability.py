@@ -422,7 +422,10 @@ def test_a_really_full_disk(tmp_path):
         r = subprocess.run(CLI + ["run", str(toml), "--out", str(mnt / "o.zarr"), "--workers", "0", "--quiet"],
                            capture_output=True, text=True)
         assert r.returncode == 2, r.stderr
-        lines = r.stderr.strip().splitlines()
-        assert "Traceback" not in r.stderr and "the disk is full" in lines[-1], r.stderr
+        # the one error line, wherever interpreter shutdown puts its own notes (zarr's pending
+        # writes once reported "coroutine ... was never awaited" after it, issue 19)
+        errors = [line for line in r.stderr.splitlines() if line.startswith("slumpwarp run: error:")]
+        assert "Traceback" not in r.stderr and len(errors) == 1 and "the disk is full" in errors[0], r.stderr
+        assert "never awaited" not in r.stderr, r.stderr
     finally:
         subprocess.run(["umount", str(mnt)], check=True)

@@ -108,7 +108,9 @@ def _client(address: str | None):
     if address is None:
         return None
     from distributed import Client
-    return Client(address)
+    from ..ensemble.runner import SCHEDULER_CONNECT_TIMEOUT_S, check_scheduler
+    check_scheduler(address)
+    return Client(address, timeout=f"{4 * SCHEDULER_CONNECT_TIMEOUT_S:g}s")
 
 
 def summarize_command(args) -> int:
@@ -172,8 +174,22 @@ def format_refailure(refailure) -> list[str]:
     return lines
 
 
+def _check_outdir(outdir: str) -> None:
+    """Create ``outdir`` and make sure a file can be written there, before any work."""
+    path = Path(outdir)
+    if path.exists() and not path.is_dir():
+        raise UsageError(f"--outdir {outdir}: is a file, not a directory")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise UsageError(f"--outdir {outdir}: cannot be created ({err.strerror or type(err).__name__})") from None
+    if not storage.probe_writable(path):
+        raise UsageError(f"--outdir {outdir}: is not writable")
+
+
 def figures_command(args) -> int:
     from ..analysis import report
+    _check_outdir(args.outdir)
     ds = _open(args.store, args.exclude_damaged)
     t0 = time.perf_counter()
     client = _client(args.scheduler)

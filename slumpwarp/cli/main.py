@@ -41,16 +41,46 @@ def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="%(levelname)s %(name)s: %(message)s", stream=sys.stderr)
     try:
-        return int(args.func(args) or 0)
+        code = int(args.func(args) or 0)
+        sys.stdout.flush()  # a closed pipe or a full disk on stdout: reported below, not at exit
+        return code
     except (ParameterError, UsageError) as err:
         print(f"slumpwarp {args.command}: error: {err}", file=sys.stderr)
         # zarr's I/O tasks still pending after a failed write (a full disk) are reported by
         # asyncio when the interpreter exits, with tracebacks: noise after the one-line error
         logging.getLogger("asyncio").setLevel(logging.CRITICAL)
+        # ... and their coroutines, never awaited once the loop stops, as a RuntimeWarning
+        import warnings
+        warnings.filterwarnings("ignore", message=r"coroutine .* was never awaited", category=RuntimeWarning)
         return 2
     except KeyboardInterrupt:
         print(f"slumpwarp {args.command}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        _drop_stdout()
+        print(f"slumpwarp {args.command}: error: the output was closed early (broken pipe)", file=sys.stderr)
+        return 2
+    except OSError as err:  # the output cannot take more (stdout on a full disk: > /dev/full)
+        import errno
+        from ..ensemble.storage import WRITE_ERRNOS
+        if err.errno not in (errno.ENOSPC, errno.EDQUOT, errno.EROFS):
+            raise
+        _drop_stdout()
+        where = f" ({err.filename})" if getattr(err, "filename", None) else ""
+        print(f"slumpwarp {args.command}: error: cannot write the output: {WRITE_ERRNOS[err.errno]}{where}",
+              file=sys.stderr)
+        return 2
+
+
+def _drop_stdout() -> None:
+    """Point stdout at /dev/null so that the interpreter's final flush of a closed pipe or a
+    full disk adds no second message (issue 19)."""
+    import os
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):
+        pass
 
 
 if __name__ == "__main__":

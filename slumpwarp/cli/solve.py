@@ -42,12 +42,12 @@ def register(sub) -> None:
     p.add_argument("--lock-height", type=float, help="h0 [m]")
     p.add_argument("--area", type=float, help="lock area per unit width x0*h0 [m^2] (with --aspect-ratio)")
     p.add_argument("--aspect-ratio", type=float, help="a = h0/x0 (with --area)")
-    p.add_argument("--chute-length", type=float, default=3.0, help="chute length [m] (default 3)")
+    p.add_argument("--chute-length", type=float, default=None, help="chute length [m] (default 3)")
     p.add_argument("--delta-deg", type=float, help="override the material's bed friction angle")
     p.add_argument("--phi-deg", type=float, help="override the material's internal friction angle")
     p.add_argument("--K", type=float, help="fixed Earth-pressure coefficient (default: eq. 2.11)")
-    p.add_argument("--K-mode", choices=("active", "passive"), default="active",
-                   help="branch of eq. 2.11 when --K is not given")
+    p.add_argument("--K-mode", choices=("active", "passive"), default=None,
+                   help="branch of eq. 2.11 when --K is not given (default active)")
     p.add_argument("--geometry", choices=("planar", "axisymmetric"), default=None,
                    help="planar (default) or axisymmetric: radial slump over a horizontal plane "
                         "(eq. 2.21), with --aspect-parameter")
@@ -73,6 +73,35 @@ def _check_output_path(path: str | None, option: str, suffixes: tuple[str, ...])
         raise ParameterError(f"{option} {path}: suffix must be one of {', '.join(suffixes)}")
     if p.parent != Path("") and not p.parent.is_dir():
         raise ParameterError(f"{option} {path}: directory {p.parent} does not exist")
+    from ..ensemble.storage import probe_writable
+    if p.is_dir():
+        raise ParameterError(f"{option} {path} is a directory")
+    if not probe_writable(p.parent if p.parent != Path("") else Path(".")):
+        raise ParameterError(f"{option} {path}: directory {p.parent if p.parent != Path('') else Path('.')} "
+                             "is not writable")
+
+
+# options that only a dimensional case (--material) uses: refused elsewhere, not ignored
+MATERIAL_ONLY = ("slope_deg", "lock_length", "lock_height", "area", "aspect_ratio", "chute_length",
+                 "delta_deg", "phi_deg", "K", "K_mode")
+
+
+def _option(name: str) -> str:
+    return "--" + name.replace("_", "-") if name != "K_mode" else "--K-mode"
+
+
+def _refuse_inapplicable(args, axisymmetric: bool) -> None:
+    if args.material is not None:
+        if args.K is not None and args.K_mode is not None:
+            raise ParameterError("--K (a fixed coefficient) and --K-mode (a branch of eq. 2.11) "
+                                 "exclude each other")
+        return
+    given = [_option(n) for n in MATERIAL_ONLY if getattr(args, n, None) is not None]
+    if given:
+        mode, what = (("--aspect-parameter", "A") if axisymmetric else ("--eps", "eps"))
+        raise ParameterError(f"{', '.join(given)} appl{'ies' if len(given) == 1 else 'y'} only with "
+                             f"--material (a dimensional case); {mode} solves the dimensionless "
+                             f"problem, whose only input is {what}")
 
 
 def run_solve(args) -> int:
@@ -86,6 +115,7 @@ def run_solve(args) -> int:
         raise ParameterError("--geometry axisymmetric needs --aspect-parameter A (and no --eps/--material)")
     if args.aspect_parameter is not None and not axisymmetric:
         raise ParameterError("--aspect-parameter is for --geometry axisymmetric only")
+    _refuse_inapplicable(args, bool(axisymmetric))
     _check_output_path(args.plot, "--plot", (".png", ".pdf", ".svg"))
     _check_output_path(args.animate, "--animate", (".gif", ".mp4"))
     if args.animate and not args.snapshots:
@@ -109,8 +139,9 @@ def run_solve(args) -> int:
         case = SlumpCase.from_material(
             args.material, args.slope_deg, lock_length=args.lock_length,
             lock_height=args.lock_height, area=args.area, aspect_ratio=args.aspect_ratio,
-            delta_deg=args.delta_deg, phi_deg=args.phi_deg, chute_length=args.chute_length,
-            K_mode="fixed" if args.K is not None else args.K_mode, K_value=args.K)
+            delta_deg=args.delta_deg, phi_deg=args.phi_deg,
+            chute_length=3.0 if args.chute_length is None else args.chute_length,
+            K_mode="fixed" if args.K is not None else (args.K_mode or "active"), K_value=args.K)
         members = MemberParameters.from_cases([case])
         scales = [case.scales]
         extra = [{"K": case.K, "eps": case.eps, "material": case.material}]
@@ -122,13 +153,27 @@ def run_solve(args) -> int:
     records = member_records(result, scales, A, include_deposit=not args.no_deposit)
     for rec, more in zip(records, extra):
         rec.update(more)
+    # the results first: a figure that then fails to write never loses them
+    _print_results(args, result, records, scales, A)
     if args.plot or args.animate:
-        _write_figures(args, result, scales, A)
+        sys.stdout.flush()
+        try:
+            _write_figures(args, result, scales, A)
+        except Exception as err:  # noqa: BLE001 - a figure fault after the results: one line, exit 1
+            target = args.plot if args.plot else args.animate
+            why = f"{err.strerror}" if isinstance(err, OSError) and err.strerror else f"{type(err).__name__}: {err}"
+            print(f"slumpwarp solve: error: the results are printed above, but {target} could not be "
+                  f"written ({why})", file=sys.stderr)
+            return 1
+    return 0
+
+
+def _print_results(args, result, records, scales, A) -> None:
     if args.json:
         json.dump({"units": "SI" if scales else "dimensionless", "precision": result.precision,
                    "device": result.device, "geometry": result.geometry, "members": records}, sys.stdout)
         sys.stdout.write("\n")
-        return 0
+        return
     units = "m, s" if scales else "dimensionless"
     print(f"# {len(records)} member(s), {result.precision} on {result.device}; units: {units}; "
           f"geometry: {result.geometry}")
@@ -147,7 +192,6 @@ def run_solve(args) -> int:
             row = [rec["snapshots"][j] for rec in records]
             cells = [row[0]["t"]] + [r["front"] for r in row]
             print("  ".join(f"{'-':>13}" if c is None else f"{c:13.6g}" for c in cells))
-    return 0
 
 
 def _member_label(result, k: int, A) -> str:

@@ -249,6 +249,8 @@ def run_ensemble(spec_or_path, store_path, *, device: str | None = "auto", worke
     device_kind = "cuda" if device.startswith("cuda") else "cpu"
     store_path = str(store_path)
     storage.check_output_path(store_path)
+    if scheduler is not None:
+        check_scheduler(scheduler)  # before the store exists: an unreachable one leaves nothing
     with store_lock.store_lock(store_path):
         try:
             summary = _run_locked(spec, store_path, device, device_kind, workers, scheduler, progress,
@@ -343,6 +345,33 @@ def _is_main_thread() -> bool:
     return threading.current_thread() is threading.main_thread()
 
 
+SCHEDULER_CONNECT_TIMEOUT_S = 5.0
+
+
+def check_scheduler(address: str, timeout: float = SCHEDULER_CONNECT_TIMEOUT_S) -> None:
+    """Refuse (ParameterError, one line) a dask scheduler address that does not parse or does
+    not accept a TCP connection within ``timeout`` seconds (other protocols are left to dask)."""
+    import socket
+    from urllib.parse import urlsplit
+    text = address if "://" in address else f"tcp://{address}"
+    parts = urlsplit(text)
+    if parts.scheme not in ("tcp", "tls"):
+        return
+    try:
+        host, port = parts.hostname, parts.port
+    except ValueError:
+        host = port = None
+    if not host or port is None:
+        raise ParameterError(f"--scheduler {address}: not an address of the form tcp://HOST:PORT")
+    try:
+        with socket.create_connection((host, port), timeout=timeout):
+            pass
+    except OSError as err:
+        why = (f"no answer within {timeout:g} s" if isinstance(err, TimeoutError)
+               else (err.strerror or type(err).__name__))
+        raise ParameterError(f"--scheduler {address}: no dask scheduler reachable there ({why})") from None
+
+
 def _run_distributed(spec, store_path, todo, device_kind, workers, scheduler, tracker, summary) -> None:
     from distributed import Client, as_completed
 
@@ -354,7 +383,7 @@ def _run_distributed(spec, store_path, todo, device_kind, workers, scheduler, tr
         cluster = _start_local_cluster(n)
         client = Client(cluster)
     else:
-        client = Client(scheduler)
+        client = Client(scheduler, timeout=f"{4 * SCHEDULER_CONNECT_TIMEOUT_S:g}s")
     failures = []
     futures = []
     try:

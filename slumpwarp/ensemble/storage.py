@@ -82,10 +82,26 @@ def check_output_path(path) -> None:
         raise StoreError(f"output {str(path)!r}: directory {str(parent)!r} does not exist")
     if not parent.is_dir():
         raise StoreError(f"output {str(path)!r}: {str(parent)!r} is not a directory")
-    if not os.access(parent, os.W_OK | os.X_OK):
+    if not os.access(parent, os.W_OK | os.X_OK) or not probe_writable(parent):
         raise StoreError(f"output {str(path)!r}: directory {str(parent)!r} is not writable")
     if Path(path).exists() and not Path(path).is_dir():
         raise StoreError(f"output {str(path)!r} is a file, not a zarr store directory")
+
+
+def probe_writable(directory) -> bool:
+    """True if a file can be created in ``directory`` (os.access says yes to root everywhere,
+    /proc included): creates and removes a small temporary file."""
+    import tempfile
+    try:
+        fd, name = tempfile.mkstemp(prefix=".slumpwarp-probe-", dir=str(directory))
+    except OSError:
+        return False
+    os.close(fd)
+    try:
+        os.unlink(name)
+    except OSError:
+        pass
+    return True
 
 # name: (dtype, units, long name). All (member,), chunked by batch.
 INPUTS = {
@@ -356,6 +372,9 @@ def open_store(path: str | Path, spec: EnsembleSpec, samples_factory, device: st
         root = _existing_store(path)
         ours = root is not None and root.attrs.get("schema") == SCHEMA
         same = ours and root.attrs.get("ensemble_sha256") == spec.fingerprint
+        if root is None and path.is_dir() and any(path.iterdir()):
+            raise StoreError(f"output {str(path)!r} is a non-empty directory that is not a slumpwarp "
+                             "store; --overwrite will not delete it: choose another --out")
         if same and not overwrite and root.attrs.get("inputs_complete", False):
             version = root.attrs.get("schema_version")
             if version not in RESUMABLE_VERSIONS:
@@ -363,14 +382,12 @@ def open_store(path: str | Path, spec: EnsembleSpec, samples_factory, device: st
                                  f"(this is version {SCHEMA_VERSION}); pass --overwrite to rebuild it")
             _note_device(root, device)
             return root
-        if not same and not overwrite:
+        empty_dir = root is None and path.is_dir()
+        if not same and not overwrite and not empty_dir:
             what = (f"ensemble {root.attrs.get('ensemble_name')!r} from another ensemble text "
                     f"(seed {root.attrs.get('seed')})" if ours
                     else "something other than a slumpwarp ensemble store")
             raise StoreError(f"output {str(path)!r} holds {what}; pass --overwrite to replace it")
-        if root is None and path.is_dir() and any(path.iterdir()):
-            raise StoreError(f"output {str(path)!r} is a non-empty directory that is not a zarr store; "
-                             "not deleting it, even with --overwrite")
     partial = path.with_name(path.name + ".partial")
     try:
         if partial.exists():
@@ -396,11 +413,11 @@ def _note_device(root: zarr.Group, device: str) -> None:
         root.attrs["devices_used"] = sorted(used | {device})
 
 
-def _existing_store(path: Path) -> zarr.Group | None:
+def _existing_store(path: Path, mode: str = "r+") -> zarr.Group | None:
     if not (path / "zarr.json").is_file():
         return None
     try:
-        return zarr.open_group(str(path), mode="r+", zarr_format=3)
+        return zarr.open_group(str(path), mode=mode, zarr_format=3)
     except Exception:  # noqa: BLE001 - any unreadable store is "not ours"
         return None
 
@@ -501,9 +518,11 @@ def open_results(path: str | Path):
 def store_summary(path: str | Path) -> dict:
     """Members and batches done, and the count per status among done members."""
     path = Path(path)
-    root = _existing_store(path)
+    if not path.exists():
+        raise StoreError(f"store {str(path)!r} does not exist")
+    root = _existing_store(path, mode="r")
     if root is None or root.attrs.get("schema") != SCHEMA:
-        raise ParameterError(f"store {str(path)!r} is not a slumpwarp ensemble store")
+        raise StoreError(f"store {str(path)!r} is not a slumpwarp ensemble store")
     done = done_batches(root)
     b, n = int(root.attrs["batch_size"]), int(root.attrs["n_members"])
     member_done = np.repeat(done, b)[:n]

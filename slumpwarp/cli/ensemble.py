@@ -3,12 +3,16 @@
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import logging
+import os
 import signal
 import sys
 
 from ..ensemble import runner, storage
+
+log = logging.getLogger(__name__)
 
 
 def register(sub) -> None:
@@ -22,7 +26,9 @@ def register(sub) -> None:
     p.add_argument("--workers", type=int, help="local workers (default: one per core on CPU, one per "
                                                "GPU on CUDA; 0: no dask, run in this process)")
     p.add_argument("--scheduler", metavar="ADDRESS", help="use an existing dask scheduler")
-    p.add_argument("--quiet", action="store_true", help="no progress bar or per-batch lines")
+    p.add_argument("--no-dashboard", action="store_true",
+                   help="no dask dashboard on the local cluster (default: on, its address printed; "
+                        "needs bokeh)")
     p.add_argument("--overwrite", action="store_true", help="replace a store holding another ensemble")
     p.set_defaults(func=run_command)
 
@@ -46,6 +52,11 @@ def register(sub) -> None:
 def run_command(args) -> int:
     if args.workers is not None and args.workers < 0:
         raise runner.ParameterError(f"--workers = {args.workers} is outside the allowed range [0, inf)")
+    cores = os.cpu_count() or 1
+    if args.workers is not None and args.workers > cores:
+        log.warning("--workers %d exceeds the %d CPU cores here: workers share cores and the run is "
+                    "slower than with --workers %d", args.workers, cores, cores)
+    _dashboard(args)
     # dask's scheduler and nannies log every start and stop at INFO: keep only its problems
     # (after importing distributed, which sets its loggers' levels on import)
     import distributed  # noqa: F401
@@ -78,6 +89,33 @@ def run_command(args) -> int:
 
 def _interrupt(signum, frame):
     raise KeyboardInterrupt
+
+
+DASHBOARD_ADDRESS = ":8787"  # dask's usual port; a busy port gives a free one (the printed link)
+
+
+def _dashboard(args) -> None:
+    """dask's dashboard on the LocalCluster that `run` starts (the runner reads
+    SLUMPWARP_DASHBOARD: an address, or "" for none), and its link printed on stderr once the
+    cluster is up. Off with --no-dashboard, --workers 0, --scheduler (that cluster has its
+    own), or without bokeh (said once)."""
+    on = not (args.no_dashboard or args.workers == 0 or args.scheduler is not None)
+    if on and importlib.util.find_spec("bokeh") is None:
+        log.warning("dask dashboard off: it needs bokeh (pip install 'bokeh>=3.1'); --no-dashboard "
+                    "silences this")
+        on = False
+    os.environ["SLUMPWARP_DASHBOARD"] = DASHBOARD_ADDRESS if on else ""
+    start = getattr(runner._start_local_cluster, "__wrapped__", runner._start_local_cluster)
+
+    def announced(n):
+        cluster = start(n)
+        link = getattr(cluster, "dashboard_link", None) if os.environ.get("SLUMPWARP_DASHBOARD") else None
+        if link and not args.quiet:
+            print(f"dask dashboard: {link}", file=sys.stderr, flush=True)
+        return cluster
+
+    announced.__wrapped__ = start
+    runner._start_local_cluster = announced
 
 
 def verify_command(args) -> int:

@@ -328,7 +328,7 @@ def _start_local_cluster(n: int):
         # workers log only critical problems: a task's error comes back with its future, and
         # their comm errors while a cluster closes are noise
         return LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                            dashboard_address=None, silence_logs=logging.CRITICAL)
+                            dashboard_address=os.environ.get("SLUMPWARP_DASHBOARD") or None, silence_logs=logging.CRITICAL)
     finally:
         if main_thread:
             signal.signal(signal.SIGINT, previous)

@@ -205,3 +205,14 @@ def test_fig2_labels_every_curve():
     fig = figures.fig2_rescaled(SimpleNamespace(profiles=prof, arrest=arrest))
     texts = [t.get_text() for t in fig.axes[0].get_legend().texts]
     assert len(texts) == 3 and all(f"T = {t:.3g}" in s for t, s in zip(T, texts))
+
+
+def test_figures_command_prints_the_captions(made, tmp_path, capsys):
+    import importlib
+    store = made[0]
+    rc = importlib.import_module("slumpwarp.cli.main").main(
+        ["figures", str(store), "--outdir", str(tmp_path), "--no-full-model"])
+    out = capsys.readouterr().out
+    assert rc == 0
+    assert "fig4_h_inf.png, .pdf, .json (plotted values)" in out
+    assert out.count("bootstrap interval of the median") == 2  # Figs. 4 and 5

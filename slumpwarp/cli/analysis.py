@@ -201,7 +201,9 @@ def figures_command(args) -> int:
     if args.theory:
         rep.written += report.write_theory_figures(args.outdir).written
     for stem in rep.written:
-        print(f"{stem}.png, .pdf")
+        print(f"{stem}.png, .pdf" + (", .json (plotted values)" if stem.with_suffix(".json").is_file() else ""))
+        if stem.name in rep.captions and not args.quiet:
+            print(f"  {rep.captions[stem.name]}")
     for name, why in rep.skipped.items():
         print(f"skipped {name}: {why}", file=sys.stderr)
     log.info("figures in %.1f s", time.perf_counter() - t0)

@@ -20,6 +20,7 @@ import numpy as np
 
 from .core.parameters import MemberParameters, Numerics, ParameterError, Scales, SlumpCase
 from .core.solver import Snapshots, SolveResult, solve
+from .core import memory
 
 #: Per-member result arrays carried into records and datasets.
 RESULT_FIELDS = ("h_inf", "runout", "runout_mass99", "t_wall_arrest", "t_stop", "mass_error",
@@ -132,6 +133,8 @@ def run_slump(eps=None, *, aspect_parameter=None, case: SlumpCase | None = None,
         scales = [case.scales]
         if times is not None:
             times = times / float(case.scales.time)
+    memory.check_solve_fits(members, numerics, device, 0 if times is None else times.size,
+                            what=f"run_slump ({members.n_members} member(s))")
     result = solve(members, numerics, device=device, snapshot_times=times)
     return SlumpRun(result=result, scales=scales, aspect_parameter=A)
 

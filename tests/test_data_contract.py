@@ -173,3 +173,55 @@ def test_store_messages_say_what_is_true(tmp_path, capsys):
     assert (other / "keep.txt").read_text() == "mine"
     assert cli.main(["run", str(toml), "--out", "/proc/x.zarr", "--workers", "0", "--quiet"]) == 2
     assert "not writable" in _one_line(capsys)
+
+
+# ---------------------------------------------------------------- item 3: resource bounds
+
+
+def test_an_ensemble_that_cannot_fit_is_refused_quickly(tmp_path, capsys):
+    import time
+    toml = tmp_path / "big.toml"
+    toml.write_text(tiny_text(4).replace("members = 10\n", "members = 1000000000000\n"))
+    t0 = time.perf_counter()
+    assert cli.main(["run", str(toml), "--out", str(tmp_path / "big.zarr"), "--workers", "0"]) == 2
+    line = _one_line(capsys)
+    assert "1000000000009 members need about" in line and "the limit is" in line and "GiB" in line
+    assert time.perf_counter() - t0 < 30
+    assert not (tmp_path / "big.zarr").exists() and not (tmp_path / "big.zarr.partial").exists()
+
+
+def test_run_estimate_refuses_a_full_disk_and_a_batch_too_large(tmp_path, monkeypatch):
+    import shutil as sh
+    from collections import namedtuple
+    from slumpwarp.core import memory
+    from slumpwarp.ensemble import runner
+    from slumpwarp.ensemble.spec import parse_spec
+    spec = parse_spec(tiny_text(4))
+    est = runner.check_run_fits(spec, tmp_path / "o.zarr", "cpu")
+    assert est["n_x"] >= 20 and est["store_bytes"] > 19 * 8 * 20
+    Usage = namedtuple("Usage", "total used free")
+    monkeypatch.setattr(sh, "disk_usage", lambda p: Usage(1000, 1000, 100))
+    with pytest.raises(memory.ResourceError, match=r"needs up to .* has .* free"):
+        runner.check_run_fits(spec, tmp_path / "o.zarr", "cpu")
+    monkeypatch.undo()
+    monkeypatch.setattr(memory, "available_host_bytes", lambda: 10_000)
+    with pytest.raises(memory.ResourceError, match=r"batch_size = 4 needs about|members need about"):
+        runner.check_run_fits(spec, tmp_path / "o.zarr", "cpu")
+
+
+def test_a_solve_that_cannot_fit_is_refused_quickly(capsys, monkeypatch):
+    import time
+    from slumpwarp.api import run_slump
+    from slumpwarp.core import memory
+    from slumpwarp.core.memory import ResourceError
+    t0 = time.perf_counter()
+    assert cli.main(["solve", "--eps", "0.01", "--device", "cpu"]) == 2
+    line = _one_line(capsys)
+    assert ("cell updates" in line or "of memory" in line) and "the limit is" in line
+    with pytest.raises(ResourceError):
+        run_slump(eps=0.01, device="cpu")
+    monkeypatch.setattr(memory, "available_host_bytes", lambda: 100_000)
+    assert cli.main(["solve", "--eps", "0.5", "0.6", "--device", "cpu"]) == 2
+    line = _one_line(capsys)
+    assert "solve (2 member(s)) needs about" in line and "of memory" in line and "the limit is" in line
+    assert time.perf_counter() - t0 < 30

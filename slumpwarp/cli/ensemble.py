@@ -73,8 +73,13 @@ def run_command(args) -> int:
                                       scheduler=args.scheduler, progress=progress,
                                       overwrite=args.overwrite)
     except KeyboardInterrupt:
-        print(f"slumpwarp run: interrupted; finished batches are saved in {args.out}. "
-              f"Run the same command again to resume.", file=sys.stderr)
+        from pathlib import Path
+        if (Path(args.out) / "zarr.json").is_file():
+            print(f"slumpwarp run: interrupted; finished batches are saved in {args.out}. "
+                  f"Run the same command again to resume.", file=sys.stderr)
+        else:  # still drawing the inputs (the store is renamed into place once they are written)
+            print(f"slumpwarp run: interrupted before the store was created; nothing was written to "
+                  f"{args.out}", file=sys.stderr)
         return 130
     except runner.EnsembleRunError as err:
         print(f"slumpwarp run: error: {err}", file=sys.stderr)

@@ -18,6 +18,7 @@ import numpy as np
 
 from ..api import member_records
 from ..core.parameters import MATERIALS, MemberParameters, Numerics, ParameterError, SlumpCase
+from ..core import memory
 from ..core.solver import solve
 
 def add_numerics_arguments(p: argparse.ArgumentParser) -> None:
@@ -149,6 +150,8 @@ def run_solve(args) -> int:
             times = times / float(case.scales.time)  # seconds -> the solver's time unit
     if not 0 <= args.animate_member < members.n_members:
         raise ParameterError(f"--animate-member = {args.animate_member} is outside [0, {members.n_members - 1}]")
+    memory.check_solve_fits(members, numerics, args.device, 0 if times is None else times.size,
+                            what=f"solve ({members.n_members} member(s))")
     result = solve(members, numerics, device=args.device, snapshot_times=times)
     records = member_records(result, scales, A, include_deposit=not args.no_deposit)
     for rec, more in zip(records, extra):

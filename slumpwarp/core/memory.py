@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import warp as wp
 
+from .parameters import ParameterError
 from .solver import init_warp, resolve_device
 
 STATE_ARRAYS = 5
@@ -49,3 +50,77 @@ def max_batch_size(n_cells: int, precision: str = "float32", device: str | None 
     """Largest batch using at most ``fraction`` of the free device memory (at least 1)."""
     per = bytes_per_member(n_cells, precision, n_snapshots)
     return max(1, min(cap, int(fraction * free_device_bytes(device) // per)))
+
+
+# --------------------------------------------------------------------------- resource bounds
+# (issue 19: a request that cannot fit is refused before anything is allocated)
+
+HOST_ARRAYS_PER_CELL = 4  # host copies per member and cell: initial h and q, x, the deposit (float64)
+WAVE_SPEED_BOUND = 2.0  # |u| + sqrt(h) of a dam-break lock, dimensionless: dt >= cfl dx / 2
+MAX_CELL_STEPS = 1e14  # cell updates one solve may take (hours on a GPU, days on a CPU core)
+MEMORY_FRACTION = 0.8  # of the memory available now
+
+
+class ResourceError(ParameterError):
+    """A request that cannot fit the memory, the disk or the work bound (exit status 2)."""
+
+
+def gib(n: float) -> str:
+    return f"{n / 2**30:.3g} GiB" if n < 2**60 else f"{n / 2**30:.3e} GiB"
+
+
+def available_host_bytes() -> int:
+    """Memory available to a new allocation (MemAvailable; free pages where /proc is absent)."""
+    import os
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return int(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+
+
+def solve_cells(members, numerics) -> "np.ndarray":
+    """Cells of each member's grid, as the solver builds it (solver.build_initial_state)."""
+    import numpy as np
+    return np.maximum(np.rint(np.asarray(members.domain_length, dtype=float) * numerics.cells_per_lock),
+                      numerics.cells_per_lock)
+
+
+def check_solve_fits(members, numerics, device: str | None = None, n_snapshots: int = 0,
+                     what: str = "this solve") -> dict:
+    """Refuse (ResourceError) a solve whose estimated memory exceeds MEMORY_FRACTION of what is
+    available on the device (and on the host, for the host copies), or whose work bound
+    (cells x time steps up to t_max at the fastest wave speed of a lock) exceeds MAX_CELL_STEPS.
+    Returns the estimate. Nothing is allocated."""
+    import numpy as np
+    cells = solve_cells(members, numerics)
+    n, n_max = int(cells.size), float(cells.max())
+    per_cell = bytes_per_member(1, numerics.precision, n_snapshots) - 8 * PER_MEMBER_SCALARS
+    device_bytes = n * (float(per_cell) * n_max + 8.0 * PER_MEMBER_SCALARS)
+    itemsize = 4 if numerics.precision == "float32" else 8
+    host_bytes = n * n_max * (8.0 * HOST_ARRAYS_PER_CELL + 2 * itemsize * n_snapshots)
+    steps = np.asarray(members.t_max, dtype=float) * WAVE_SPEED_BOUND * numerics.cells_per_lock / numerics.cfl
+    cell_steps = float(np.sum(cells * steps))
+    on_cpu = not str(resolve_device(device)).startswith("cuda")
+    host_limit = MEMORY_FRACTION * available_host_bytes()
+    need_host = host_bytes + (device_bytes if on_cpu else 0.0)
+    estimate = {"members": n, "cells_per_member": int(n_max), "device_bytes": device_bytes,
+                "host_bytes": host_bytes, "cell_steps": cell_steps}
+    if need_host > host_limit:
+        raise ResourceError(f"{what} needs about {gib(need_host)} of memory ({n} member(s) x {int(n_max)} cells"
+                            f"{f', {n_snapshots} snapshots' if n_snapshots else ''}); the limit is "
+                            f"{gib(host_limit)} ({MEMORY_FRACTION:g} of the memory available now)")
+    if not on_cpu:
+        dev_limit = MEMORY_FRACTION * free_device_bytes(device)
+        if device_bytes > dev_limit:
+            raise ResourceError(f"{what} needs about {gib(device_bytes)} of device memory ({n} member(s) x "
+                                f"{int(n_max)} cells); the limit is {gib(dev_limit)} ({MEMORY_FRACTION:g} "
+                                f"of the device memory free now)")
+    if cell_steps > MAX_CELL_STEPS:
+        raise ResourceError(f"{what} may take up to {cell_steps:.2g} cell updates ({int(n_max)} cells x up to "
+                            f"{float(steps.max()):.2g} time steps); the limit is {MAX_CELL_STEPS:.0e} "
+                            f"(fewer --cells-per-lock, or a larger eps / smaller A)")
+    return estimate

@@ -251,6 +251,7 @@ def run_ensemble(spec_or_path, store_path, *, device: str | None = "auto", worke
     storage.check_output_path(store_path)
     if scheduler is not None:
         check_scheduler(scheduler)  # before the store exists: an unreachable one leaves nothing
+    check_run_fits(spec, store_path, device, overwrite)
     with store_lock.store_lock(store_path):
         try:
             summary = _run_locked(spec, store_path, device, device_kind, workers, scheduler, progress,
@@ -343,6 +344,66 @@ def _quiet_distributed() -> None:
 def _is_main_thread() -> bool:
     import threading
     return threading.current_thread() is threading.main_thread()
+
+
+def run_estimate(spec: EnsembleSpec, probe_members: int = 2048) -> dict:
+    """Bytes a run needs, estimated without sampling every member: the grid width n_x from
+    the inputs of ``probe_members`` members spread over the ensemble; ``sampling_bytes``: the
+    main process's draw of every member's inputs (uniforms, columns and temporaries);
+    ``batch_bytes``: one batch on its worker (device arrays and host copies); ``store_bytes``:
+    the store uncompressed (inputs, results, deposits, snapshots)."""
+    n = spec.n_members
+    probe = np.unique(np.linspace(0, n - 1, min(n, probe_members)).astype(np.int64))
+    n_x = storage.Grid.of(spec, sample_members(spec, probe)).n_x
+    num = spec.numerics.numerics
+    itemsize = 4 if num.precision == "float32" else 8
+    n_t = 0 if spec.snapshots is None else len(spec.snapshots.times)
+    n_inputs = len(storage.INPUTS) + len(spec.closure_inputs) + int(spec.has_variants) + int(n_t > 0)
+    per_member_store = 8 * (n_inputs + len(storage.RESULTS)) + (n_x * itemsize if spec.store_deposit else 0)
+    if n_t and spec.snapshots.members_per_case:
+        snap_members = sum(min(c.members, spec.snapshots.members_per_case) for c in spec.cases) * spec.n_variants
+    else:
+        snap_members = n if n_t else 0
+    store = float(n) * per_member_store + float(snap_members) * n_t * (2 * n_x * itemsize + 16)
+    from .columns import N_UNIFORMS
+    sampling = float(n) * 8 * (N_UNIFORMS + 2 * n_inputs + 4)
+    batch = spec.batch_size if spec.batch_size != AUTO_BATCH else None
+    per_batch_member = memory.bytes_per_member(n_x, num.precision, n_t) \
+        + n_x * (8 * memory.HOST_ARRAYS_PER_CELL + 2 * itemsize * n_t)
+    return {"members": n, "n_x": n_x, "sampling_bytes": sampling, "store_bytes": store,
+            "batch_bytes": None if batch is None else float(batch) * per_batch_member,
+            "per_member_batch_bytes": per_batch_member}
+
+
+def check_run_fits(spec: EnsembleSpec, store_path, device: str, overwrite: bool = False) -> dict:
+    """Refuse (memory.ResourceError, one line with the estimate and the limit) a run whose
+    inputs cannot be drawn in the memory available, whose batch cannot fit the device, or whose
+    store cannot fit the disk (a new store only; checked uncompressed, an upper bound)."""
+    import shutil
+    est = run_estimate(spec)
+    host = memory.MEMORY_FRACTION * memory.available_host_bytes()
+    if est["sampling_bytes"] > host:
+        raise memory.ResourceError(
+            f"{spec.n_members} members need about {memory.gib(est['sampling_bytes'])} of memory to draw "
+            f"their inputs; the limit is {memory.gib(host)} ({memory.MEMORY_FRACTION:g} of the memory "
+            f"available now): split the ensemble")
+    if est["batch_bytes"] is not None:
+        on_cuda = device.startswith("cuda")
+        limit = memory.MEMORY_FRACTION * (memory.free_device_bytes(device) if on_cuda else host)
+        if est["batch_bytes"] > limit:
+            raise memory.ResourceError(
+                f"batch_size = {spec.batch_size} needs about {memory.gib(est['batch_bytes'])} of "
+                f"{'device ' if on_cuda else ''}memory ({est['n_x']} cells a member); the limit is "
+                f"{memory.gib(limit)}: use a smaller batch_size or \"auto\"")
+    path = Path(store_path)
+    if overwrite or not path.exists():
+        free = shutil.disk_usage(path.absolute().parent).free
+        if est["store_bytes"] > free:
+            raise memory.ResourceError(
+                f"the store of {spec.n_members} members needs up to {memory.gib(est['store_bytes'])} "
+                f"(uncompressed, {est['n_x']} cells a member); the disk at {str(path.absolute().parent)!r} "
+                f"has {memory.gib(free)} free")
+    return est
 
 
 SCHEDULER_CONNECT_TIMEOUT_S = 5.0

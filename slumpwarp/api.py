@@ -4,7 +4,8 @@
     run = run_slump(eps=[0.5, 0.8], snapshot_times=[0.5, 1, 2, 4, 8], cells_per_lock=50)
     run.h_inf                    # (member,) NumPy array, dimensionless
     run.snapshots.h              # (member, time, cell)
-    ds = run.to_dataset()        # xarray Dataset: dims member, time, cell
+    ds = run.to_dataset()        # xarray Dataset: dims member, t, x (the store's layout)
+    ds.sel(t=2, method="nearest").snapshot_h
 
 Three kinds of run, as on the command line (``slumpwarp solve``): dimensionless planar
 slumps (``eps``), axisymmetric slumps over a horizontal plane (``aspect_parameter``,
@@ -139,53 +140,84 @@ def run_slump(eps=None, *, aspect_parameter=None, case: SlumpCase | None = None,
     return SlumpRun(result=result, scales=scales, aspect_parameter=A)
 
 
-def to_dataset(result: SolveResult, scales=None, aspect_parameter=None):
-    """xarray Dataset of a `SolveResult`: per-member results (member,), ``deposit`` (member, cell)
-    and, with snapshots, ``h``, ``u`` (member, time, cell), ``front``, ``tip`` (member, time).
+#: SI variants of the results when the run has scales: store name -> (SI name, scale kind)
+SI_NAMES = {"h_inf": ("h_inf_m", "depth"), "runout": ("runout_m", "length"),
+            "runout_mass99": ("runout_mass99_m", "length"), "t_wall_arrest": ("t_wall_arrest_s", "time"),
+            "t_stop": ("t_stop_s", "time")}
+_SCALE_VARIABLE = {"depth": "lock_height", "length": "lock_length", "time": "time_scale",
+                   "velocity": "velocity_scale"}
 
-    Dimensionless: coordinates ``x`` (cell,) and ``t`` (time,). With ``scales`` (one `Scales`
-    per member) everything is in SI and ``x``, ``t`` become (member, cell) and (member, time)
-    coordinates, since each member has its own x0 and time scale. Units are in each variable's
-    ``units`` attribute.
+
+def to_dataset(result: SolveResult, scales=None, aspect_parameter=None):
+    """xarray Dataset of a `SolveResult` in the data contract's layout (docs/data.md), the
+    store's (``storage.open_results``): dims ``member``, ``x`` (cell centres x/x0, r/r0 when
+    axisymmetric) and ``t`` (snapshot times), both index coordinates, so that
+    ``ds.sel(t=0.5, method="nearest")`` works; the store's variable names (``h_inf``, ``runout``,
+    ..., ``deposit`` (member, x), ``snapshot_h``, ``snapshot_u`` (member, t, x),
+    ``snapshot_front``, ``snapshot_tip`` (member, t)) in the paper's dimensionless units
+    (``units = "1"``, ``scale`` naming the SI factor); ``status`` and ``reason`` int8 with CF
+    ``flag_values``/``flag_meanings``, as in the store.
+
+    With ``scales`` (one `Scales` per member): the scale variables ``lock_length``,
+    ``lock_height`` [m], ``time_scale`` [s], ``velocity_scale`` [m/s] (member,), the SI
+    variants ``h_inf_m``, ``runout_m``, ``runout_mass99_m``, ``t_wall_arrest_s``, ``t_stop_s``
+    and the coordinates ``x_m`` (member, x) and ``t_s`` (member, t).
     """
     import xarray as xr
 
+    from .core.solver import Reason, Status
+    from .ensemble.storage import RESULTS, SNAPSHOT_POSITIONS, SNAPSHOT_PROFILES, unit_attrs
+
     n = result.n_members
     si = scales is not None
-    fac = {kind: (np.array([float(getattr(s, kind)) for s in scales]) if si else np.ones(n))
-           for kind in ("length", "depth", "velocity", "time")}
-    unit = {"length": "m" if si else "x0", "depth": "m" if si else "h0",
-            "velocity": "m/s" if si else "(K g cos(theta) h0)^(1/2)",
-            "time": "s" if si else "x0 / (K g cos(theta) h0)^(1/2)"}
+    radial = result.geometry == "axisymmetric"
+    paper = {"length": "x0", "depth": "h0", "time": "x0/sqrt(K g cos(theta) h0)",
+             "velocity": "sqrt(K g cos(theta) h0)"}
+
+    def attrs(name, kind):
+        a = {"long_name": RESULTS[name][3]} if name in RESULTS else {}
+        return {**a, **(unit_attrs(paper[kind]) if kind else {"units": "1"})}
+
     data = {}
     for name in RESULT_FIELDS:
-        kind = _KIND[name]
-        values = getattr(result, name) * (fac[kind] if kind else 1.0)
-        data[name] = ("member", values, {"units": unit[kind] if kind else "1"})
-    data["status"] = ("member", np.array(result.status_names()))
-    data["deposit"] = (("member", "cell"), result.deposit * fac["depth"][:, None], {"units": unit["depth"]})
-    coords = {"member": np.arange(n), "cell": np.arange(result.x.size)}
+        data[name] = ("member", np.asarray(getattr(result, name), dtype=float), attrs(name, _KIND[name]))
+    for name, enum in (("status", Status), ("reason", Reason)):
+        data[name] = ("member", np.asarray(getattr(result, name)).astype(np.int8),
+                      {"long_name": RESULTS[name][3], "units": "1", "flag_values": [int(e) for e in enum],
+                       "flag_meanings": " ".join(e.name.lower() for e in enum)})
+    data["steps"] = ("member", np.asarray(result.steps, dtype=np.int64), {"units": "1"})
+    data["deposit"] = (("member", "x"), result.deposit,
+                       {"long_name": "final depth h/h0 on x", **unit_attrs("h0")})
+    coords = {"member": np.arange(n),
+              "x": ("x", result.x.copy(), {"long_name": "cell centre r/r0" if radial else "cell centre x/x0",
+                                           **unit_attrs("x0")})}
     if aspect_parameter is not None:
-        coords["A"] = ("member", np.asarray(aspect_parameter, dtype=float))
+        coords["A"] = ("member", np.asarray(aspect_parameter, dtype=float), {"units": "1"})
     else:
-        coords["eps"] = ("member", result.eps)
-    if si:
-        coords["x"] = (("member", "cell"), result.x[None, :] * fac["length"][:, None], {"units": "m"})
-    else:
-        coords["x"] = ("cell", result.x.copy(), {"units": unit["length"]})
+        coords["eps"] = ("member", result.eps, {"units": "1"})
     snap = result.snapshots
     if snap is not None:
-        coords["time"] = np.arange(snap.times.size)
-        if si:
-            coords["t"] = (("member", "time"), snap.times[None, :] * fac["time"][:, None], {"units": "s"})
-        else:
-            coords["t"] = ("time", snap.times.copy(), {"units": unit["time"]})
-        data["h"] = (("member", "time", "cell"), snap.h * fac["depth"][:, None, None], {"units": unit["depth"]})
-        data["u"] = (("member", "time", "cell"), snap.u * fac["velocity"][:, None, None],
-                     {"units": unit["velocity"]})
-        data["front"] = (("member", "time"), snap.front * fac["length"][:, None], {"units": unit["length"]})
-        data["tip"] = (("member", "time"), snap.tip * fac["length"][:, None], {"units": unit["length"]})
+        coords["t"] = ("t", snap.times.copy(), {"long_name": "snapshot time", **unit_attrs(paper["time"])})
+        for name, field, kind in (("snapshot_h", "h", "depth"), ("snapshot_u", "u", "velocity")):
+            data[name] = (("member", "t", "x"), getattr(snap, field),
+                          {"long_name": SNAPSHOT_PROFILES[name][1], **unit_attrs(paper[kind])})
+        for name, field in (("snapshot_front", "front"), ("snapshot_tip", "tip")):
+            data[name] = (("member", "t"), getattr(snap, field),
+                          {"long_name": SNAPSHOT_POSITIONS[name][1], **unit_attrs("x0")})
+    if si:
+        fac = {kind: np.array([float(getattr(sc, kind)) for sc in scales])
+               for kind in ("length", "depth", "velocity", "time")}
+        for kind, var in _SCALE_VARIABLE.items():
+            data[var] = ("member", fac[kind], {"units": unit_attrs(paper[kind]).get("si_units", "m"),
+                                               "role": "scale"})
+        for name, (si_name, kind) in SI_NAMES.items():
+            data[si_name] = ("member", data[name][1] * fac[kind],
+                             {"long_name": f"{name} in SI", "units": unit_attrs(paper[kind])["si_units"]})
+        coords["x_m"] = (("member", "x"), result.x[None, :] * fac["length"][:, None], {"units": "m"})
+        if snap is not None:
+            coords["t_s"] = (("member", "t"), snap.times[None, :] * fac["time"][:, None], {"units": "s"})
     return xr.Dataset(data, coords=coords,
                       attrs={"geometry": result.geometry, "precision": result.precision,
-                             "device": result.device, "units": "SI" if si else "dimensionless",
+                             "device": result.device, "units": "dimensionless, SI variants *_m, *_s"
+                             if si else "dimensionless", "unit_contract": "docs/data.md",
                              "runout_threshold": result.runout_threshold})

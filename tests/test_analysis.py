@@ -198,11 +198,13 @@ def test_summarize_cli_json_and_text(store, capsys):
     assert [c["case"] for c in out["cases"]] == ["b100 10deg a=0.5", "b100 10deg a=2", "mustard 15deg a=2"]
     case = out["cases"][2]
     assert case["members"] == 16 and set(case["status_counts"]) >= {"arrested", "left_chute", "failed"}
-    for name in ("h_inf", "runout", "eps", "t_stop"):
+    # SI under distinct names (issue 19): h_inf is in h0 in the store, h_inf_m in m here
+    for name in ("h_inf_m", "runout_m", "eps", "t_stop_s"):
         assert {"mean", "std", "q05", "q25", "q50", "q75", "q95", "count"} <= set(case[name])
-    assert out["all"]["h_inf"]["units"] == "m" and 0 < out["all"]["h_inf"]["q50"] < 0.2
+    assert out["all"]["h_inf_m"]["units"] == "m" and 0 < out["all"]["h_inf_m"]["q50"] < 0.2
+    assert out["units"]["t_stop_s"] == "s" and "h_inf" not in out["all"]
     assert cli.main(["summarize", store]) == 0
-    assert "variance of h_inf explained" in capsys.readouterr().out
+    assert "variance of h_inf_m explained" in capsys.readouterr().out
     assert cli.main(["summarize", "/nonexistent.zarr"]) == 2
 
 

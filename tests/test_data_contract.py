@@ -225,3 +225,102 @@ def test_a_solve_that_cannot_fit_is_refused_quickly(capsys, monkeypatch):
     line = _one_line(capsys)
     assert "solve (2 member(s)) needs about" in line and "of memory" in line and "the limit is" in line
     assert time.perf_counter() - t0 < 30
+
+
+# ---------------------------------------------------------------- item 1: one data contract
+
+SNAP = "times = [0.0, 0.5, 2.0]\nmembers_per_case = 2"
+
+
+@pytest.fixture(scope="module")
+def snap_store(tmp_path_factory):
+    path = tmp_path_factory.mktemp("contract_snap") / "snap.zarr"
+    run_ensemble(tiny_text(4, SNAP), path, device="cpu", workers=0, progress="none")
+    return path
+
+
+def _parses(units: str) -> bool:
+    """pint's parser when installed; otherwise the subset of strings the contract allows."""
+    try:
+        import pint
+    except ImportError:
+        import re
+        return units == "1" or re.fullmatch(r"(m|s|degree|m\^2|m/s)", units) is not None
+    try:
+        pint.UnitRegistry().Quantity(1.0, units)
+        return True
+    except Exception:  # noqa: BLE001
+        return False
+
+
+def test_store_and_api_share_one_layout(snap_store):
+    from slumpwarp.api import run_slump
+    from slumpwarp.ensemble import storage
+    store = storage.open_results(snap_store)
+    api = run_slump(eps=[0.5, 0.8], snapshot_times=[0.0, 0.5, 2.0], cells_per_lock=10, device="cpu").to_dataset()
+    for ds in (store, api):
+        assert ds.snapshot_h.dims == ("member", "t", "x") and ds.snapshot_front.dims == ("member", "t")
+        assert ds.deposit.dims == ("member", "x")
+        assert "t" in ds.indexes and "x" in ds.indexes
+        picked = ds.sel(t=0.4, method="nearest")
+        assert float(picked.t) == 0.5
+        assert ds.status.dtype == np.int8
+        for name in ("h_inf", "runout", "t_stop", "deposit", "snapshot_h", "x", "t"):
+            assert ds[name].attrs["units"] == "1" and ds[name].attrs["scale"] in ds.attrs.get(
+                "scales", storage.SCALES), name
+    assert store.status.attrs["flag_meanings"] == api.status.attrs["flag_meanings"]
+    assert store.status.attrs["flag_values"] == api.status.attrs["flag_values"]
+    shared = {"h_inf", "runout", "runout_mass99", "t_wall_arrest", "t_stop", "mass_error", "status",
+              "deposit", "snapshot_h", "snapshot_u", "snapshot_front", "snapshot_tip"}
+    assert shared <= set(store.variables) and shared <= set(api.variables)
+
+
+def test_every_units_attr_parses_and_conversion_is_one_multiplication(snap_store):
+    from slumpwarp.ensemble import storage
+    ds = storage.open_results(snap_store)
+    for name, var in ds.variables.items():
+        if "units" in var.attrs:
+            assert _parses(var.attrs["units"]), (name, var.attrs["units"])
+    h_inf_m = ds.h_inf * ds[ds.h_inf.attrs["scale"]]
+    np.testing.assert_allclose(h_inf_m.values, ds.h_inf.values * ds.lock_height.values)
+    t_stop_s = (ds.t_stop * ds[ds.t_stop.attrs["scale"]]).values
+    T = ds.lock_length.values / np.sqrt(ds.K.values * 9.81 * np.cos(np.radians(ds.slope_deg.values))
+                                        * ds.lock_height.values)
+    np.testing.assert_allclose(t_stop_s, ds.t_stop.values * T)
+
+
+def test_an_old_store_opens_in_the_contract_layout(snap_store, tmp_path):
+    import zarr
+    from slumpwarp.ensemble import storage
+    old = tmp_path / "old.zarr"
+    shutil.copytree(snap_store, old)
+    root = zarr.open_group(str(old), mode="r+")
+    for name, units in (("h_inf", "h0"), ("runout", "x0"), ("t_stop", storage.TIME_UNITS), ("area", "m2"),
+                        ("x", "x0"), ("time", storage.TIME_UNITS)):  # units as stores of schema <= 3 wrote them
+        attrs = {k: v for k, v in root[name].attrs.asdict().items()
+                 if k not in ("scale", "si_units", "dimensionless_units")}
+        root[name].attrs.clear()
+        root[name].attrs.update({**attrs, "units": units})
+    ds = storage.open_results(old)
+    assert ds.h_inf.attrs["units"] == "1" and ds.h_inf.attrs["scale"] == "lock_height"
+    assert ds.t_stop.attrs["scale"] == "time_scale" and ds.area.attrs["units"] == "m^2"
+    assert ds.sel(t=2.0).snapshot_h.dims == ("member", "x")
+
+
+def test_summarize_and_solve_json_name_si_apart(store, capsys):
+    assert cli.main(["summarize", str(store), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["units"]["h_inf_m"] == "m" and out["units"]["runout_m"] == "m" and out["units"]["t_stop_s"] == "s"
+    assert not {"h_inf", "runout", "t_stop"} & set(out["all"]) and set(out["all"]["sensitivity"]) == {"h_inf_m", "runout_m"}
+    assert all(_parses(u) for u in out["units"].values())
+    assert cli.main(["solve", "--material", "ballotini-100", "--slope-deg", "10", "--area", "0.01",
+                     "--aspect-ratio", "1", "--cells-per-lock", "10", "--device", "cpu", "--json",
+                     "--no-deposit"]) == 0
+    got = json.loads(capsys.readouterr().out)
+    rec, units = got["members"][0], got["units"]
+    assert rec["h_inf_m"] == pytest.approx(rec["h_inf"] * rec["lock_height"])
+    assert rec["runout_m"] == pytest.approx(rec["runout"] * rec["lock_length"])
+    assert rec["t_stop_s"] == pytest.approx(rec["t_stop"] * rec["time_scale"])
+    assert units["h_inf"]["units"] == "1" and units["h_inf"]["scale"] == "lock_height"
+    assert units["h_inf_m"]["units"] == "m" and units["t_stop_s"]["units"] == "s"
+    assert all(_parses(u["units"]) for u in units.values())

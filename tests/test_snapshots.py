@@ -68,11 +68,11 @@ def test_api_arrays_and_dataset():
     run = run_slump(eps=[0.5, 0.8], snapshot_times=TIMES, cells_per_lock=10, device="cpu")
     assert run.h_inf.shape == (2,) and run.units == "dimensionless"
     assert run.snapshots.h.shape[:2] == (2, len(TIMES))
-    ds = run.to_dataset()
-    assert ds.sizes["member"] == 2 and ds.sizes["time"] == len(TIMES)
+    ds = run.to_dataset()  # the store's layout (issue 19): dims member, t, x; the store's names
+    assert ds.sizes["member"] == 2 and ds.sizes["t"] == len(TIMES)
     assert np.allclose(ds["t"].values, TIMES)
     assert np.allclose(ds["h_inf"].values, run.h_inf)
-    assert np.allclose(ds["front"].values, run.result.snapshots.front)
+    assert np.allclose(ds["snapshot_front"].values, run.result.snapshots.front)
 
 
 def test_api_dimensional_case_uses_seconds():
@@ -83,7 +83,8 @@ def test_api_dimensional_case_uses_seconds():
     assert np.allclose(run.result.snapshots.times, np.array([0.1, 0.2]) / s.time)
     assert run.h_inf[0] == pytest.approx(run.result.h_inf[0] * s.depth)
     ds = to_dataset(run.result, run.scales)
-    assert ds.attrs["units"] == "SI" and np.allclose(ds["t"].values, [[0.1, 0.2]])
+    assert np.allclose(ds["t_s"].values, [[0.1, 0.2]]) and ds["t_s"].attrs["units"] == "s"
+    assert ds["h_inf_m"].values[0] == pytest.approx(run.h_inf[0]) and ds["h_inf_m"].attrs["units"] == "m"
 
 
 def test_cli_snapshots_json_table_plot_and_animation(tmp_path, capsys):

@@ -64,7 +64,7 @@ def test_round_trip_dims_coords_attrs_units(store, spec):
         assert "units" in ds[name].attrs, name
         assert ds[name].dims[0] == "member"
         assert ds[name].encoding["chunks"][0] == spec.batch_size, name
-    assert ds.deposit.dims == ("member", "x") and ds.deposit.attrs["units"] == "h0"
+    assert ds.deposit.dims == ("member", "x") and ds.deposit.attrs["units"] == "1" and ds.deposit.attrs["scale"] == "lock_height"
     assert ds.status.dtype == np.int8 and set(ds.status.values) <= {1, 2}
     assert ds.batch_done.values.tolist() == [1] * 5
     np.testing.assert_array_equal(da.from_zarr(str(store), component="h_inf").compute(), ds.h_inf.values)
@@ -104,9 +104,12 @@ def test_member_in_store_equals_the_solve_command(store):
     x0, h0 = v["lock_length"], v["lock_height"]
     assert rec["status"] == "arrested" and ds.status.values[k] == 1
     np.testing.assert_allclose(rec["K"], ds.K.values[k], rtol=1e-14)
-    np.testing.assert_allclose(rec["h_inf"], ds.h_inf.values[k] * h0, rtol=1e-13)
-    np.testing.assert_allclose(rec["runout"], ds.runout.values[k] * x0, rtol=1e-13)
-    np.testing.assert_allclose(rec["runout_mass99"], ds.runout_mass99.values[k] * x0, rtol=1e-13)
+    # the data contract (issue 19): h_inf is in h0 everywhere, h_inf_m in m
+    np.testing.assert_allclose(rec["h_inf"], ds.h_inf.values[k], rtol=1e-13)
+    np.testing.assert_allclose(rec["h_inf_m"], ds.h_inf.values[k] * h0, rtol=1e-13)
+    np.testing.assert_allclose(rec["runout_m"], ds.runout.values[k] * x0, rtol=1e-13)
+    np.testing.assert_allclose(rec["runout_mass99_m"], ds.runout_mass99.values[k] * x0, rtol=1e-13)
+    np.testing.assert_allclose(rec["t_stop_s"], ds.t_stop.values[k] * ds.time_scale.values[k], rtol=1e-12)
     assert rec["steps"] == ds.steps.values[k]
 
 
@@ -149,9 +152,11 @@ def test_snapshots_for_the_first_members_of_each_case(tmp_path):
     path = tmp_path / "snap.zarr"
     run_ensemble(spec, path, device="cpu", workers=0, progress="none")
     ds = storage.open_results(path)
-    assert ds.time.values.tolist() == [0.0, 0.5, 2.0] and ds.time.attrs["units"] == storage.TIME_UNITS
+    # the data contract's layout (issue 19): the zarr arrays' dim "time" is opened as "t"
+    assert ds.t.values.tolist() == [0.0, 0.5, 2.0] and ds.t.attrs["dimensionless_units"] == storage.TIME_UNITS
+    assert ds.t.attrs["units"] == "1" and ds.t.attrs["scale"] == "time_scale"
     assert np.flatnonzero(ds.has_snapshots.values).tolist() == [0, 1, 10, 11]
-    assert ds.snapshot_h.dims == ("member", "time", "x") and ds.snapshot_front.dims == ("member", "time")
+    assert ds.snapshot_h.dims == ("member", "t", "x") and ds.snapshot_front.dims == ("member", "t")
     assert ds.snapshot_h.encoding["chunks"] == (4, 1, ds.sizes["x"])
     assert ds.snapshot_tip.encoding["chunks"] == (4, 3)
     s = sample_members(spec)

@@ -17,6 +17,42 @@ log = logging.getLogger(__name__)
 
 TEXT_QUANTITIES = ("h_inf", "h_inf_over_h0", "runout", "runout_eps3", "t_stop", "eps")
 
+#: summarize reports these quantities in SI: under distinct names (docs/data.md), since in the
+#: store and the API ``h_inf``, ``runout`` and ``t_stop`` are in the paper's units (h0, x0, T)
+SI_NAMES = {"h_inf": "h_inf_m", "runout": "runout_m", "t_stop": "t_stop_s",
+            "runout_extension": "runout_extension_m"}
+
+
+def contract_names(summary_dict: dict) -> dict:
+    """``Summary.to_dict()`` with the SI quantities renamed (h_inf -> h_inf_m, ...), and a
+    ``units`` table: each quantity's pint/CF unit string."""
+    def rename(d):
+        return {SI_NAMES.get(k, k): v for k, v in d.items()}
+
+    out = dict(summary_dict)
+    for key in ("cases", "all"):
+        groups = out[key] if key == "cases" else [out[key]]
+        renamed = []
+        for g in groups:
+            g = rename(g)
+            if "sensitivity" in g:
+                g["sensitivity"] = rename(g["sensitivity"])
+            renamed.append(g)
+        out[key] = renamed if key == "cases" else renamed[0]
+    if "membership" in out:
+        out["membership"] = rename(out["membership"])
+    if "refailure" in out:
+        ref = dict(out["refailure"])
+        for key, value in ref.items():
+            if isinstance(value, list):
+                ref[key] = [rename(g) if isinstance(g, dict) else g for g in value]
+            elif isinstance(value, dict):
+                ref[key] = rename(value)
+        out["refailure"] = ref
+    out["units"] = {k: v["units"] for k, v in out["all"].items() if isinstance(v, dict) and "units" in v}
+    out["unit_contract"] = "docs/data.md"
+    return out
+
 
 def register(sub) -> None:
     p = sub.add_parser("summarize", help="statistics of an ensemble store, per case and overall",
@@ -123,7 +159,7 @@ def summarize_command(args) -> int:
         if client is not None:
             client.close()
     if args.json:
-        json.dump(summary.to_dict(histogram=args.histograms), sys.stdout)
+        json.dump(contract_names(summary.to_dict(histogram=args.histograms)), sys.stdout)
         sys.stdout.write("\n")
         return 0
     sys.stdout.write(format_summary(summary))
@@ -146,14 +182,15 @@ def format_summary(summary) -> str:
                      f"{'q50':>10} {'q95':>10}")
         for name in TEXT_QUANTITIES:
             q = group[name]
-            lines.append(f"  {name:<14} {QUANTITIES[name].units:>5} {q.count:>6} {_fmt(q.mean):>10} "
+            lines.append(f"  {SI_NAMES.get(name, name):<14} {QUANTITIES[name].units:>5} {q.count:>6} {_fmt(q.mean):>10} "
                          f"{_fmt(q.std):>10} {_fmt(q.q(0.05)):>10} {_fmt(q.q(0.5)):>10} {_fmt(q.q(0.95)):>10}")
         for target, per in group.sensitivity.items():
             if per:
                 ranked = sorted(per.items(), key=lambda kv: -(kv[1].S1 if math.isfinite(kv[1].S1) else -1))
                 text = ", ".join(f"{k} {_fmt(s.S1)} (r2 {_fmt(s.r2)})" for k, s in ranked[:3])
-                lines.append(f"  variance of {target} explained (S1): {text}")
-    lines.append("\nh_inf, runout, t_stop: arrested members only; eps: every member run.")
+                lines.append(f"  variance of {SI_NAMES.get(target, target)} explained (S1): {text}")
+    lines.append("\nh_inf_m, runout_m, t_stop_s (SI; the store's h_inf, runout, t_stop are in h0, x0 and "
+                 "x0/sqrt(K g cos(theta) h0)): arrested members only; eps: every member run.")
     if summary.refailure is not None:
         lines += format_refailure(summary.refailure)
     return "\n".join(lines) + "\n"

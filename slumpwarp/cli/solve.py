@@ -153,7 +153,7 @@ def run_solve(args) -> int:
     memory.check_solve_fits(members, numerics, args.device, 0 if times is None else times.size,
                             what=f"solve ({members.n_members} member(s))")
     result = solve(members, numerics, device=args.device, snapshot_times=times)
-    records = member_records(result, scales, A, include_deposit=not args.no_deposit)
+    records = contract_records(result, scales, A, include_deposit=not args.no_deposit)
     for rec, more in zip(records, extra):
         rec.update(more)
     # the results first: a figure that then fails to write never loses them
@@ -171,22 +171,77 @@ def run_solve(args) -> int:
     return 0
 
 
+#: per-member fields of solve --json in the paper's units (docs/data.md) and their SI variants
+PAPER_FIELDS = {"h_inf": ("h0", "h_inf_m", "depth"), "runout": ("x0", "runout_m", "length"),
+                "runout_mass99": ("x0", "runout_mass99_m", "length"),
+                "t_wall_arrest": ("x0/sqrt(K g cos(theta) h0)", "t_wall_arrest_s", "time"),
+                "t_stop": ("x0/sqrt(K g cos(theta) h0)", "t_stop_s", "time")}
+
+
+def contract_records(result, scales, A, include_deposit: bool = True) -> list[dict]:
+    """The per-member records of solve --json: ``h_inf``, ``runout``, ... in the paper's units
+    (h0, x0, T) as in the store and the API dataset; with --material also ``h_inf_m``,
+    ``runout_m``, ``runout_mass99_m``, ``t_wall_arrest_s``, ``t_stop_s`` and the scales
+    ``lock_length``, ``lock_height`` [m], ``time_scale`` [s], ``velocity_scale`` [m/s]
+    (deposit and snapshots in SI then, as --plot draws them)."""
+    records = member_records(result, scales, A, include_deposit=include_deposit)
+    if not scales:
+        return records
+    for k, rec in enumerate(records):
+        s = scales[k]
+        for name, (_, si_name, kind) in PAPER_FIELDS.items():
+            v = getattr(result, name)[k]
+            rec[name] = None if not np.isfinite(v) else float(v)
+            rec[si_name] = None if not np.isfinite(v) else float(v) * float(getattr(s, kind))
+        rec.update(lock_length=float(s.length), lock_height=float(s.depth), time_scale=float(s.time),
+                   velocity_scale=float(s.velocity))
+    return records
+
+
+def json_units(si: bool) -> dict:
+    """Per-field units (pint/CF strings) of solve --json; "scale" fields name the SI factor."""
+    from ..ensemble.storage import unit_attrs
+    units = {name: unit_attrs(paper) for name, (paper, _, _) in PAPER_FIELDS.items()}
+    units.update({n: {"units": "1"} for n in ("eps", "aspect_parameter", "mass_error", "mass_left", "K",
+                                             "steps")})
+    if si:
+        units.update({si_name: {"units": unit_attrs(paper)["si_units"]}
+                      for paper, si_name, _ in PAPER_FIELDS.values()})
+        units.update(lock_length={"units": "m"}, lock_height={"units": "m"}, time_scale={"units": "s"},
+                     velocity_scale={"units": "m/s"})
+        units.update({"deposit.x": {"units": "m"}, "deposit.h": {"units": "m"}, "snapshots.t": {"units": "s"},
+                      "snapshots.x": {"units": "m"}, "snapshots.h": {"units": "m"},
+                      "snapshots.u": {"units": "m/s"}, "snapshots.front": {"units": "m"},
+                      "snapshots.tip": {"units": "m"}})
+    else:
+        units.update({"deposit.x": unit_attrs("x0"), "deposit.h": unit_attrs("h0"),
+                      "snapshots.t": unit_attrs("x0/sqrt(K g cos(theta) h0)"), "snapshots.x": unit_attrs("x0"),
+                      "snapshots.h": unit_attrs("h0"), "snapshots.u": unit_attrs("sqrt(K g cos(theta) h0)"),
+                      "snapshots.front": unit_attrs("x0"), "snapshots.tip": unit_attrs("x0")})
+    return units
+
+
 def _print_results(args, result, records, scales, A) -> None:
     if args.json:
-        json.dump({"units": "SI" if scales else "dimensionless", "precision": result.precision,
-                   "device": result.device, "geometry": result.geometry, "members": records}, sys.stdout)
+        json.dump({"unit_system": "SI variants beside the paper's units" if scales else "dimensionless",
+                   "units": json_units(bool(scales)), "unit_contract": "docs/data.md",
+                   "precision": result.precision, "device": result.device, "geometry": result.geometry,
+                   "members": records}, sys.stdout)
         sys.stdout.write("\n")
         return
     units = "m, s" if scales else "dimensionless"
     print(f"# {len(records)} member(s), {result.precision} on {result.device}; units: {units}; "
           f"geometry: {result.geometry}")
     first = "aspect_parameter" if A is not None else "eps"
-    header = (first, "h_inf", "runout", "runout_mass99", "t_wall_arrest", "t_stop", "mass_error", "status")
-    print("  ".join(f"{h:>13}" for h in header))
+    names = [PAPER_FIELDS[n][1] if scales else n for n in ("h_inf", "runout", "runout_mass99",
+                                                           "t_wall_arrest", "t_stop")]
+    header = (first, *names, "mass_error", "status")
+    w = max(13, *(len(h) for h in header))
+    print("  ".join(f"{h:>{w}}" for h in header))
     for rec in records:
         cells = [rec[k] for k in header]
-        print("  ".join(f"{c:>13}" if isinstance(c, str) else
-                        (f"{'-':>13}" if c is None else f"{c:13.6g}") for c in cells))
+        print("  ".join(f"{c:>{w}}" if isinstance(c, str) else
+                        (f"{'-':>{w}}" if c is None else f"{c:{w}.6g}") for c in cells))
     if result.snapshots is not None:
         print(f"# front positions (threshold {result.runout_threshold:g} h0; "
               f"{'m' if scales else 'x0'}) at the snapshot times ({'s' if scales else 'dimensionless'})")

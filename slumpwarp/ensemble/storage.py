@@ -120,6 +120,31 @@ INPUTS = {
 
 TIME_UNITS = "x0/sqrt(K g cos(theta) h0)"
 
+# The data contract (docs/data.md): every ``units`` attribute parses in pint and CF (udunits).
+# A quantity in the paper's units has ``units = "1"``, ``scale`` (the per-member variable in
+# SI whose product with it gives SI), ``si_units`` and ``dimensionless_units`` (the paper's
+# spelling). Stores written before this contract spelled those units "h0", "x0", ...: their
+# attrs are normalised when the store is opened (open_results).
+SCALES = {  # scale variable: (SI units, meaning)
+    "lock_height": ("m", "h0, depth scale"),
+    "lock_length": ("m", "x0, length scale"),
+    "time_scale": ("s", "x0 / sqrt(K g cos(theta) h0), time scale"),
+    "velocity_scale": ("m/s", "sqrt(K g cos(theta) h0), velocity scale"),
+}
+PAPER_UNITS = {"h0": "lock_height", "x0": "lock_length", TIME_UNITS: "time_scale",
+               "x0 / (K g cos(theta) h0)^(1/2)": "time_scale",
+               "sqrt(K g cos(theta) h0)": "velocity_scale", "(K g cos(theta) h0)^(1/2)": "velocity_scale"}
+CF_UNITS = {"m2": "m^2"}  # older spellings that pint does not parse
+
+
+def unit_attrs(units: str) -> dict:
+    """The attrs of a variable whose units were ``units`` in the paper's spelling ("h0", "x0",
+    TIME_UNITS, ...) or in SI: CF/pint-parseable ``units`` and, for the paper's units, the scale."""
+    if units in PAPER_UNITS:
+        scale = PAPER_UNITS[units]
+        return {"units": "1", "scale": scale, "si_units": SCALES[scale][0], "dimensionless_units": units}
+    return {"units": CF_UNITS.get(units, units)}
+
 # closure and bed inputs, stored only when the ensemble uses them (EnsembleSpec.closure_inputs):
 # name: (units, long name); float64 (member,), NaN where the member's law does not use it
 CLOSURE_INPUT_ATTRS = {**{k: (ci.units, ci.long_name) for k, ci in CLOSURE_INPUTS.items()},
@@ -188,6 +213,8 @@ class Grid:
 
 
 def _array(group, name, shape, chunks, dtype, fill, dims, attrs):
+    if "units" in attrs:
+        attrs = {**attrs, **unit_attrs(attrs["units"])}
     return group.create_array(name, shape=shape, chunks=chunks, dtype=dtype, fill_value=fill,
                               dimension_names=dims, attributes=attrs)
 
@@ -209,6 +236,10 @@ def provenance(spec: EnsembleSpec, device: str) -> dict:
         "python_version": platform.python_version(), "host": platform.node(),
         "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         "units": "results in the paper's dimensionless units; inputs SI and degrees",
+        "unit_contract": "docs/data.md: units attrs parse in pint and CF; a result with units '1' "
+                         "and attr scale = V is in SI once multiplied by V (open_results adds "
+                         "time_scale and velocity_scale)",
+        "scales": {k: v[0] for k, v in SCALES.items()},
         "status_values": {s.name.lower(): int(s) for s in Status},
         "reason_values": {r.name.lower(): int(r) for r in Reason},
         "inputs_complete": False,
@@ -510,9 +541,36 @@ def write_batch(root: zarr.Group, batch: int, result: SolveResult, inputs: dict[
 
 
 def open_results(path: str | Path):
-    """The store as an xarray Dataset (lazy dask arrays; ``consolidated=False``)."""
+    """The store as an xarray Dataset (lazy dask arrays; ``consolidated=False``) in the data
+    contract's layout (docs/data.md), for stores of every schema version: dims ``member``,
+    ``x`` and ``t`` (the zarr arrays' ``time``) with index coordinates; ``units`` attrs that
+    pint and CF parse, with ``scale`` naming the per-member SI variable that converts a
+    dimensionless result (one multiplication); ``time_scale`` [s] and ``velocity_scale``
+    [m/s] added (lazily, from lock_length, lock_height, K and slope_deg)."""
     import xarray as xr
-    return xr.open_zarr(str(path), consolidated=False)
+    ds = xr.open_zarr(str(path), consolidated=False)
+    return contract_layout(ds)
+
+
+def contract_layout(ds):
+    """A store Dataset in the contract's layout (see open_results)."""
+    from ..core.parameters import GRAVITY
+    if "time" in ds.dims:
+        ds = ds.rename({"time": "t"})
+    for var in ds.variables.values():
+        units = var.attrs.get("units")
+        if isinstance(units, str) and (units in PAPER_UNITS or units in CF_UNITS) and "scale" not in var.attrs:
+            var.attrs.update(unit_attrs(units))
+    if all(k in ds for k in ("lock_length", "lock_height", "K", "slope_deg")):
+        import numpy as np
+        speed = np.sqrt(ds["K"] * GRAVITY * np.cos(np.radians(ds["slope_deg"])) * ds["lock_height"])
+        if "velocity_scale" not in ds:
+            ds["velocity_scale"] = speed.assign_attrs(units="m/s", long_name=SCALES["velocity_scale"][1],
+                                                      role="scale")
+        if "time_scale" not in ds:
+            ds["time_scale"] = (ds["lock_length"] / speed).assign_attrs(
+                units="s", long_name=SCALES["time_scale"][1], role="scale")
+    return ds
 
 
 def store_summary(path: str | Path) -> dict:

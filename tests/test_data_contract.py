@@ -324,3 +324,21 @@ def test_summarize_and_solve_json_name_si_apart(store, capsys):
     assert units["h_inf"]["units"] == "1" and units["h_inf"]["scale"] == "lock_height"
     assert units["h_inf_m"]["units"] == "m" and units["t_stop_s"]["units"] == "s"
     assert all(_parses(u["units"]) for u in units.values())
+
+
+# ---------------------------------------------------------------- item 5: axisymmetric runout
+
+
+def test_axisymmetric_solve_leads_with_the_mass_based_runout(capsys):
+    argv = ["solve", "--geometry", "axisymmetric", "--aspect-parameter", "100", "--cells-per-lock", "8",
+            "--device", "cpu"]
+    assert cli.main(argv) == 0
+    lines = capsys.readouterr().out.splitlines()
+    header = lines[1].split()
+    assert header.index("runout_mass99") < header.index("runout")
+    row = dict(zip(header, lines[2].split()))
+    assert float(row["runout_mass99"]) > 10 * float(row["runout"])  # the threshold sits inside the mass
+    assert any("runout_mass99 as the axisymmetric runout" in line for line in lines)
+    assert cli.main(argv + ["--json", "--no-deposit"]) == 0
+    got = json.loads(capsys.readouterr().out)
+    assert "runout_mass99" in got["definitions"]["runout_axisymmetric"]

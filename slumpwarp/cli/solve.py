@@ -178,6 +178,13 @@ PAPER_FIELDS = {"h_inf": ("h0", "h_inf_m", "depth"), "runout": ("x0", "runout_m"
                 "t_stop": ("x0/sqrt(K g cos(theta) h0)", "t_stop_s", "time")}
 
 
+RUNOUT_DEFINITIONS = {
+    "runout": "runout: far edge of the last cell deeper than the depth threshold",
+    "runout_mass99": "runout_mass99: the radius (position) within which 99% of the mass lies "
+                     "(mass weighted by r dr when axisymmetric)",
+}
+
+
 def contract_records(result, scales, A, include_deposit: bool = True) -> list[dict]:
     """The per-member records of solve --json: ``h_inf``, ``runout``, ... in the paper's units
     (h0, x0, T) as in the store and the API dataset; with --material also ``h_inf_m``,
@@ -225,6 +232,9 @@ def _print_results(args, result, records, scales, A) -> None:
     if args.json:
         json.dump({"unit_system": "SI variants beside the paper's units" if scales else "dimensionless",
                    "units": json_units(bool(scales)), "unit_contract": "docs/data.md",
+                   "definitions": {**RUNOUT_DEFINITIONS, "runout_threshold": result.runout_threshold,
+                                   "runout_axisymmetric": "runout_mass99 (mass-based); the depth "
+                                   "threshold falls inside a radially thinning layer's mass"},
                    "precision": result.precision, "device": result.device, "geometry": result.geometry,
                    "members": records}, sys.stdout)
         sys.stdout.write("\n")
@@ -233,8 +243,10 @@ def _print_results(args, result, records, scales, A) -> None:
     print(f"# {len(records)} member(s), {result.precision} on {result.device}; units: {units}; "
           f"geometry: {result.geometry}")
     first = "aspect_parameter" if A is not None else "eps"
-    names = [PAPER_FIELDS[n][1] if scales else n for n in ("h_inf", "runout", "runout_mass99",
-                                                           "t_wall_arrest", "t_stop")]
+    # axisymmetric: the mass-based runout first; the depth threshold is kept and explained below
+    order = (("h_inf", "runout_mass99", "runout") if result.geometry == "axisymmetric"
+             else ("h_inf", "runout", "runout_mass99"))
+    names = [PAPER_FIELDS[n][1] if scales else n for n in (*order, "t_wall_arrest", "t_stop")]
     header = (first, *names, "mass_error", "status")
     w = max(13, *(len(h) for h in header))
     print("  ".join(f"{h:>{w}}" for h in header))
@@ -242,6 +254,10 @@ def _print_results(args, result, records, scales, A) -> None:
         cells = [rec[k] for k in header]
         print("  ".join(f"{c:>{w}}" if isinstance(c, str) else
                         (f"{'-':>{w}}" if c is None else f"{c:{w}.6g}") for c in cells))
+    if result.geometry == "axisymmetric":
+        print(f"# {RUNOUT_DEFINITIONS['runout_mass99']}; {RUNOUT_DEFINITIONS['runout']} "
+              f"(threshold {result.runout_threshold:g} h0): a radially thinning layer falls below it well "
+              f"inside its mass, so read runout_mass99 as the axisymmetric runout")
     if result.snapshots is not None:
         print(f"# front positions (threshold {result.runout_threshold:g} h0; "
               f"{'m' if scales else 'x0'}) at the snapshot times ({'s' if scales else 'dimensionless'})")

@@ -50,8 +50,12 @@ def test_front_trajectory_converges_to_exact():
         assert r.status[0] == Status.LIMIT_REACHED
         fronts.append(r.runout[0])
     exact = float(front_position(t, eps))
-    p, limit = observed_order(fronts)
+    p, _ = observed_order(fronts)
     assert fronts[0] < fronts[1] < fronts[2] < exact
+    assert 0.2 < p < 0.9, p
+    # the threshold front of a tip h ~ (x_f - x)^2 converges at order 1/2: extrapolate with it
+    # (the observed order of three grids is itself ill-conditioned at p ~ 1/2)
+    limit = fronts[2] + (fronts[2] - fronts[1]) / (2 ** 0.5 - 1)
     assert abs(limit - exact) / exact < 0.01, (limit, exact, p)
 
 

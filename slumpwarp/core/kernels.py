@@ -526,20 +526,30 @@ def finish_member_step(members: Members, m: int, c: StepConstants):
 def record_cell_update(members: Members, c: StepConstants, m: int, i: int, n: int, h_old: Any,
                        h_new: Any, q_new: Any, h_dry: Any, outflow_step: Any):
     """Per-member reductions of a stage-two cell update (order-independent atomics).
-    ``outflow_step``: the mass that left through the chute end this step (last cell only)."""
+    ``outflow_step``: the mass that left through the chute end this step (last cell only).
+
+    Each atomic is skipped where a plain read shows it cannot change the value: within a
+    step the reductions only grow, so a stale read can cost an atomic but never lose one,
+    and the thousands of cells of one member no longer queue on one address (on CUDA the
+    stage-two kernel took 12x the time of stage one, ncu: docs/gpu)."""
     beta = type(h_new)(c.shape_factor)
+    speed = wp.float64(0.0)
     if beta == type(h_new)(1.0):
-        wp.atomic_max(members.speed_next, m, wp.float64(wave_speed(h_new, q_new, h_dry)))
+        speed = wp.float64(wave_speed(h_new, q_new, h_dry))
     else:
-        wp.atomic_max(members.speed_next, m, wp.float64(shaped_wave_speed(h_new, q_new, h_dry, beta)))
-    wp.atomic_max(members.q_abs_max, m, wp.float64(wp.abs(q_new)))
+        speed = wp.float64(shaped_wave_speed(h_new, q_new, h_dry, beta))
+    if speed > members.speed_next[m] or not wp.isfinite(speed):
+        wp.atomic_max(members.speed_next, m, speed)
+    q_abs = wp.float64(wp.abs(q_new))
+    if q_abs > members.q_abs_max[m] or not wp.isfinite(q_abs):
+        wp.atomic_max(members.q_abs_max, m, q_abs)
     if h_new < type(h_new)(0.0) or not wp.isfinite(h_new):
         wp.atomic_min(members.h_min, m, wp.float64(h_new))
-    if h_new > h_dry:
+    if h_new > h_dry and i > members.wet_next[m]:
         wp.atomic_max(members.wet_next, m, i)
     if i == 0:
         members.wall_changed[m] = wall_cell_changed(h_old, h_new, q_new)
-    if h_new != h_old:
+    if h_new != h_old and members.depth_changed[m] == 0:
         members.depth_changed[m] = 1  # every writer writes 1: no race on the value
     if i == n - 1:
         members.outflow_step[m] = wp.float64(outflow_step)  # one thread per member: no race
@@ -573,9 +583,9 @@ def record_refailure_cell(members: Members, c: StepConstants, m: int, i: int, h_
         state = CELL_DEPOSITED
         members.rest_start[m, i] = t_end
     members.cell_state[m, i] = state
-    if moving:
+    if moving and i > members.moving_end[m]:  # a plain read first, as in record_cell_update
         wp.atomic_max(members.moving_end, m, i)
-    if h_new > type(h_new)(c.runout_threshold):
+    if h_new > type(h_new)(c.runout_threshold) and i > members.front_next[m]:
         wp.atomic_max(members.front_next, m, i)
 
 

@@ -21,6 +21,7 @@ COMMAND_MODULES = (
     "slumpwarp.cli.analysis",
     "slumpwarp.cli.bench",
     "slumpwarp.cli.theory",
+    "slumpwarp.cli.calibrate",
 )
 
 

@@ -1,0 +1,18 @@
+"""Calibration: from observed deposits back to the friction angles, with posterior uncertainty.
+
+Owns the observations file (``observations``: parsing and validation of an observations
+TOML), the forward model and the adaptive importance sampler (``sampler``: population
+Monte Carlo with a Student-t proposal refitted to the weighted sample each round) and the
+posterior store (``store``: weighted samples in a zarr v3 group).
+
+May import ``slumpwarp.core``, ``slumpwarp.theory`` and ``slumpwarp.ensemble``; never
+``analysis`` or ``cli``. Documented in docs/calibration.md.
+"""
+
+from .observations import OBSERVABLES, Experiment, Observation, Observations, load_observations, parse_observations
+from .sampler import Posterior, calibrate, simulate, weighted_quantile
+from .store import read_posterior, write_posterior
+
+__all__ = ["OBSERVABLES", "Experiment", "Observation", "Observations", "load_observations",
+           "parse_observations", "Posterior", "calibrate", "simulate", "weighted_quantile",
+           "read_posterior", "write_posterior"]

@@ -1,0 +1,185 @@
+"""The observations file of ``slumpwarp calibrate`` (docs/calibration.md).
+
+One material (a Table I key), an optional prior on delta and phi (default: Table I's value
+and uncertainty, each an independent normal), the sampler and numerics settings, the
+relative numerical error of each observable, and one or more ``[[experiment]]`` tables
+(slope, lock, chute, and the observed ``h_inf_m`` and/or ``runout_m`` with 1-sigma errors,
+in metres). Every error names the parameter (ParameterError, exit status 2 on the CLI).
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from ..core.parameters import CHUTE_LENGTH, ParameterError, Numerics, check_range, get_material
+
+#: observable -> what it is (SI): the solver's field and the scale that makes it metres
+OBSERVABLES = {
+    "h_inf_m": "deposit depth at the back wall x = 0 [m] (solver h_inf x h0)",
+    "runout_m": "distance from the back wall to the front [m] (solver runout x x0, threshold 1e-3 h0)",
+}
+
+#: default relative 1-sigma numerical error of each observable at the default 25 cells per
+#: lock (docs/validation.md: h_inf within 0.5% of the finest grid from 25 cells per lock;
+#: the threshold runout at 25 cells lies 4-15% below its Richardson limit: see docs/calibration.md)
+DEFAULT_NUMERICAL_ERROR = {"h_inf_m": 0.005, "runout_m": 0.05}
+
+TOP_KEYS = {"name", "description", "material", "prior", "sampler", "numerics", "numerical_error", "experiment"}
+EXPERIMENT_KEYS = {"name", "slope_deg", "lock_length", "lock_height", "chute_length", *OBSERVABLES}
+SAMPLER_KEYS = {"members", "rounds", "seed", "df"}
+NUMERICS_KEYS = {"cells_per_lock", "precision", "cfl", "K_mode"}
+
+
+@dataclass(frozen=True)
+class Observation:
+    value: float
+    sigma: float  # 1-sigma measurement error, same unit as value
+
+
+@dataclass(frozen=True)
+class Experiment:
+    name: str
+    slope_deg: float
+    lock_length: float
+    lock_height: float
+    chute_length: float
+    observed: dict[str, Observation]
+
+
+@dataclass(frozen=True)
+class Observations:
+    name: str
+    material: str
+    prior_mean: tuple[float, float]  # (delta_deg, phi_deg)
+    prior_sd: tuple[float, float]
+    experiments: tuple[Experiment, ...]
+    members: int = 400
+    rounds: int = 3
+    seed: int = 0
+    df: float = 5.0  # Student-t proposal degrees of freedom
+    cells_per_lock: int = 25
+    precision: str = "float64"
+    cfl: float = 0.45
+    K_mode: str = "active"
+    numerical_error: dict[str, float] = field(default_factory=lambda: dict(DEFAULT_NUMERICAL_ERROR))
+
+    @property
+    def numerics(self) -> Numerics:
+        return Numerics(cells_per_lock=self.cells_per_lock, cfl=self.cfl, precision=self.precision)
+
+
+def _unknown(table: dict, allowed: set, where: str) -> None:
+    extra = sorted(set(table) - allowed)
+    if extra:
+        raise ParameterError(f"{where}{extra[0]} is not a known key; allowed: {', '.join(sorted(allowed))}")
+
+
+def _number(table: dict, key: str, where: str, default=None, *, required=True) -> float:
+    if key not in table:
+        if default is None and required:
+            raise ParameterError(f"{where}{key} is missing")
+        return default
+    v = table[key]
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise ParameterError(f"{where}{key} = {v!r} must be a number")
+    return float(v)
+
+
+def _observation(raw, where: str) -> Observation:
+    if not isinstance(raw, dict):
+        raise ParameterError(f"{where} must be a table {{value = ..., sigma = ...}}, not {raw!r}")
+    _unknown(raw, {"value", "sigma"}, f"{where}.")
+    value = _number(raw, "value", f"{where}.")
+    sigma = _number(raw, "sigma", f"{where}.")
+    check_range(f"{where}.value", value, 0.0, None, unit="m")
+    check_range(f"{where}.sigma", sigma, 0.0, None, unit="m")
+    return Observation(value, sigma)
+
+
+def parse_observations(data: dict, name: str = "observations") -> Observations:
+    """Validate a parsed observations TOML (see the module docstring)."""
+    _unknown(data, TOP_KEYS, "")
+    if "material" not in data:
+        raise ParameterError("material is missing (a Table I key)")
+    mat = get_material(data["material"])
+    prior = data.get("prior", {})
+    _unknown(prior, {"delta_deg", "phi_deg"}, "prior.")
+    mean, sd = [], []
+    for key, m0, s0 in (("delta_deg", mat.delta_deg, mat.delta_uncertainty_deg),
+                        ("phi_deg", mat.phi_deg, mat.phi_uncertainty_deg)):
+        p = prior.get(key, {})
+        _unknown(p, {"mean", "sd"}, f"prior.{key}.")
+        m = _number(p, "mean", f"prior.{key}.", m0)
+        s = _number(p, "sd", f"prior.{key}.", s0)
+        check_range(f"prior.{key}.mean", m, 0.0, 90.0, unit="degrees")
+        check_range(f"prior.{key}.sd", s, 0.0, 45.0, unit="degrees")
+        mean.append(m)
+        sd.append(s)
+    sampler = data.get("sampler", {})
+    _unknown(sampler, SAMPLER_KEYS, "sampler.")
+    members = int(_number(sampler, "members", "sampler.", 400))
+    rounds = int(_number(sampler, "rounds", "sampler.", 3))
+    seed = int(_number(sampler, "seed", "sampler.", 0))
+    df = _number(sampler, "df", "sampler.", 5.0)
+    check_range("sampler.members", members, 10, 10_000_000, low_open=False, high_open=False)
+    check_range("sampler.rounds", rounds, 1, 100, low_open=False, high_open=False)
+    check_range("sampler.seed", seed, 0, None, low_open=False)
+    check_range("sampler.df", df, 2.0, None)
+    num = data.get("numerics", {})
+    _unknown(num, NUMERICS_KEYS, "numerics.")
+    cells = int(_number(num, "cells_per_lock", "numerics.", 25))
+    cfl = _number(num, "cfl", "numerics.", 0.45)
+    precision = num.get("precision", "float64")
+    K_mode = num.get("K_mode", "active")
+    if K_mode not in ("active", "passive"):
+        raise ParameterError(f"numerics.K_mode = {K_mode!r} is unknown; allowed: active, passive")
+    nerr = dict(DEFAULT_NUMERICAL_ERROR)
+    raw_nerr = data.get("numerical_error", {})
+    _unknown(raw_nerr, set(OBSERVABLES), "numerical_error.")
+    for key in OBSERVABLES:
+        nerr[key] = _number(raw_nerr, key, "numerical_error.", nerr[key])
+        check_range(f"numerical_error.{key}", nerr[key], 0.0, 1.0, low_open=False)
+    raw_exps = data.get("experiment")
+    if not raw_exps:
+        raise ParameterError("experiment is missing: give at least one [[experiment]] table")
+    if not isinstance(raw_exps, list):
+        raise ParameterError("experiment must be an array of tables ([[experiment]])")
+    exps = []
+    for i, e in enumerate(raw_exps):
+        where = f"experiment[{i}]."
+        _unknown(e, EXPERIMENT_KEYS, where)
+        slope = _number(e, "slope_deg", where)
+        x0 = _number(e, "lock_length", where)
+        h0 = _number(e, "lock_height", where)
+        chute = _number(e, "chute_length", where, CHUTE_LENGTH)
+        check_range(f"{where}slope_deg", slope, 0.0, 90.0, low_open=False, unit="degrees")
+        check_range(f"{where}lock_length", x0, 0.0, None, unit="m")
+        check_range(f"{where}lock_height", h0, 0.0, None, unit="m")
+        check_range(f"{where}chute_length", chute, x0, None, unit=f"m (longer than lock_length = {x0:g} m)")
+        observed = {k: _observation(e[k], f"{where}{k}") for k in OBSERVABLES if k in e}
+        if not observed:
+            raise ParameterError(f"{where}h_inf_m / runout_m: the experiment observes nothing; "
+                                 "give at least one of them as {value = ..., sigma = ...}")
+        exps.append(Experiment(str(e.get("name", f"experiment {i}")), slope, x0, h0, chute, observed))
+    obs = Observations(name=str(data.get("name", name)), material=mat.key, prior_mean=tuple(mean),
+                       prior_sd=tuple(sd), experiments=tuple(exps), members=members, rounds=rounds,
+                       seed=seed, df=df, cells_per_lock=cells, precision=precision, cfl=cfl,
+                       K_mode=K_mode, numerical_error=nerr)
+    obs.numerics  # validates cells_per_lock, cfl, precision
+    return obs
+
+
+def load_observations(path) -> Observations:
+    path = Path(path)
+    try:
+        with open(path, "rb") as f:
+            data = tomllib.load(f)
+    except FileNotFoundError:
+        raise ParameterError(f"observations file {path} does not exist") from None
+    except tomllib.TOMLDecodeError as err:
+        raise ParameterError(f"observations file {path}: not valid TOML: {err}") from None
+    return parse_observations(data, path.stem)
+

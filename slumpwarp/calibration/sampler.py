@@ -1,0 +1,237 @@
+"""Adaptive importance sampling (population Monte Carlo) of the friction angles.
+
+Round 0 draws ``members`` (delta, phi) from the prior; every later round draws them from a
+Student-t proposal (``df`` degrees of freedom) whose mean and covariance are those of the
+previous round's weighted sample. Each round's members, times every experiment, are
+solved in ONE batch (``slumpwarp.solve``, CPU or CUDA). Weights are exact importance
+weights for the posterior, w = L(theta) prior(theta) / proposal(theta), with the Gaussian
+likelihood
+
+    log L = -1/2 sum_obs (y_sim - y_obs)^2 / s^2,   s^2 = sigma_obs^2 + (r_num y_obs)^2,
+
+``r_num`` the relative numerical error of that observable (``Observations.numerical_error``).
+A member that does not arrest inside the chute (delta <= theta, mass left, time limit,
+failure) has L = 0. When a round's effective sample size is below ``members / 10``, the
+next proposal is fitted to tempered weights L^beta (beta chosen so that their ESS is
+members / 2): only the proposal changes, the reported weights stay exact. The posterior is
+the last round's weighted sample.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import stats
+
+from ..core.parameters import MemberParameters, ParameterError, earth_pressure_coefficient, eps_cubed
+from ..core.solver import Status, solve
+from .observations import Observations
+
+log = logging.getLogger(__name__)
+
+PARAMETERS = ("delta_deg", "phi_deg")
+
+
+def simulate(obs: Observations, delta, phi, device: str | None = "cpu") -> tuple[dict, np.ndarray]:
+    """Observables (metres) for each (delta, phi) and each experiment, from one batch.
+
+    Returns ({observable: array (member, experiment)}, ok (member,)): ``ok`` is False for a
+    member whose deposit did not arrest inside the chute in some experiment."""
+    delta = np.atleast_1d(np.asarray(delta, dtype=float))
+    phi = np.atleast_1d(np.asarray(phi, dtype=float))
+    n, E = delta.size, len(obs.experiments)
+    valid = (delta > 0) & (delta < 90) & (phi > 0) & (phi < 90)
+    d = np.where(valid, delta, 1.0)  # placeholders, masked below
+    p = np.where(valid, phi, 30.0)
+    K = earth_pressure_coefficient(p, d, obs.K_mode, warn=False)
+    cols = {k: [] for k in ("slope", "x0", "h0", "chute", "delta", "K")}
+    for e in obs.experiments:
+        cols["slope"].append(np.full(n, e.slope_deg))
+        cols["x0"].append(np.full(n, e.lock_length))
+        cols["h0"].append(np.full(n, e.lock_height))
+        cols["chute"].append(np.full(n, e.chute_length))
+        cols["delta"].append(d)
+        cols["K"].append(K)
+    c = {k: np.concatenate(v) for k, v in cols.items()}  # experiment-major: index e * n + k
+    eps3 = eps_cubed(c["x0"], c["h0"], c["delta"], c["slope"], c["K"])
+    # delta <= theta never arrests: keep it out of the batch (it would run to the chute end)
+    run = np.tile(valid, E) & (eps3 > 0)
+    out = {k: np.full((n, E), np.nan) for k in ("h_inf_m", "runout_m")}
+    ok = np.zeros(n * E, dtype=bool)
+    if np.any(run):
+        members = MemberParameters.from_dimensional(c["slope"][run], c["x0"][run], c["h0"][run],
+                                                    c["delta"][run], c["chute"][run], c["K"][run])
+        res = solve(members, obs.numerics, device)
+        idx = np.flatnonzero(run)
+        good = res.status == Status.ARRESTED
+        ok[idx] = good
+        flat_h = np.full(n * E, np.nan)
+        flat_r = np.full(n * E, np.nan)
+        flat_h[idx] = np.where(good, res.h_inf * c["h0"][run], np.nan)
+        flat_r[idx] = np.where(good, res.runout * c["x0"][run], np.nan)
+        out["h_inf_m"] = flat_h.reshape(E, n).T
+        out["runout_m"] = flat_r.reshape(E, n).T
+    return out, ok.reshape(E, n).all(axis=0)
+
+
+def log_likelihood(obs: Observations, sim: dict, ok: np.ndarray) -> np.ndarray:
+    """Gaussian log-likelihood per member (up to a constant); -inf where not ``ok``."""
+    ll = np.zeros(ok.size)
+    for j, e in enumerate(obs.experiments):
+        for key, o in e.observed.items():
+            var = o.sigma ** 2 + (obs.numerical_error[key] * o.value) ** 2
+            ll += -0.5 * (sim[key][:, j] - o.value) ** 2 / var
+    return np.where(ok & np.isfinite(ll), ll, -np.inf)
+
+
+def normalise(logw: np.ndarray) -> np.ndarray:
+    """Weights summing to 1 from log weights (all -inf: ParameterError)."""
+    logw = np.asarray(logw, dtype=float)
+    top = np.max(logw)
+    if not np.isfinite(top):
+        raise ParameterError("observations: no member arrested inside the chute with a finite likelihood; "
+                             "check slope_deg, the lock and the prior (delta must exceed slope_deg)")
+    w = np.exp(logw - top)
+    return w / w.sum()
+
+
+def ess(w: np.ndarray) -> float:
+    """Kish effective sample size of normalised weights, in (0, N]."""
+    return float(1.0 / np.sum(np.asarray(w) ** 2))
+
+
+def weighted_quantile(x, w, q) -> np.ndarray:
+    """Quantiles of a weighted sample (left-continuous inverse of the weighted CDF, midpoint rule)."""
+    x, w = np.asarray(x, dtype=float), np.asarray(w, dtype=float)
+    order = np.argsort(x)
+    x, w = x[order], w[order]
+    cdf = (np.cumsum(w) - 0.5 * w) / w.sum()
+    return np.interp(q, cdf, x)
+
+
+def _tempered_fit_weights(ll: np.ndarray, log_prior_over_q: np.ndarray, target_ess: float) -> np.ndarray:
+    """Weights L^beta prior/q with beta in (0, 1] the largest giving ESS >= target_ess."""
+    lo, hi = 0.0, 1.0
+    finite = np.isfinite(ll)
+    llz = np.where(finite, ll, -np.inf)
+    for _ in range(50):
+        mid = 0.5 * (lo + hi)
+        w = normalise(np.where(finite, mid * llz, -np.inf) + log_prior_over_q)
+        if ess(w) >= target_ess:
+            lo = mid
+        else:
+            hi = mid
+    return normalise(np.where(finite, max(lo, 1e-12) * llz, -np.inf) + log_prior_over_q)
+
+
+@dataclass
+class Posterior:
+    """The last round's weighted sample and each round's diagnostics."""
+
+    delta_deg: np.ndarray
+    phi_deg: np.ndarray
+    eps: np.ndarray  # (member, experiment): eps of each experiment's slope and lock
+    weights: np.ndarray  # normalised
+    log_likelihood: np.ndarray
+    simulated: dict  # observable -> (member, experiment), metres
+    round_ess: list[float]
+    round_arrested: list[int]
+    proposal_mean: list[list[float]]
+    proposal_cov: list[list[list[float]]]
+    observations: Observations = field(repr=False)
+
+    @property
+    def ess(self) -> float:
+        return ess(self.weights)
+
+    def summary(self) -> dict:
+        """Posterior mean, sd and 5/50/95% of delta, phi and eps (one eps per experiment)."""
+        out = {}
+        cols = {"delta_deg": self.delta_deg, "phi_deg": self.phi_deg}
+        for j, e in enumerate(self.observations.experiments):
+            cols[f"eps[{e.name}]"] = self.eps[:, j]
+        w = self.weights
+        for name, x in cols.items():
+            good = np.isfinite(x) & (w > 0)
+            xx, ww = x[good], w[good] / w[good].sum()
+            mean = float(np.sum(ww * xx))
+            sd = float(np.sqrt(np.sum(ww * (xx - mean) ** 2)))
+            q5, q50, q95 = weighted_quantile(xx, ww, [0.05, 0.5, 0.95])
+            out[name] = {"mean": mean, "sd": sd, "q05": float(q5), "q50": float(q50), "q95": float(q95)}
+        return out
+
+
+def calibrate(obs: Observations, device: str | None = "cpu", *, members: int | None = None,
+              rounds: int | None = None, seed: int | None = None, progress=None) -> Posterior:
+    """Run the adaptive importance sampler (module docstring) and return the posterior."""
+    return calibrate_many([obs], device, members=members, rounds=rounds,
+                          seeds=None if seed is None else [seed], progress=progress)[0]
+
+
+def calibrate_many(obs_list: list[Observations], device: str | None = "cpu", *, members: int | None = None,
+                   rounds: int | None = None, seeds=None, progress=None) -> list[Posterior]:
+    """Independent calibrations in lockstep: each round solves every calibration's members in
+    one batch. The calibrations must share the experiments' geometry and the numerics (their
+    priors, observations and seeds may differ); used by scripts/calibration_coverage.py."""
+    ref = obs_list[0]
+    geom = lambda o: ([(e.slope_deg, e.lock_length, e.lock_height, e.chute_length) for e in o.experiments],
+                      o.numerics, o.K_mode)
+    for o in obs_list[1:]:
+        if geom(o) != geom(ref):
+            raise ParameterError("calibrate_many: every calibration needs the same experiments' geometry and numerics")
+    N = ref.members if members is None else int(members)
+    R = ref.rounds if rounds is None else int(rounds)
+    seeds = [o.seed for o in obs_list] if seeds is None else list(seeds)
+    states = []
+    for o, sd in zip(obs_list, seeds):
+        m0, s0 = np.array(o.prior_mean), np.array(o.prior_sd)
+        states.append({"obs": o, "rng": np.random.default_rng(sd), "m0": m0, "s0": s0,
+                       "prior": stats.multivariate_normal(m0, np.diag(s0 ** 2)),
+                       "mean": m0.copy(), "cov": np.diag(s0 ** 2),
+                       "ess": [], "ok": [], "means": [], "covs": []})
+    for r in range(R):
+        for st in states:
+            if r == 0:
+                st["theta"] = st["rng"].normal(st["m0"], st["s0"], size=(N, 2))
+                st["lpq"] = np.zeros(N)
+            else:
+                q = stats.multivariate_t(st["mean"], st["cov"], df=st["obs"].df)
+                st["theta"] = q.rvs(size=N, random_state=st["rng"]).reshape(N, 2)
+                st["lpq"] = st["prior"].logpdf(st["theta"]) - q.logpdf(st["theta"])
+            st["means"].append(st["mean"].tolist())
+            st["covs"].append(st["cov"].tolist())
+        theta = np.concatenate([st["theta"] for st in states])
+        sim_all, ok_all = simulate(ref, theta[:, 0], theta[:, 1], device)
+        for i, st in enumerate(states):
+            part = slice(i * N, (i + 1) * N)
+            st["sim"] = {k: v[part] for k, v in sim_all.items()}
+            ok = ok_all[part]
+            st["ll"] = log_likelihood(st["obs"], st["sim"], ok)
+            st["w"] = normalise(st["ll"] + st["lpq"])
+            st["ess"].append(ess(st["w"]))
+            st["ok"].append(int(ok.sum()))
+            log.info("round %d: %d of %d members arrested, ESS %.1f", r, ok.sum(), N, st["ess"][-1])
+            if r == R - 1:
+                continue
+            w = st["w"] if st["ess"][-1] >= N / 10 else _tempered_fit_weights(st["ll"], st["lpq"], N / 2)
+            mean = w @ st["theta"]
+            dev = st["theta"] - mean
+            # keep the proposal proper: at least 1e-4 of the prior's variance in each direction
+            st["mean"], st["cov"] = mean, (w[:, None] * dev).T @ dev + np.diag(1e-4 * st["s0"] ** 2)
+        if progress is not None:
+            progress(r, R, [st["ess"][-1] for st in states])
+    return [_posterior(st) for st in states]
+
+
+def _posterior(st) -> Posterior:
+    obs, theta = st["obs"], st["theta"]
+    d, p = theta[:, 0], theta[:, 1]
+    eps = np.full((d.size, len(obs.experiments)), np.nan)
+    valid = (d > 0) & (d < 90) & (p > 0) & (p < 90)
+    K = earth_pressure_coefficient(np.where(valid, p, 30.0), np.where(valid, d, 1.0), obs.K_mode, warn=False)
+    for j, e in enumerate(obs.experiments):
+        e3 = eps_cubed(e.lock_length, e.lock_height, np.where(valid, d, np.nan), e.slope_deg, K)
+        eps[:, j] = np.where(e3 > 0, np.cbrt(np.where(e3 > 0, e3, 1.0)), np.nan)
+    return Posterior(d, p, eps, st["w"], st["ll"], st["sim"], st["ess"], st["ok"], st["means"], st["covs"], obs)

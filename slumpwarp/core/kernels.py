@@ -602,6 +602,32 @@ def copy_snapshot_cell(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
 # --------------------------------------------------------------------------- one thread per member
 
 
+@wp.func
+def cell_slope(d_left: Any, d_right: Any):
+    """minmod slope of a cell from its two one-sided differences (as in interface_flux)."""
+    return minmod(d_left, d_right)
+
+
+@wp.func
+def window_face_flux(h_b: Any, q_b: Any, h_c: Any, q_c: Any, u_b: Any, u_c: Any, s_h_b: Any,
+                     s_u_b: Any, s_h_c: Any, s_u_c: Any, h_dry: Any, beta: Any):
+    """interface_flux between cells b and c from their values and minmod slopes (carried in a
+    sliding window): the same operations in the same order, so the same bits."""
+    half = type(h_b)(0.5)
+    h_left = h_b + half * s_h_b
+    u_left = u_b + half * s_u_b
+    h_right = h_c - half * s_h_c
+    u_right = u_c - half * s_u_c
+    zero = type(h_b)(0.0)
+    f_mass = zero
+    f_mom = zero
+    if q_b == zero and q_c == zero:
+        f_mass, f_mom = rest_flux(h_b, h_c)
+    else:
+        f_mass, f_mom = hll_flux_shaped(h_left, u_left, h_right, u_right, h_dry, beta)
+    return f_mass, f_mom
+
+
 @wp.kernel(enable_backward=False)
 def advance_members_serial(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
                            h_stage: wp.array2d(dtype=Any), q_stage: wp.array2d(dtype=Any),
@@ -609,7 +635,12 @@ def advance_members_serial(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
                            snapshot_h: wp.array3d(dtype=Any), snapshot_q: wp.array3d(dtype=Any),
                            members: Members, c: StepConstants, n_steps: int):
     """Up to n_steps Heun steps of one member (thread = member); stops with the member.
-    Each interface flux is computed once and carried to the next cell."""
+
+    Each stage is one sweep over the cells with a sliding window in local variables: every
+    cell is loaded, its velocity, one-sided differences and minmod slopes computed, and every
+    interface flux computed once (the operations of interface_flux, in its order: bitwise
+    equal to the "cell" shapes). ``while`` counters rather than ``range`` let the C++
+    compiler treat the index as an induction variable (TOOLCHAIN.md)."""
     m = wp.tid()
     zero = h[m, 0] - h[m, 0]
     half = type(zero)(0.5)
@@ -618,50 +649,147 @@ def advance_members_serial(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
     beta = type(zero)(c.shape_factor)
     gravity_term = type(zero)(members.gravity_term[m])
     n = members.n_cells[m]
-    for _step in range(n_steps):
+    step_count = int(0)
+    while step_count < n_steps:
+        step_count = step_count + 1
         if members.status[m] != RUNNING:
             break
         dt = type(zero)(members.dt[m])
         t = members.t[m]
         n_active = active_cells(members, m, c)
-        f_mass_left, f_mom_left = interface_flux(h, q, m, 0, n, h_dry, beta)
+        # per step, the same for every cell: the collapse source of the lock's cells and, for
+        # a uniform Coulomb bed, the friction number (the values cell_friction_term and
+        # collapse_source would return for each cell)
+        source_lock = collapse_source(members, c, m, 0, dt)
+        uniform_friction = int(0)
+        if c.friction_law == LAW_COULOMB and c.has_field == 0 and c.n_slip_max == 0:
+            uniform_friction = 1
+        friction_member = type(zero)(members.friction_term[m])
+        # ---- stage one: from (h, q) to (h_stage, q_stage)
+        h_a, q_a = load_cell(h, q, m, -2, n)
+        h_b, q_b = load_cell(h, q, m, -1, n)
+        h_c, q_c = load_cell(h, q, m, 0, n)
+        h_d, q_d = load_cell(h, q, m, 1, n)
+        u_a = velocity(h_a, q_a, h_dry)
+        u_b = velocity(h_b, q_b, h_dry)
+        u_c = velocity(h_c, q_c, h_dry)
+        u_d = velocity(h_d, q_d, h_dry)
+        dh_bc = h_c - h_b
+        du_bc = u_c - u_b
+        dh_cd = h_d - h_c
+        du_cd = u_d - u_c
+        s_h_b = cell_slope(h_b - h_a, dh_bc)
+        s_u_b = cell_slope(u_b - u_a, du_bc)
+        s_h_c = cell_slope(dh_bc, dh_cd)
+        s_u_c = cell_slope(du_bc, du_cd)
+        f_mass_left, f_mom_left = window_face_flux(h_b, q_b, h_c, q_c, u_b, u_c, s_h_b, s_u_b,
+                                                   s_h_c, s_u_c, h_dry, beta)
+        f_mass_left = zero  # the back wall: no mass crosses it, exactly
         outflow = zero
-        for i in range(n_active):
-            f_mass_right, f_mom_right = interface_flux(h, q, m, i + 1, n, h_dry, beta)
-            at_rest = cell_at_rest(h[m, i], q[m, i], h_dry)
-            friction_term = cell_friction_term(members, c, m, i, h[m, i], q[m, i], at_rest, t, h_dry)
-            h1, q1, drive = stage_one_update(h[m, i], q[m, i], f_mass_left, f_mom_left,
+        i = int(0)
+        while i < n_active:
+            # window: cell i (c), i + 1 (d); load i + 2 (e)
+            h_e, q_e = load_cell(h, q, m, i + 2, n)
+            u_e = velocity(h_e, q_e, h_dry)
+            dh_de = h_e - h_d
+            du_de = u_e - u_d
+            s_h_d = cell_slope(dh_cd, dh_de)
+            s_u_d = cell_slope(du_cd, du_de)
+            f_mass_right, f_mom_right = window_face_flux(h_c, q_c, h_d, q_d, u_c, u_d, s_h_c,
+                                                         s_u_c, s_h_d, s_u_d, h_dry, beta)
+            friction_term = friction_member
+            if uniform_friction == 0:
+                at_rest = cell_at_rest(h_c, q_c, h_dry)
+                friction_term = cell_friction_term(members, c, m, i, h_c, q_c, at_rest, t, h_dry)
+            source = zero
+            if i < c.collapse_cells:
+                source = source_lock
+            h1, q1, drive = stage_one_update(h_c, q_c, f_mass_left, f_mom_left,
                                              f_mass_right, f_mom_right, dt, dx, i, c.axisymmetric,
-                                             gravity_term, friction_term, h_dry,
-                                             collapse_source(members, c, m, i, dt))
+                                             gravity_term, friction_term, h_dry, source)
             h_stage[m, i] = h1
             q_stage[m, i] = q1
             drive_stage[m, i] = drive
-            f_mass_left = f_mass_right
-            f_mom_left = f_mom_right
             if i == n - 1:
                 outflow = f_mass_right
-        f_mass_left, f_mom_left = interface_flux(h_stage, q_stage, m, 0, n, h_dry, beta)
-        for i in range(n_active):
-            f_mass_right, f_mom_right = interface_flux(h_stage, q_stage, m, i + 1, n, h_dry, beta)
-            friction_term = stage_two_friction_term(members, c, m, i, h[m, i], q[m, i],
-                                                    h_stage[m, i], q_stage[m, i], t, h_dry)
-            h_new, q_new = stage_two_update(h[m, i], q[m, i], h_stage[m, i], drive_stage[m, i],
+            f_mass_left = f_mass_right
+            f_mom_left = f_mom_right
+            h_c = h_d
+            q_c = q_d
+            u_c = u_d
+            s_h_c = s_h_d
+            s_u_c = s_u_d
+            h_d = h_e
+            q_d = q_e
+            u_d = u_e
+            dh_cd = dh_de
+            du_cd = du_de
+            i = i + 1
+        # ---- stage two: fluxes from (h_stage, q_stage), update (h, q) in place
+        h_a, q_a = load_cell(h_stage, q_stage, m, -2, n)
+        h_b, q_b = load_cell(h_stage, q_stage, m, -1, n)
+        h_c, q_c = load_cell(h_stage, q_stage, m, 0, n)
+        h_d, q_d = load_cell(h_stage, q_stage, m, 1, n)
+        u_a = velocity(h_a, q_a, h_dry)
+        u_b = velocity(h_b, q_b, h_dry)
+        u_c = velocity(h_c, q_c, h_dry)
+        u_d = velocity(h_d, q_d, h_dry)
+        dh_bc = h_c - h_b
+        du_bc = u_c - u_b
+        dh_cd = h_d - h_c
+        du_cd = u_d - u_c
+        s_h_b = cell_slope(h_b - h_a, dh_bc)
+        s_u_b = cell_slope(u_b - u_a, du_bc)
+        s_h_c = cell_slope(dh_bc, dh_cd)
+        s_u_c = cell_slope(du_bc, du_cd)
+        f_mass_left, f_mom_left = window_face_flux(h_b, q_b, h_c, q_c, u_b, u_c, s_h_b, s_u_b,
+                                                   s_h_c, s_u_c, h_dry, beta)
+        f_mass_left = zero
+        i = int(0)
+        while i < n_active:
+            h_e, q_e = load_cell(h_stage, q_stage, m, i + 2, n)
+            u_e = velocity(h_e, q_e, h_dry)
+            dh_de = h_e - h_d
+            du_de = u_e - u_d
+            s_h_d = cell_slope(dh_cd, dh_de)
+            s_u_d = cell_slope(du_cd, du_de)
+            f_mass_right, f_mom_right = window_face_flux(h_c, q_c, h_d, q_d, u_c, u_d, s_h_c,
+                                                         s_u_c, s_h_d, s_u_d, h_dry, beta)
+            h_old = h[m, i]
+            q_old = q[m, i]
+            friction_term = friction_member
+            if uniform_friction == 0:
+                friction_term = stage_two_friction_term(members, c, m, i, h_old, q_old,
+                                                        h_c, q_c, t, h_dry)
+            source = zero
+            if i < c.collapse_cells:
+                source = source_lock
+            h_new, q_new = stage_two_update(h_old, q_old, h_c, drive_stage[m, i],
                                             f_mass_left, f_mom_left, f_mass_right, f_mom_right,
                                             dt, dx, i, c.axisymmetric, gravity_term,
-                                            friction_term, h_dry,
-                                            collapse_source(members, c, m, i, dt))
+                                            friction_term, h_dry, source)
             if i == n - 1:
                 outflow = half * dt * (outflow + f_mass_right) * outlet_area(n, dx, c.axisymmetric)
-            record_cell_update(members, c, m, i, n, h[m, i], h_new, q_new, h_dry, outflow)
+            record_cell_update(members, c, m, i, n, h_old, h_new, q_new, h_dry, outflow)
             h[m, i] = h_new
             q[m, i] = q_new
             f_mass_left = f_mass_right
             f_mom_left = f_mom_right
+            h_c = h_d
+            q_c = q_d
+            u_c = u_d
+            s_h_c = s_h_d
+            s_u_c = s_u_d
+            h_d = h_e
+            q_d = q_e
+            u_d = u_e
+            dh_cd = dh_de
+            du_cd = du_de
+            i = i + 1
         finish_member_step(members, m, c)
         if members.snapshot_pending[m] >= 0:
-            for i in range(n):
-                copy_snapshot_cell(h, q, snapshot_h, snapshot_q, members, m, i)
+            for k in range(n):
+                copy_snapshot_cell(h, q, snapshot_h, snapshot_q, members, m, k)
 
 
 # --------------------------------------------------------------------------- one thread per cell

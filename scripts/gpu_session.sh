@@ -15,7 +15,7 @@ nvidia-smi --query-gpu=name,memory.total,clocks.max.memory,clocks.max.sm --forma
 python3 -c "import jax; print(jax.__version__, jax.devices())" > "$w/jax.txt" 2>&1
 step pytest_cuda 90 python3 -m pytest -q -x tests -k cuda -p no:cacheprovider
 step gpu_check 150 python3 scripts/gpu_check.py --out "$w"
-step bench_steps 150 python3 -m slumpwarp.cli bench --device cuda --workload steps --json
+step bench_steps 150 python3 -m slumpwarp.cli bench --device cuda --workload steps --json ${BENCH_ARGS:-}
 step fig4_cli 70 python3 -m slumpwarp.cli run ensembles/fig4.toml --out /tmp/fig4.zarr --device cuda --overwrite
 step fig4_summary 20 python3 -m slumpwarp.cli summarize /tmp/fig4.zarr
 NCU=$(command -v ncu || ls /usr/local/cuda*/bin/ncu /opt/nvidia/nsight-compute/*/ncu 2>/dev/null | head -1)

@@ -10,10 +10,9 @@ Two launch shapes share every @wp.func below:
 * ``advance_members_serial`` -- one thread per member looping over its cells
   and over many steps per launch (fluxes carried from cell to cell). Fastest on
   the single-threaded CPU backend (see TOOLCHAIN.md, and docs/performance.md).
-* ``fused_stage_one_kernel`` / ``chunked_stage_two_kernel`` / ``finish_step_kernel``
-  -- one thread per cell (stage two: per CELLS_PER_THREAD cells, so that the
-  member's maxima are reduced in the thread), each computing its own two
-  interface fluxes (shape "cell"); three launches a step, no host synchronisation, recordable in a
+* ``fused_stage_one_kernel`` / ``fused_stage_two_kernel`` / ``finish_step_kernel``
+  -- one thread per cell, each computing its own two interface fluxes (shape
+  "cell"); three launches a step, no host synchronisation, recordable in a
   CUDA graph. For CUDA.
 * ``interface_flux_kernel`` + ``stage_one_kernel`` / ``stage_two_kernel`` --
   the same with fluxes computed once per interface and stored (shape
@@ -34,9 +33,6 @@ from .physics import (coulomb_friction, friction_threshold, gravity_impulse,
                       pouliquen_friction, rest_flux, shaped_wave_speed, velocity, wave_speed)
 
 # Member status codes (stored in the zarr store; see solver.Status).
-# Cells a thread of chunked_stage_two_kernel updates (its per-member maxima reduced locally).
-CELLS_PER_THREAD = wp.constant(8)
-
 RUNNING = wp.constant(0)
 ARRESTED = wp.constant(1)
 LEFT_CHUTE = wp.constant(2)
@@ -529,78 +525,43 @@ def finish_member_step(members: Members, m: int, c: StepConstants):
 @wp.func
 def record_cell_update(members: Members, c: StepConstants, m: int, i: int, n: int, h_old: Any,
                        h_new: Any, q_new: Any, h_dry: Any, outflow_step: Any):
-    """Per-member bookkeeping of a stage-two cell update, its maxima reduced at once."""
-    speed, q_abs, wet, moving, front = cell_update_record(members, c, m, i, n, h_old, h_new,
-                                                          q_new, h_dry, outflow_step)
-    reduce_into_member(members, m, speed, q_abs, wet, moving, front)
+    """Per-member reductions of a stage-two cell update (order-independent atomics).
+    ``outflow_step``: the mass that left through the chute end this step (last cell only).
 
-
-@wp.func
-def cell_update_record(members: Members, c: StepConstants, m: int, i: int, n: int, h_old: Any,
-                       h_new: Any, q_new: Any, h_dry: Any, outflow_step: Any):
-    """The bookkeeping of a stage-two cell update that is not a maximum over the member's
-    cells; returns those contributions (CFL speed, |q|, and the cell index or -1 for the
-    wet end, the moving end and the front), for reduce_into_member directly or after a
-    thread has reduced several cells. ``outflow_step``: the mass that left through the
-    chute end this step (last cell only)."""
+    Each atomic is skipped where a plain read shows it cannot change the value: within a
+    step the reductions only grow, so a stale read can cost an atomic but never lose one,
+    and the thousands of cells of one member no longer queue on one address (on CUDA the
+    stage-two kernel took 12x the time of stage one, ncu: docs/gpu)."""
     beta = type(h_new)(c.shape_factor)
     speed = wp.float64(0.0)
     if beta == type(h_new)(1.0):
         speed = wp.float64(wave_speed(h_new, q_new, h_dry))
     else:
         speed = wp.float64(shaped_wave_speed(h_new, q_new, h_dry, beta))
+    if speed > members.speed_next[m] or not wp.isfinite(speed):
+        wp.atomic_max(members.speed_next, m, speed)
+    q_abs = wp.float64(wp.abs(q_new))
+    if q_abs > members.q_abs_max[m] or not wp.isfinite(q_abs):
+        wp.atomic_max(members.q_abs_max, m, q_abs)
     if h_new < type(h_new)(0.0) or not wp.isfinite(h_new):
         wp.atomic_min(members.h_min, m, wp.float64(h_new))
-    wet = -1
-    if h_new > h_dry:
-        wet = i
+    if h_new > h_dry and i > members.wet_next[m]:
+        wp.atomic_max(members.wet_next, m, i)
     if i == 0:
         members.wall_changed[m] = wall_cell_changed(h_old, h_new, q_new)
     if h_new != h_old and members.depth_changed[m] == 0:
         members.depth_changed[m] = 1  # every writer writes 1: no race on the value
     if i == n - 1:
         members.outflow_step[m] = wp.float64(outflow_step)  # one thread per member: no race
-    moving = -1
-    front = -1
     if c.track_refailure != 0:
-        moving, front = record_refailure_cell(members, c, m, i, h_new, q_new, h_dry)
-    return speed, wp.float64(wp.abs(q_new)), wet, moving, front
-
-
-@wp.func
-def reduce_into_member(members: Members, m: int, speed: wp.float64, q_abs: wp.float64, wet: int,
-                       moving: int, front: int):
-    """Fold maxima into the member's reductions (order-independent atomics).
-
-    Each atomic is skipped where a plain read shows it cannot change the value: within a
-    step the reductions only grow, so a stale read can cost an atomic but never lose one.
-    A non-finite speed or |q| always goes through (the member then fails)."""
-    if speed > members.speed_next[m] or not wp.isfinite(speed):
-        wp.atomic_max(members.speed_next, m, speed)
-    if q_abs > members.q_abs_max[m] or not wp.isfinite(q_abs):
-        wp.atomic_max(members.q_abs_max, m, q_abs)
-    if wet > members.wet_next[m]:
-        wp.atomic_max(members.wet_next, m, wet)
-    if moving > members.moving_end[m]:
-        wp.atomic_max(members.moving_end, m, moving)
-    if front > members.front_next[m]:
-        wp.atomic_max(members.front_next, m, front)
-
-
-@wp.func
-def fold_maximum(running: wp.float64, value: wp.float64):
-    """max(running, value) that keeps a non-finite value once seen (for reduce_into_member)."""
-    if value > running or not wp.isfinite(value):
-        return value
-    return running
+        record_refailure_cell(members, c, m, i, h_new, q_new, h_dry)
 
 
 @wp.func
 def record_refailure_cell(members: Members, c: StepConstants, m: int, i: int, h_new: Any,
                           q_new: Any, h_dry: Any):
-    """The cell's rest/motion state after a step (integer atomics only, so the per-member
-    results do not depend on thread order); returns the cell's index or -1 for the moving
-    end and the front, the maxima that reduce_into_member takes."""
+    """The cell's rest/motion state after a step; integer atomics and min/max only, so the
+    per-member results do not depend on thread order."""
     t_end = members.t[m] + members.dt[m]
     state = members.cell_state[m, i]
     wet = h_new > h_dry
@@ -622,13 +583,10 @@ def record_refailure_cell(members: Members, c: StepConstants, m: int, i: int, h_
         state = CELL_DEPOSITED
         members.rest_start[m, i] = t_end
     members.cell_state[m, i] = state
-    moving_index = -1
-    if moving:
-        moving_index = i
-    front_index = -1
-    if h_new > type(h_new)(c.runout_threshold):
-        front_index = i
-    return moving_index, front_index
+    if moving and i > members.moving_end[m]:  # a plain read first, as in record_cell_update
+        wp.atomic_max(members.moving_end, m, i)
+    if h_new > type(h_new)(c.runout_threshold) and i > members.front_next[m]:
+        wp.atomic_max(members.front_next, m, i)
 
 
 @wp.func
@@ -870,8 +828,7 @@ def stage_two_cell(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
                    drive_stage: wp.array2d(dtype=Any),
                    members: Members, c: StepConstants, m: int, i: int, f_mass_left: Any,
                    f_mom_left: Any, f_mass_right: Any, f_mom_right: Any):
-    """Writes h, q of its own cell only (neighbours come from the stage arrays): safe in place.
-    Returns the cell's contributions to the member's maxima (see cell_update_record)."""
+    """Writes h, q of its own cell only (neighbours come from the stage arrays): safe in place."""
     zero = h[m, i] - h[m, i]
     h_dry = type(zero)(c.h_dry)
     dx = type(zero)(c.dx)
@@ -887,10 +844,9 @@ def stage_two_cell(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
     if i == n - 1:
         outflow = type(zero)(0.5) * dt * (type(zero)(members.outflow_step[m]) + f_mass_right) \
             * outlet_area(n, dx, c.axisymmetric)
-    record = cell_update_record(members, c, m, i, n, h[m, i], h_new, q_new, h_dry, outflow)
+    record_cell_update(members, c, m, i, n, h[m, i], h_new, q_new, h_dry, outflow)
     h[m, i] = h_new
     q[m, i] = q_new
-    return record
 
 
 @wp.func
@@ -920,37 +876,15 @@ def fused_stage_one_kernel(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
 
 
 @wp.kernel(enable_backward=False)
-def chunked_stage_two_kernel(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
-                             h_stage: wp.array2d(dtype=Any), q_stage: wp.array2d(dtype=Any),
-                             drive_stage: wp.array2d(dtype=Any), members: Members,
-                             c: StepConstants):
-    """Stage two, one thread per CELLS_PER_THREAD consecutive cells of a member: the same
-    per-cell work as one thread per cell, with the member's maxima reduced in the thread
-    first and folded in once. One thread per cell put every cell of a member on the same
-    few addresses (ncu on an H100: stage two 5.6-12x the time of stage one)."""
-    m, j = wp.tid()
-    if members.status[m] != RUNNING:
+def fused_stage_two_kernel(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
+                           h_stage: wp.array2d(dtype=Any), q_stage: wp.array2d(dtype=Any),
+                           drive_stage: wp.array2d(dtype=Any), members: Members, c: StepConstants):
+    m, i = wp.tid()
+    if cell_is_idle(members, c, m, i):
         return
-    n_active = active_cells(members, m, c)
-    speed = wp.float64(0.0)
-    q_abs = wp.float64(0.0)
-    wet = int(-1)
-    moving = int(-1)
-    front = int(-1)
-    for k in range(CELLS_PER_THREAD):
-        i = j * CELLS_PER_THREAD + k
-        if i < n_active:
-            f_mass_left, f_mom_left, f_mass_right, f_mom_right = cell_fluxes(h_stage, q_stage,
-                                                                             members, c, m, i)
-            s, qa, w, mv, fr = stage_two_cell(h, q, h_stage, q_stage, drive_stage, members, c,
-                                              m, i, f_mass_left, f_mom_left, f_mass_right,
-                                              f_mom_right)
-            speed = fold_maximum(speed, s)
-            q_abs = fold_maximum(q_abs, qa)
-            wet = wp.max(wet, w)
-            moving = wp.max(moving, mv)
-            front = wp.max(front, fr)
-    reduce_into_member(members, m, speed, q_abs, wet, moving, front)
+    f_mass_left, f_mom_left, f_mass_right, f_mom_right = cell_fluxes(h_stage, q_stage, members, c, m, i)
+    stage_two_cell(h, q, h_stage, q_stage, drive_stage, members, c, m, i,
+                   f_mass_left, f_mom_left, f_mass_right, f_mom_right)
 
 
 @wp.kernel(enable_backward=False)
@@ -988,10 +922,8 @@ def stage_two_kernel(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
     m, i = wp.tid()
     if cell_is_idle(members, c, m, i):
         return
-    speed, q_abs, wet, moving, front = stage_two_cell(
-        h, q, h_stage, q_stage, drive_stage, members, c, m, i,
-        f_mass[m, i], f_mom[m, i], f_mass[m, i + 1], f_mom[m, i + 1])
-    reduce_into_member(members, m, speed, q_abs, wet, moving, front)
+    stage_two_cell(h, q, h_stage, q_stage, drive_stage, members, c, m, i,
+                   f_mass[m, i], f_mom[m, i], f_mass[m, i + 1], f_mom[m, i + 1])
 
 
 @wp.kernel(enable_backward=False)
@@ -1019,7 +951,7 @@ def overload_kernels() -> None:
         wp.overload(advance_members_serial, {"h": a2, "q": a2, "h_stage": a2, "q_stage": a2,
                                              "drive_stage": a2, "snapshot_h": a3, "snapshot_q": a3,
                                              "members": Members, "c": StepConstants, "n_steps": int})
-        for fused in (fused_stage_one_kernel, chunked_stage_two_kernel):
+        for fused in (fused_stage_one_kernel, fused_stage_two_kernel):
             wp.overload(fused, {"h": a2, "q": a2, "h_stage": a2, "q_stage": a2,
                                 "drive_stage": a2, "members": Members, "c": StepConstants})
         wp.overload(interface_flux_kernel, {"h": a2, "q": a2, "f_mass": a2, "f_mom": a2,

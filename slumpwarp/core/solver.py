@@ -358,8 +358,7 @@ class SlumpSolver:
         if self.kernel_shape == "cell":
             stage = [self.h, self.q, self.h_stage, self.q_stage, self.drive_stage, ms, c]
             wp.launch(kernels.fused_stage_one_kernel, dim=(n, n_max), inputs=stage, device=d)
-            chunks = -(-n_max // int(kernels.CELLS_PER_THREAD))
-            wp.launch(kernels.chunked_stage_two_kernel, dim=(n, chunks), inputs=stage, device=d)
+            wp.launch(kernels.fused_stage_two_kernel, dim=(n, n_max), inputs=stage, device=d)
             wp.launch(kernels.finish_step_kernel, dim=n, inputs=[ms, c], device=d)
             self._launch_snapshot_copy()
             return

@@ -628,6 +628,33 @@ def window_face_flux(h_b: Any, q_b: Any, h_c: Any, q_c: Any, u_b: Any, u_c: Any,
     return f_mass, f_mom
 
 
+@wp.func
+def window_at_wall(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), m: int, n: int,
+                   h_dry: Any, beta: Any):
+    """The sliding window of advance_members_serial at the back wall: cells 0 (c) and 1 (d)
+    with their velocities, cell 0's limited slopes, the differences d - c, and the momentum
+    flux through the wall face (the same operations as interface_flux at i = 0)."""
+    h_a, q_a = load_cell(h, q, m, -2, n)
+    h_b, q_b = load_cell(h, q, m, -1, n)
+    h_c, q_c = load_cell(h, q, m, 0, n)
+    h_d, q_d = load_cell(h, q, m, 1, n)
+    u_a = velocity(h_a, q_a, h_dry)
+    u_b = velocity(h_b, q_b, h_dry)
+    u_c = velocity(h_c, q_c, h_dry)
+    u_d = velocity(h_d, q_d, h_dry)
+    dh_bc = h_c - h_b
+    du_bc = u_c - u_b
+    dh_cd = h_d - h_c
+    du_cd = u_d - u_c
+    s_h_b = cell_slope(h_b - h_a, dh_bc)
+    s_u_b = cell_slope(u_b - u_a, du_bc)
+    s_h_c = cell_slope(dh_bc, dh_cd)
+    s_u_c = cell_slope(du_bc, du_cd)
+    f_mass_wall, f_mom_wall = window_face_flux(h_b, q_b, h_c, q_c, u_b, u_c, s_h_b, s_u_b,
+                                               s_h_c, s_u_c, h_dry, beta)
+    return h_c, q_c, u_c, s_h_c, s_u_c, h_d, q_d, u_d, dh_cd, du_cd, f_mom_wall
+
+
 @wp.kernel(enable_backward=False)
 def advance_members_serial(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
                            h_stage: wp.array2d(dtype=Any), q_stage: wp.array2d(dtype=Any),
@@ -666,24 +693,8 @@ def advance_members_serial(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
             uniform_friction = 1
         friction_member = type(zero)(members.friction_term[m])
         # ---- stage one: from (h, q) to (h_stage, q_stage)
-        h_a, q_a = load_cell(h, q, m, -2, n)
-        h_b, q_b = load_cell(h, q, m, -1, n)
-        h_c, q_c = load_cell(h, q, m, 0, n)
-        h_d, q_d = load_cell(h, q, m, 1, n)
-        u_a = velocity(h_a, q_a, h_dry)
-        u_b = velocity(h_b, q_b, h_dry)
-        u_c = velocity(h_c, q_c, h_dry)
-        u_d = velocity(h_d, q_d, h_dry)
-        dh_bc = h_c - h_b
-        du_bc = u_c - u_b
-        dh_cd = h_d - h_c
-        du_cd = u_d - u_c
-        s_h_b = cell_slope(h_b - h_a, dh_bc)
-        s_u_b = cell_slope(u_b - u_a, du_bc)
-        s_h_c = cell_slope(dh_bc, dh_cd)
-        s_u_c = cell_slope(du_bc, du_cd)
-        f_mass_left, f_mom_left = window_face_flux(h_b, q_b, h_c, q_c, u_b, u_c, s_h_b, s_u_b,
-                                                   s_h_c, s_u_c, h_dry, beta)
+        (h_c, q_c, u_c, s_h_c, s_u_c, h_d, q_d, u_d, dh_cd, du_cd,
+         f_mom_left) = window_at_wall(h, q, m, n, h_dry, beta)
         f_mass_left = zero  # the back wall: no mass crosses it, exactly
         outflow = zero
         i = int(0)
@@ -726,25 +737,9 @@ def advance_members_serial(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
             du_cd = du_de
             i = i + 1
         # ---- stage two: fluxes from (h_stage, q_stage), update (h, q) in place
-        h_a, q_a = load_cell(h_stage, q_stage, m, -2, n)
-        h_b, q_b = load_cell(h_stage, q_stage, m, -1, n)
-        h_c, q_c = load_cell(h_stage, q_stage, m, 0, n)
-        h_d, q_d = load_cell(h_stage, q_stage, m, 1, n)
-        u_a = velocity(h_a, q_a, h_dry)
-        u_b = velocity(h_b, q_b, h_dry)
-        u_c = velocity(h_c, q_c, h_dry)
-        u_d = velocity(h_d, q_d, h_dry)
-        dh_bc = h_c - h_b
-        du_bc = u_c - u_b
-        dh_cd = h_d - h_c
-        du_cd = u_d - u_c
-        s_h_b = cell_slope(h_b - h_a, dh_bc)
-        s_u_b = cell_slope(u_b - u_a, du_bc)
-        s_h_c = cell_slope(dh_bc, dh_cd)
-        s_u_c = cell_slope(du_bc, du_cd)
-        f_mass_left, f_mom_left = window_face_flux(h_b, q_b, h_c, q_c, u_b, u_c, s_h_b, s_u_b,
-                                                   s_h_c, s_u_c, h_dry, beta)
-        f_mass_left = zero
+        (h_c, q_c, u_c, s_h_c, s_u_c, h_d, q_d, u_d, dh_cd, du_cd,
+         f_mom_left) = window_at_wall(h_stage, q_stage, m, n, h_dry, beta)
+        f_mass_left = zero  # the back wall
         i = int(0)
         while i < n_active:
             h_e, q_e = load_cell(h_stage, q_stage, m, i + 2, n)

@@ -425,11 +425,31 @@ def finish_refailure_step(members: Members, m: int, c: StepConstants, t: wp.floa
 @wp.func
 def finish_member_step(members: Members, m: int, c: StepConstants):
     """After a step: advance the clock, classify the member, choose its next dt."""
-    dt = members.dt[m]
-    t = members.t[m] + dt
+    t, step = advance_member_clock(members, m, c)
+    members.mass_out[m] = members.mass_out[m] + members.outflow_step[m]
+    record_wall_arrest(members, m, t)
+    if c.track_refailure != 0:
+        finish_refailure_step(members, m, c, t)
+    status, reason = rest_status(members, m, c, t)
+    status, reason = fault_or_limit_status(members, m, c, t, step, status, reason)
+    if c.track_refailure != 0 and status == ARRESTED and members.front_arrest_cell[m] < 0:
+        if members.front_rest_cell[m] >= 0:  # the front came to rest with the whole layer
+            members.front_arrest_cell[m] = members.front_rest_cell[m]
+            members.t_front_arrest[m] = members.front_rest_since[m]
+    members.status[m] = status
+    members.reason[m] = reason
+    members.wet_end[m] = members.wet_next[m]
+    members.dt[m] = next_time_step(members, m, c, t)
+    reset_member_reductions(members, m)
+
+
+@wp.func
+def advance_member_clock(members: Members, m: int, c: StepConstants):
+    """The time and step count at the end of the step (landing exactly on a snapshot time
+    where the step was shortened to reach it)."""
+    t = members.t[m] + members.dt[m]
     members.snapshot_pending[m] = -1
     if members.landing[m] == 1:
-        # the step was shortened to land on a snapshot time: land exactly on it
         k = members.next_snapshot[m]
         t = c.snapshot_times[k]
         members.snapshot_pending[m] = k
@@ -438,23 +458,29 @@ def finish_member_step(members: Members, m: int, c: StepConstants):
     members.t[m] = t
     step = members.step[m] + 1
     members.step[m] = step
-    speed = members.speed_next[m]
-    members.mass_out[m] = members.mass_out[m] + members.outflow_step[m]
-    status = RUNNING
-    reason = REASON_NONE
-    # Wall: the end of the last step in which the back-wall cell changed. Its
-    # velocity alone is not enough: a cell with q = 0 still drains into a moving
-    # neighbour, so the wall depth is final only once h stops changing too.
-    zero = wp.float64(0.0)
+    return t, step
+
+
+@wp.func
+def record_wall_arrest(members: Members, m: int, t: wp.float64):
+    """Wall: the end of the last step in which the back-wall cell changed. Its velocity
+    alone is not enough: a cell with q = 0 still drains into a moving neighbour, so the
+    wall depth is final only once h stops changing too (docs/numerics.md)."""
     if members.wall_changed[m] == 1:
         members.wall_moving[m] = 1
     elif members.wall_moving[m] == 1:
         members.wall_moving[m] = 0
         members.t_wall_arrest[m] = t
-    # A step that starts and ends with every cell exactly at rest leaves the
-    # state unchanged (no mass moves between resting cells): arrested for good.
-    if c.track_refailure != 0:
-        finish_refailure_step(members, m, c, t)
+
+
+@wp.func
+def rest_status(members: Members, m: int, c: StepConstants, t: wp.float64):
+    """(status, reason) from rest: ARRESTED once a step starts and ends with every cell
+    exactly at rest (no mass moves between resting cells: the state is final), or once no
+    depth has changed for steady_depth_time (REASON_NO_MASS_MOVING); else RUNNING."""
+    zero = wp.float64(0.0)
+    status = RUNNING
+    reason = REASON_NONE
     if members.q_abs_max[m] == zero and t >= members.hold_until[m]:
         if members.was_at_rest[m] == 1:
             status = ARRESTED
@@ -477,34 +503,38 @@ def finish_member_step(members: Members, m: int, c: StepConstants):
             reason = REASON_NO_MASS_MOVING
             members.t_stop[m] = members.depth_steady_since[m]
     members.depth_changed[m] = 0
+    return status, reason
+
+
+@wp.func
+def fault_or_limit_status(members: Members, m: int, c: StepConstants, t: wp.float64, step: int,
+                          status: int, reason: int):
+    """A numerical fault overrides everything; a running member may have lost all its mass
+    through the chute end or reached its time or step limit."""
+    speed = members.speed_next[m]
     if not wp.isfinite(speed) or not wp.isfinite(members.h_min[m]):
-        status = FAILED
-        reason = REASON_NOT_FINITE
-    elif members.h_min[m] < -c.h_dry:
-        status = FAILED
-        reason = REASON_NEGATIVE_DEPTH
-    elif speed > c.velocity_blowup:
-        status = FAILED
-        reason = REASON_VELOCITY_BLOWUP
-    elif status == RUNNING:
+        return FAILED, REASON_NOT_FINITE
+    if members.h_min[m] < -c.h_dry:
+        return FAILED, REASON_NEGATIVE_DEPTH
+    if speed > c.velocity_blowup:
+        return FAILED, REASON_VELOCITY_BLOWUP
+    if status == RUNNING:
         if members.mass_out[m] >= members.lock_mass[m] * wp.float64(1.0 - 1.0e-9):
-            status = LEFT_CHUTE
-            reason = REASON_ALL_MASS_LEFT
             members.t_stop[m] = t
-        elif t >= members.t_max[m] * wp.float64(1.0 - 1.0e-12):
-            status = LIMIT_REACHED
-            reason = REASON_TIME_LIMIT
-        elif step >= c.max_steps:
-            status = LIMIT_REACHED
-            reason = REASON_STEP_LIMIT
-    if c.track_refailure != 0 and status == ARRESTED and members.front_arrest_cell[m] < 0:
-        if members.front_rest_cell[m] >= 0:  # the front came to rest with the whole layer
-            members.front_arrest_cell[m] = members.front_rest_cell[m]
-            members.t_front_arrest[m] = members.front_rest_since[m]
-    members.status[m] = status
-    members.reason[m] = reason
-    members.wet_end[m] = members.wet_next[m]
-    dt_next = wp.min(c.cfl * c.dx / wp.max(speed, wp.float64(1.0e-30)), members.t_max[m] - t)
+            return LEFT_CHUTE, REASON_ALL_MASS_LEFT
+        if t >= members.t_max[m] * wp.float64(1.0 - 1.0e-12):
+            return LIMIT_REACHED, REASON_TIME_LIMIT
+        if step >= c.max_steps:
+            return LIMIT_REACHED, REASON_STEP_LIMIT
+    return status, reason
+
+
+@wp.func
+def next_time_step(members: Members, m: int, c: StepConstants, t: wp.float64):
+    """The member's CFL step from this step's largest wave speed, shortened to land on the
+    next snapshot time (flagged in members.landing) and not past t_max."""
+    dt_next = wp.min(c.cfl * c.dx / wp.max(members.speed_next[m], wp.float64(1.0e-30)),
+                     members.t_max[m] - t)
     if t < members.collapse_time[m]:
         # the source adds depth the CFL speed of this state does not see: bound the step by
         # the speed of the full lock (|u| + sqrt(h) <= 3 for h <= 1, u <= 2)
@@ -514,7 +544,12 @@ def finish_member_step(members: Members, m: int, c: StepConstants):
         if t + dt_next >= c.snapshot_times[k]:
             dt_next = c.snapshot_times[k] - t
             members.landing[m] = 1
-    members.dt[m] = dt_next
+    return dt_next
+
+
+@wp.func
+def reset_member_reductions(members: Members, m: int):
+    zero = wp.float64(0.0)
     members.speed_next[m] = zero
     members.q_abs_max[m] = zero
     members.h_min[m] = zero
@@ -655,6 +690,125 @@ def window_at_wall(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), m: int, n
     return h_c, q_c, u_c, s_h_c, s_u_c, h_d, q_d, u_d, dh_cd, du_cd, f_mom_wall
 
 
+@wp.func
+def serial_stage_one(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
+                      h_stage: wp.array2d(dtype=Any), q_stage: wp.array2d(dtype=Any),
+                      drive_stage: wp.array2d(dtype=Any), members: Members, c: StepConstants,
+                      m: int, n: int, n_active: int, dt: Any, t: wp.float64, source_lock: Any,
+                      uniform_friction: int, friction_member: Any):
+    """Stage one of advance_members_serial: one sweep from (h, q) to (h_stage, q_stage);
+    returns the stage-one mass flux through the chute end."""
+    zero = dt - dt
+    h_dry = type(dt)(c.h_dry)
+    dx = type(dt)(c.dx)
+    beta = type(dt)(c.shape_factor)
+    gravity_term = type(dt)(members.gravity_term[m])
+    (h_c, q_c, u_c, s_h_c, s_u_c, h_d, q_d, u_d, dh_cd, du_cd,
+     f_mom_left) = window_at_wall(h, q, m, n, h_dry, beta)
+    f_mass_left = zero  # the back wall: no mass crosses it, exactly
+    outflow = zero
+    i = int(0)
+    while i < n_active:
+        # window: cell i (c), i + 1 (d); load i + 2 (e)
+        h_e, q_e = load_cell(h, q, m, i + 2, n)
+        u_e = velocity(h_e, q_e, h_dry)
+        dh_de = h_e - h_d
+        du_de = u_e - u_d
+        s_h_d = cell_slope(dh_cd, dh_de)
+        s_u_d = cell_slope(du_cd, du_de)
+        f_mass_right, f_mom_right = window_face_flux(h_c, q_c, h_d, q_d, u_c, u_d, s_h_c,
+                                                     s_u_c, s_h_d, s_u_d, h_dry, beta)
+        friction_term = friction_member
+        if uniform_friction == 0:
+            at_rest = cell_at_rest(h_c, q_c, h_dry)
+            friction_term = cell_friction_term(members, c, m, i, h_c, q_c, at_rest, t, h_dry)
+        source = zero
+        if i < c.collapse_cells:
+            source = source_lock
+        h1, q1, drive = stage_one_update(h_c, q_c, f_mass_left, f_mom_left,
+                                         f_mass_right, f_mom_right, dt, dx, i, c.axisymmetric,
+                                         gravity_term, friction_term, h_dry, source)
+        h_stage[m, i] = h1
+        q_stage[m, i] = q1
+        drive_stage[m, i] = drive
+        if i == n - 1:
+            outflow = f_mass_right
+        f_mass_left = f_mass_right
+        f_mom_left = f_mom_right
+        h_c = h_d
+        q_c = q_d
+        u_c = u_d
+        s_h_c = s_h_d
+        s_u_c = s_u_d
+        h_d = h_e
+        q_d = q_e
+        u_d = u_e
+        dh_cd = dh_de
+        du_cd = du_de
+        i = i + 1
+    return outflow
+
+
+@wp.func
+def serial_stage_two(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
+                      h_stage: wp.array2d(dtype=Any), q_stage: wp.array2d(dtype=Any),
+                      drive_stage: wp.array2d(dtype=Any), members: Members, c: StepConstants,
+                      m: int, n: int, n_active: int, dt: Any, t: wp.float64, source_lock: Any,
+                      uniform_friction: int, friction_member: Any, outflow: Any):
+    """Stage two of advance_members_serial: fluxes from (h_stage, q_stage), (h, q) updated in
+    place and recorded (``outflow``: stage one's mass flux through the chute end)."""
+    half = type(dt)(0.5)
+    zero = dt - dt
+    h_dry = type(dt)(c.h_dry)
+    dx = type(dt)(c.dx)
+    beta = type(dt)(c.shape_factor)
+    gravity_term = type(dt)(members.gravity_term[m])
+    (h_c, q_c, u_c, s_h_c, s_u_c, h_d, q_d, u_d, dh_cd, du_cd,
+     f_mom_left) = window_at_wall(h_stage, q_stage, m, n, h_dry, beta)
+    f_mass_left = zero  # the back wall
+    i = int(0)
+    while i < n_active:
+        h_e, q_e = load_cell(h_stage, q_stage, m, i + 2, n)
+        u_e = velocity(h_e, q_e, h_dry)
+        dh_de = h_e - h_d
+        du_de = u_e - u_d
+        s_h_d = cell_slope(dh_cd, dh_de)
+        s_u_d = cell_slope(du_cd, du_de)
+        f_mass_right, f_mom_right = window_face_flux(h_c, q_c, h_d, q_d, u_c, u_d, s_h_c,
+                                                     s_u_c, s_h_d, s_u_d, h_dry, beta)
+        h_old = h[m, i]
+        q_old = q[m, i]
+        friction_term = friction_member
+        if uniform_friction == 0:
+            friction_term = stage_two_friction_term(members, c, m, i, h_old, q_old,
+                                                    h_c, q_c, t, h_dry)
+        source = zero
+        if i < c.collapse_cells:
+            source = source_lock
+        h_new, q_new = stage_two_update(h_old, q_old, h_c, drive_stage[m, i],
+                                        f_mass_left, f_mom_left, f_mass_right, f_mom_right,
+                                        dt, dx, i, c.axisymmetric, gravity_term,
+                                        friction_term, h_dry, source)
+        if i == n - 1:
+            outflow = half * dt * (outflow + f_mass_right) * outlet_area(n, dx, c.axisymmetric)
+        record_cell_update(members, c, m, i, n, h_old, h_new, q_new, h_dry, outflow)
+        h[m, i] = h_new
+        q[m, i] = q_new
+        f_mass_left = f_mass_right
+        f_mom_left = f_mom_right
+        h_c = h_d
+        q_c = q_d
+        u_c = u_d
+        s_h_c = s_h_d
+        s_u_c = s_u_d
+        h_d = h_e
+        q_d = q_e
+        u_d = u_e
+        dh_cd = dh_de
+        du_cd = du_de
+        i = i + 1
+
+
 @wp.kernel(enable_backward=False)
 def advance_members_serial(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
                            h_stage: wp.array2d(dtype=Any), q_stage: wp.array2d(dtype=Any),
@@ -670,11 +824,6 @@ def advance_members_serial(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
     compiler treat the index as an induction variable (TOOLCHAIN.md)."""
     m = wp.tid()
     zero = h[m, 0] - h[m, 0]
-    half = type(zero)(0.5)
-    h_dry = type(zero)(c.h_dry)
-    dx = type(zero)(c.dx)
-    beta = type(zero)(c.shape_factor)
-    gravity_term = type(zero)(members.gravity_term[m])
     n = members.n_cells[m]
     step_count = int(0)
     while step_count < n_steps:
@@ -692,95 +841,10 @@ def advance_members_serial(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
         if c.friction_law == LAW_COULOMB and c.has_field == 0 and c.n_slip_max == 0:
             uniform_friction = 1
         friction_member = type(zero)(members.friction_term[m])
-        # ---- stage one: from (h, q) to (h_stage, q_stage)
-        (h_c, q_c, u_c, s_h_c, s_u_c, h_d, q_d, u_d, dh_cd, du_cd,
-         f_mom_left) = window_at_wall(h, q, m, n, h_dry, beta)
-        f_mass_left = zero  # the back wall: no mass crosses it, exactly
-        outflow = zero
-        i = int(0)
-        while i < n_active:
-            # window: cell i (c), i + 1 (d); load i + 2 (e)
-            h_e, q_e = load_cell(h, q, m, i + 2, n)
-            u_e = velocity(h_e, q_e, h_dry)
-            dh_de = h_e - h_d
-            du_de = u_e - u_d
-            s_h_d = cell_slope(dh_cd, dh_de)
-            s_u_d = cell_slope(du_cd, du_de)
-            f_mass_right, f_mom_right = window_face_flux(h_c, q_c, h_d, q_d, u_c, u_d, s_h_c,
-                                                         s_u_c, s_h_d, s_u_d, h_dry, beta)
-            friction_term = friction_member
-            if uniform_friction == 0:
-                at_rest = cell_at_rest(h_c, q_c, h_dry)
-                friction_term = cell_friction_term(members, c, m, i, h_c, q_c, at_rest, t, h_dry)
-            source = zero
-            if i < c.collapse_cells:
-                source = source_lock
-            h1, q1, drive = stage_one_update(h_c, q_c, f_mass_left, f_mom_left,
-                                             f_mass_right, f_mom_right, dt, dx, i, c.axisymmetric,
-                                             gravity_term, friction_term, h_dry, source)
-            h_stage[m, i] = h1
-            q_stage[m, i] = q1
-            drive_stage[m, i] = drive
-            if i == n - 1:
-                outflow = f_mass_right
-            f_mass_left = f_mass_right
-            f_mom_left = f_mom_right
-            h_c = h_d
-            q_c = q_d
-            u_c = u_d
-            s_h_c = s_h_d
-            s_u_c = s_u_d
-            h_d = h_e
-            q_d = q_e
-            u_d = u_e
-            dh_cd = dh_de
-            du_cd = du_de
-            i = i + 1
-        # ---- stage two: fluxes from (h_stage, q_stage), update (h, q) in place
-        (h_c, q_c, u_c, s_h_c, s_u_c, h_d, q_d, u_d, dh_cd, du_cd,
-         f_mom_left) = window_at_wall(h_stage, q_stage, m, n, h_dry, beta)
-        f_mass_left = zero  # the back wall
-        i = int(0)
-        while i < n_active:
-            h_e, q_e = load_cell(h_stage, q_stage, m, i + 2, n)
-            u_e = velocity(h_e, q_e, h_dry)
-            dh_de = h_e - h_d
-            du_de = u_e - u_d
-            s_h_d = cell_slope(dh_cd, dh_de)
-            s_u_d = cell_slope(du_cd, du_de)
-            f_mass_right, f_mom_right = window_face_flux(h_c, q_c, h_d, q_d, u_c, u_d, s_h_c,
-                                                         s_u_c, s_h_d, s_u_d, h_dry, beta)
-            h_old = h[m, i]
-            q_old = q[m, i]
-            friction_term = friction_member
-            if uniform_friction == 0:
-                friction_term = stage_two_friction_term(members, c, m, i, h_old, q_old,
-                                                        h_c, q_c, t, h_dry)
-            source = zero
-            if i < c.collapse_cells:
-                source = source_lock
-            h_new, q_new = stage_two_update(h_old, q_old, h_c, drive_stage[m, i],
-                                            f_mass_left, f_mom_left, f_mass_right, f_mom_right,
-                                            dt, dx, i, c.axisymmetric, gravity_term,
-                                            friction_term, h_dry, source)
-            if i == n - 1:
-                outflow = half * dt * (outflow + f_mass_right) * outlet_area(n, dx, c.axisymmetric)
-            record_cell_update(members, c, m, i, n, h_old, h_new, q_new, h_dry, outflow)
-            h[m, i] = h_new
-            q[m, i] = q_new
-            f_mass_left = f_mass_right
-            f_mom_left = f_mom_right
-            h_c = h_d
-            q_c = q_d
-            u_c = u_d
-            s_h_c = s_h_d
-            s_u_c = s_u_d
-            h_d = h_e
-            q_d = q_e
-            u_d = u_e
-            dh_cd = dh_de
-            du_cd = du_de
-            i = i + 1
+        outflow = serial_stage_one(h, q, h_stage, q_stage, drive_stage, members, c, m, n, n_active,
+                                   dt, t, source_lock, uniform_friction, friction_member)
+        serial_stage_two(h, q, h_stage, q_stage, drive_stage, members, c, m, n, n_active, dt, t,
+                         source_lock, uniform_friction, friction_member, outflow)
         finish_member_step(members, m, c)
         if members.snapshot_pending[m] >= 0:
             for k in range(n):

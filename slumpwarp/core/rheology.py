@@ -84,6 +84,7 @@ FieldCovariance = Literal["exponential", "gaussian"]
 FRICTION_LAW_CODES: dict[str, int] = {"coulomb": 0, "static_dynamic": 1, "mu_i": 2, "pouliquen": 3,
                                       "hysteresis": 4}
 FIELD_COVARIANCE_CODES: dict[str, int] = {"exponential": 0, "gaussian": 1}
+DEFAULT_SMALLEST_SCALE_FRACTION = 0.1  # BedFriction.smallest_scale when not given: length / 10
 
 # Literature defaults (labelled as such; not measured for Table I's materials).
 JOP_MU_S_DEG = 20.9  # Jop, Forterre & Pouliquen (2005), glass beads
@@ -262,7 +263,11 @@ class BedFriction:
 
     xi: stationary, zero-mean, unit-variance Gaussian field with correlation
     exp(-r / length) ("exponential") or exp(-(r / length)^2) ("gaussian"); ``length``
-    in lock lengths (dimensionless). ``scale``: S = x0 / (K h0), turning tan(delta) into
+    in lock lengths (dimensionless). ``smallest_scale`` (lock lengths, <= length): the spacing
+    of the fixed reference grid the field is drawn on (its smallest length scale; default
+    None: length / 10; the ensemble's default is 5 grain diameters of the case's material);
+    a solver cell gets the field's average over the cell, so the bed is the same function at
+    any resolution (slumpwarp.core.friction_fields). ``scale``: S = x0 / (K h0), turning tan(delta) into
     the friction number. The field is stored as the increment
     S (tan delta(x) - tan delta_mean) added to the member's friction_term (and static
     threshold), so std = 0 gives exactly the core solver. Member k draws its field from
@@ -291,6 +296,7 @@ class BedFriction:
     slip_window: np.ndarray = 0.0
     max_slip_events: int = 8
     events: np.ndarray | None = None
+    smallest_scale: np.ndarray | None = None
 
     def __post_init__(self):
         names = ("std_deg", "length", "delta_mean_deg", "scale", "slip_rate", "slip_size",
@@ -305,6 +311,13 @@ class BedFriction:
             if a.size not in (1, n):
                 raise ParameterError(f"{k} has {a.size} values; expected 1 or {n}")
             object.__setattr__(self, k, np.broadcast_to(a, (n,)).copy())
+        if self.smallest_scale is None:
+            scale = arrays["length"] * DEFAULT_SMALLEST_SCALE_FRACTION
+        else:
+            scale = np.atleast_1d(np.asarray(self.smallest_scale, dtype=float))
+            if scale.size not in (1, n):
+                raise ParameterError(f"smallest_scale has {scale.size} values; expected 1 or {n}")
+        object.__setattr__(self, "smallest_scale", np.broadcast_to(scale, (n,)).copy())
         index = np.arange(n) if self.member_index is None else np.atleast_1d(
             np.asarray(self.member_index, dtype=np.int64))
         if index.size != n or np.any(index < 0) or np.any(index >= 2**31):
@@ -317,6 +330,12 @@ class BedFriction:
             raise ParameterError(f"seed = {self.seed!r} must be an integer in [0, 2^31)")
         check_range("std_deg", self.std_deg, 0.0, 30.0, low_open=False, unit="degrees")
         check_range("length", self.length, 0.0, None, unit="lock lengths")
+        check_range("smallest_scale", self.smallest_scale, 0.0, None, unit="lock lengths")
+        above = self.smallest_scale > self.length * (1 + 1e-12)
+        if np.any(above):
+            k = int(np.argmax(above))
+            raise ParameterError(f"smallest_scale = {self.smallest_scale[k]:g} exceeds the correlation length "
+                                 f"{self.length[k]:g} (lock lengths, member {k}); allowed: (0, length]")
         check_range("delta_mean_deg", self.delta_mean_deg, 0.0, 90.0, unit="degrees")
         check_range("scale", self.scale, 0.0, None)
         check_range("slip_rate", self.slip_rate, 0.0, None, low_open=False)

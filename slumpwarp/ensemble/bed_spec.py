@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ..core.parameters import ParameterError
+from ..core.parameters import MATERIALS, ParameterError
 from ..core.rheology import FIELD_COVARIANCE_CODES
 from .distributions import Fixed, parse_distribution
 from .distributions import check_keys as _check_keys
@@ -20,6 +20,11 @@ BED_INPUTS = {
     "slip_drop_deg": ("bed_slip_drop_deg", "degree", "drop of the bed friction angle in a slip"),
     "slip_window": ("bed_slip_window", "s", "slip events arrive in [0, slip_window]"),
 }
+# bed.smallest_scale: the spacing of the reference grid the field is drawn on [m], a plain
+# number (not sampled; recorded in the stored ensemble text). Default: this many grain
+# diameters of the case's material (Table I), e.g. 1.75 mm for ballotini 350 um.
+DEFAULT_SMALLEST_SCALE_GRAINS = 5.0
+SMALLEST_SCALE_MAX_M = 1.0
 BED_SLIP_KEYS = ("slip_rate", "slip_size", "slip_duration", "slip_drop_deg", "slip_window")
 BED_RANGES = {"std_deg": (0.0, 30.0, False), "length": (0.0, None, True), "slip_rate": (0.0, None, False),
               "slip_size": (0.0, None, True), "slip_duration": (0.0, None, True),
@@ -34,14 +39,20 @@ class BedSpec:
 
     covariance: str
     inputs: dict  # BED_INPUTS key -> Distribution
+    smallest_scale: float | None = None  # m; None: DEFAULT_SMALLEST_SCALE_GRAINS grain diameters
 
     @property
     def has_slips(self) -> bool:
         return "slip_rate" in self.inputs
 
+    def smallest_scale_m(self, material: str) -> float:
+        """The reference-grid spacing [m] for a case of ``material``."""
+        if self.smallest_scale is not None:
+            return float(self.smallest_scale)
+        return DEFAULT_SMALLEST_SCALE_GRAINS * MATERIALS[material].diameter_um * 1e-6
 
 
-BED_KEYS = ("covariance",) + tuple(BED_INPUTS)
+BED_KEYS = ("covariance", "smallest_scale") + tuple(BED_INPUTS)
 
 
 def _parse_bed(where: str, table) -> BedSpec:
@@ -72,4 +83,17 @@ def _parse_bed(where: str, table) -> BedSpec:
                 allowed = f"{'(' if low_open else '['}{low:g}, {'inf' if high is None else f'{high:g}'}]"
                 raise ParameterError(f"{where}bed.{key} = {v:g} is outside the allowed range {allowed}")
         inputs[key] = dist
-    return BedSpec(covariance=covariance, inputs=inputs)
+    smallest = table.get("smallest_scale")
+    if smallest is not None:
+        if isinstance(smallest, bool) or not isinstance(smallest, (int, float)):
+            raise ParameterError(f"{where}bed.smallest_scale = {smallest!r} must be a number of metres in "
+                                 f"(0, {SMALLEST_SCALE_MAX_M:g}] (not a distribution)")
+        smallest = float(smallest)
+        if not 0.0 < smallest <= SMALLEST_SCALE_MAX_M:
+            raise ParameterError(f"{where}bed.smallest_scale = {smallest:g} is outside the allowed range "
+                                 f"(0, {SMALLEST_SCALE_MAX_M:g}] m")
+        length = inputs["length"]
+        if isinstance(length, Fixed) and smallest > length.value:
+            raise ParameterError(f"{where}bed.smallest_scale = {smallest:g} is outside the allowed range "
+                                 f"(0, length = {length.value:g}] m (the correlation length)")
+    return BedSpec(covariance=covariance, inputs=inputs, smallest_scale=smallest)

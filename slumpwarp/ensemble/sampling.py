@@ -19,7 +19,7 @@ import numpy as np
 from ..core.parameters import GRAVITY, MemberParameters, ParameterError, earth_pressure_coefficient, eps_cubed
 from ..core.rheology import (EDWARDS_KAPPA, FIELD_COVARIANCE_CODES, BedFriction, ClosureParameters, Rheology,
                              collapse_time_free_fall)
-from .bed_spec import BED_INPUTS, BED_RANGES
+from .bed_spec import BED_INPUTS, BED_RANGES, DEFAULT_SMALLEST_SCALE_GRAINS
 from .closure_spec import _RATE_LAWS, CLOSURE_INPUTS
 from .columns import COLUMNS, N_UNIFORMS
 from .spec import CaseSpec, EnsembleSpec
@@ -292,7 +292,17 @@ def solve_inputs(spec: EnsembleSpec, inputs: dict, member_index, t_max=None) -> 
                          slip_duration=pick("bed_slip_duration", 1 / T, 1.0),
                          slip_drop_deg=pick("bed_slip_drop_deg", 1.0, 0.0),
                          slip_window=pick("bed_slip_window", 1 / T, 0.0))
+        smallest = np.array([spec.cases[c].bed.smallest_scale_m(spec.cases[c].material) for c in case])
+        short = smallest > inputs["bed_length"] * (1 + 1e-12)
+        if np.any(short):
+            k = int(np.argmax(short))
+            c = spec.cases[int(case[k])]
+            raise ParameterError(f"case {c.name!r}: bed.smallest_scale = {smallest[k]:g} m exceeds the sampled "
+                                 f"correlation length bed.length = {inputs['bed_length'][k]:g} m; allowed range "
+                                 f"(0, length]: set bed.smallest_scale (default {DEFAULT_SMALLEST_SCALE_GRAINS:g} "
+                                 "grain diameters) or lengthen bed.length")
         bed = BedFriction(std_deg=inputs["bed_std_deg"], length=inputs["bed_length"] / x0,
+                          smallest_scale=smallest / x0,
                           delta_mean_deg=base, scale=S, covariance=covariance, seed=int(spec.seed),
                           member_index=np.asarray(member_index, dtype=np.int64), **slips)
     return SolveInputs(members=members, rheology=variant.rheology, closure=closure, bed=bed)

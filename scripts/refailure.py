@@ -29,7 +29,30 @@ SIGMAS = (0.0, 0.25, 0.5, 1.0)  # degrees
 LENGTHS = (0.02, 0.1)  # m
 GAPS = (0.0, 0.5)  # delta_s - delta, degrees
 SEED = 7
+SMALLEST_SCALE = 5 * 350e-6  # m: the bed field's smallest length scale, 5 grain diameters (issue 16)
 MIN_REST = 5.0  # time units (x0 / U = 0.14 s) at rest before a cell counts as deposited
+
+
+BED_MODEL = [
+    "## The bed model (issue 16, item 1)",
+    "",
+    "δ(x) is one function of position along the chute, the same at every `cells_per_lock`."
+    " ξ is drawn on a fixed reference grid starting at the back wall, of spacing ℓmin (the"
+    " field's smallest length scale; `BedFriction.smallest_scale`, ensemble key"
+    " `bed.smallest_scale` in metres, default 5 grain diameters of the case's material, Table I:"
+    " 1.75 mm for 350 µm ballotini), piecewise constant on it: an AR(1) chain"
+    " ξ_j = a ξ_{j−1} + (1 − a²)^½ η_j with a = exp(−ℓmin/l) for the exponential covariance"
+    " exp(−r/l), or white noise convolved with a Gaussian kernel for exp(−(r/l)²). η_j comes"
+    " from (seed, global member index, j) only, so a member's function depends on (seed, member,"
+    " l, ℓmin) and never on the batch or the grid. A solver cell holds the exact average over"
+    " the cell of S (tan δ(x) − tan δ̄) (the friction number the momentum balance integrates;"
+    " `unit_field` gives the cell averages of ξ). A coarse cell is therefore the mean of the"
+    " finer cells it contains, to round-off (tests/test_bed_field_grid.py checks 20/40/80/160"
+    " cells per lock); cells coarser than l see a smoothed bed (the variance of the average),"
+    " cells finer than ℓmin resolve the same steps ever more finely. σ = 0 gives an increment"
+    " of exactly 0, the core solver bit for bit. Before issue 16 the field was drawn per cell"
+    " (ℓmin = dx), so refining the grid multiplied and shrank the weak patches.",
+]
 
 
 def run(members_per_setting: int, cells: int):
@@ -45,7 +68,8 @@ def run(members_per_setting: int, cells: int):
                                members.t_max * 3)
     S = case.lock_length / (case.K * case.lock_height)
     bed = BedFriction(std_deg=sigma, length=length, delta_mean_deg=case.delta_deg, scale=S,
-                      covariance="exponential", seed=SEED, member_index=np.arange(n))
+                      covariance="exponential", seed=SEED, member_index=np.arange(n),
+                      smallest_scale=SMALLEST_SCALE / case.lock_length)
     closure = ClosureParameters.static_dynamic(S, np.full(n, case.delta_deg), case.delta_deg + gap)
     start = time.perf_counter()
     r = solve(members, Numerics(cells_per_lock=cells), device="cpu",
@@ -113,6 +137,8 @@ def main(argv=None) -> None:
         f" δ̄ = 19°, φ = 22.5° (Table I), ε = {case.eps:.3f}. Bed: δ(x) = δ̄ + σ ξ(x), ξ with"
         " exponential covariance exp(−r/l), one field per member (seed 7, global member index);"
         " friction law static_dynamic (material at rest needs tan(δ(x) + δs − δ)).",
+        "",
+        *BED_MODEL,
         "",
         f"Refailure = a deposited cell (at rest ≥ {MIN_REST:g} time units after moving) moving again; runout"
         " extension = final threshold runout − runout_first_arrest, the threshold runout when the"

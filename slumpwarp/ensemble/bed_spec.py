@@ -35,7 +35,9 @@ BED_RANGES = {"std_deg": (0.0, 30.0, False), "length": (0.0, None, True), "slip_
 class BedSpec:
     """A case's ``bed`` table: a stochastic bed-friction field delta(x) = delta + sigma xi(x)
     (one field per member, from the ensemble seed and the member's global index) and,
-    optionally, slip events. Distributions of the dimensional inputs (m, s, degrees)."""
+    optionally, slip events. Distributions of the dimensional inputs (m, s, degrees);
+    ``smallest_scale`` [m], a plain number: the spacing of the reference grid the field is
+    drawn on (None: DEFAULT_SMALLEST_SCALE_GRAINS grain diameters of the case's material)."""
 
     covariance: str
     inputs: dict  # BED_INPUTS key -> Distribution

@@ -7,7 +7,9 @@
     figures.save_figure(fig, "out/fig4")               # out/fig4.png and out/fig4.pdf
 
 ``statistics`` and ``profiles`` compute (never plot); ``figures`` plots (never
-computes from the store). See docs/analysis.md.
+computes from the store). ``posterior``: the summaries and figures of a posterior store
+(``slumpwarp calibrate``), from the arrays that ``calibration.read_posterior`` returns (it does
+not import ``calibration``; docs/calibration.md). See docs/analysis.md.
 
 May import ``slumpwarp.core``, ``slumpwarp.theory`` and ``slumpwarp.ensemble``; never ``cli``.
 """

@@ -149,8 +149,26 @@ def _client(address: str | None):
     return Client(address, timeout=f"{4 * SCHEDULER_CONNECT_TIMEOUT_S:g}s")
 
 
+def _posterior_store(path: str):
+    """The arrays and attrs of a posterior store (``slumpwarp calibrate``), or None for any
+    other path: summarize and figures dispatch on the store's ``kind`` attr."""
+    try:
+        attrs = json.loads((Path(path) / "zarr.json").read_text()).get("attributes", {})
+    except (OSError, ValueError):
+        return None
+    if attrs.get("kind") != "slumpwarp-posterior":
+        return None
+    from ..calibration import read_posterior
+    return read_posterior(path)
+
+
 def summarize_command(args) -> int:
-    from ..analysis import statistics
+    from ..analysis import posterior, statistics
+    post = _posterior_store(args.store)
+    if post is not None:  # docs/calibration.md
+        s = posterior.posterior_summary(post, store=args.store)
+        sys.stdout.write(posterior.summary_json(s) + "\n" if args.json else posterior.format_posterior_summary(s))
+        return 0
     ds = _open(args.store, args.exclude_damaged)
     client = _client(args.scheduler)
     try:
@@ -225,8 +243,13 @@ def _check_outdir(outdir: str) -> None:
 
 
 def figures_command(args) -> int:
-    from ..analysis import report
+    from ..analysis import posterior, report
     _check_outdir(args.outdir)
+    post = _posterior_store(args.store)
+    if post is not None:  # docs/calibration.md
+        for stem in posterior.write_posterior_figures(post, args.outdir):
+            print(f"{stem}.png, .pdf, .json (plotted values)")
+        return 0
     ds = _open(args.store, args.exclude_damaged)
     t0 = time.perf_counter()
     client = _client(args.scheduler)

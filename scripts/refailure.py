@@ -55,6 +55,32 @@ BED_MODEL = [
 ]
 
 
+def bed_grid_lines(members: int = 256) -> list[str]:
+    """The bed alone against the grid: weak patches (delta(x) < theta = delta - 2 sigma, here
+    sigma = 0.5 deg, l = 0.02 m) of the same members' cell-averaged fields, x0 = 0.1 m."""
+    from slumpwarp.core.friction_fields import unit_field
+    x0, ds = 0.1, SMALLEST_SCALE / 0.1
+    lines = [f"Weak patches (cells with δ < θ = δ̄ − 2σ, σ = 0.5°, l = 0.02 m, ℓmin = 1.75 mm) of the same"
+             f" {members} members' beds, chute 60 x0, x0 = 0.1 m:", "",
+             "| cells/lock | exponential: weak fraction | patches per x0 | mean patch [cm] |"
+             " gaussian: weak fraction | patches per x0 | mean patch [cm] |", "|---|---|---|---|---|---|---|"]
+    rows = {}
+    for cov in ("exponential", "gaussian"):
+        bed = BedFriction(std_deg=0.5, length=0.02 / x0, delta_mean_deg=19.0, scale=1.0, seed=SEED,
+                          covariance=cov, member_index=np.arange(members), smallest_scale=ds)
+        for c in (10, 20, 40, 80, 160, 640):
+            weak = unit_field(bed, 60 * c, 1.0 / c).numpy() < -2.0
+            starts = (np.sum(weak[:, 1:] & ~weak[:, :-1], axis=1) + weak[:, 0]).mean()
+            rows.setdefault(c, []).append(f"{weak.mean():.4f} | {starts / 60:.3f} | "
+                                          f"{weak.sum(1).mean() / starts / c * x0 * 100:.2f}")
+    lines += [f"| {c} | {' | '.join(v)} |" for c, v in rows.items()]
+    lines += ["", "The bed now has a limit: the exponential field (rough down to ℓmin) converges once"
+              " dx ≤ ℓmin (160 cells/lock here), the Gaussian one by 40. With the earlier per-cell"
+              " field the patches per x0 grew without limit (issue 16: 0.16 → 0.59 from 10 to 80"
+              " cells/lock, patches 1.3 → 0.38 cm)."]
+    return lines
+
+
 def run(members_per_setting: int, cells: int):
     case = SlumpCase.from_material("ballotini-350", 18.0, area=0.005, aspect_ratio=0.5,
                                    chute_length=6.0)
@@ -140,6 +166,17 @@ def main(argv=None) -> None:
         "",
         *BED_MODEL,
         "",
+        *bed_grid_lines(),
+        "",
+        "Refailure as counted below still grows with the resolution on these converged beds:"
+        " `scripts/refailure_grid.py 64 10,20,40,80` (the same 64 members, σ = 0.5°, l = 0.02 m,"
+        " δs = δ, CPU, about 8 minutes) gave P(refailure) 0.72 / 0.95 / 0.98 / 1.00 and mean events"
+        " per member 8.8 / 16 / 26 / 30 at 10 / 20 / 40 / 80 cells/lock: the count includes the"
+        " primary slump's pauses and grain-thin films (issue 16, item 2), so the table below is"
+        " a 10-cells-per-lock snapshot, not a converged statistic.",
+        "",
+        "## Refailure statistics",
+        "",
         f"Refailure = a deposited cell (at rest ≥ {MIN_REST:g} time units after moving) moving again; runout"
         " extension = final threshold runout − runout_first_arrest, the threshold runout when the"
         " front cell (last cell deeper than 10⁻³ h0) first stayed put for the same rest time with"
@@ -165,9 +202,11 @@ def main(argv=None) -> None:
         "",
         "## Reading the table (and its limits)",
         "",
-        "* σ = 0 never refails (the smooth-bed deposit of the core model), nor does σ = 0.25° once"
-        " δs − δ = 0.5° holds the deposit: static friction above the dynamic value suppresses"
-        " refailure.",
+        "* σ = 0 never refails (the smooth-bed deposit of the core model); σ = 0.25° rarely or never"
+        " does (δ(x) < θ needs ξ < −4), and static friction above the dynamic value (δs − δ = 0.5°)"
+        " suppresses refailure further.",
+        "* The diagnosis in the next bullet (its member counts) was made with the earlier per-cell"
+        " bed field of issue 7, before the bed became grid-independent; the mechanism is unchanged.",
         "* From σ = 0.5° (δ̄ − θ = 1° = 2σ, so a few percent of the bed has δ(x) < θ) most"
         " members refail, repeatedly (events/member). Members that did not arrest used to be"
         " most of them (11 of 12 at σ = 0.5°, l = 0.02 m, δs − δ = 0): diagnosed from"

@@ -15,7 +15,7 @@ Everything here takes the arrays and attrs of the store as a dict (what
 ``slumpwarp.calibration.read_posterior`` returns; this layer does not import ``calibration``).
 Weighted statistics: the members with a finite value and a positive weight, the weights
 renormalised; sd is the weighted population sd; quantiles are the left-continuous inverse of
-the weighted CDF by the midpoint rule, as in ``calibration.sampler.weighted_quantile``. The
+the weighted CDF by the midpoint rule, as in ``ensemble.distributions.weighted_quantile``. The
 prior is drawn from ``PRIOR_DRAWS`` seeded samples of the independent normal priors (eps of
 each experiment computed from them with K of eq. 2.11); eps's prior density is a histogram
 of those draws.
@@ -31,6 +31,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
 from ..core.parameters import earth_pressure_coefficient, eps_cubed
+from ..ensemble.distributions import weighted_quantile
 from .figures import _figure, _jsonable, save_figure, styled
 
 KIND = "slumpwarp-posterior"
@@ -44,14 +45,6 @@ PRIOR_SEED = 0
 OBSERVABLES = ("h_inf_m", "runout_m")
 LABELS = {"delta_deg": r"$\delta$ [deg]", "phi_deg": r"$\phi$ [deg]", "h_inf_m": r"$h_\infty$ [m]",
           "runout_m": "runout [m]"}
-
-
-def weighted_quantile(x, w, q) -> np.ndarray:
-    x, w = np.asarray(x, dtype=float), np.asarray(w, dtype=float)
-    order = np.argsort(x)
-    x, w = x[order], w[order]
-    cdf = (np.cumsum(w) - 0.5 * w) / w.sum()
-    return np.interp(q, cdf, x)
 
 
 def _finite(x, w):

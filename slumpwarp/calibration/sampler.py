@@ -27,6 +27,7 @@ from scipy import stats
 
 from ..core.parameters import MemberParameters, ParameterError, earth_pressure_coefficient, eps_cubed
 from ..core.solver import Status, solve
+from ..ensemble.distributions import weighted_quantile
 from .observations import Observations
 
 log = logging.getLogger(__name__)
@@ -100,15 +101,6 @@ def normalise(logw: np.ndarray) -> np.ndarray:
 def ess(w: np.ndarray) -> float:
     """Kish effective sample size of normalised weights, in (0, N]."""
     return float(1.0 / np.sum(np.asarray(w) ** 2))
-
-
-def weighted_quantile(x, w, q) -> np.ndarray:
-    """Quantiles of a weighted sample (left-continuous inverse of the weighted CDF, midpoint rule)."""
-    x, w = np.asarray(x, dtype=float), np.asarray(w, dtype=float)
-    order = np.argsort(x)
-    x, w = x[order], w[order]
-    cdf = (np.cumsum(w) - 0.5 * w) / w.sum()
-    return np.interp(q, cdf, x)
 
 
 def _tempered_fit_weights(ll: np.ndarray, log_prior_over_q: np.ndarray, target_ess: float) -> np.ndarray:

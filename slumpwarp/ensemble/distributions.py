@@ -179,3 +179,13 @@ def parse_distribution(where: str, value) -> Distribution:
 def table_distribution(value: float, uncertainty: float) -> Distribution:
     """Table I's "value ± uncertainty": a normal with the uncertainty as one standard deviation."""
     return Normal(value, uncertainty)
+
+
+def weighted_quantile(x, w, q) -> np.ndarray:
+    """Quantiles of a weighted sample (left-continuous inverse of the weighted CDF, midpoint
+    rule). Shared by the calibration sampler and its reports."""
+    x, w = np.asarray(x, dtype=float), np.asarray(w, dtype=float)
+    order = np.argsort(x)
+    x, w = x[order], w[order]
+    cdf = (np.cumsum(w) - 0.5 * w) / w.sum()
+    return np.interp(q, cdf, x)

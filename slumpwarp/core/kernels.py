@@ -8,7 +8,8 @@ friction as a bounded impulse applied after each stage (exact arrest).
 Two launch shapes share every @wp.func below:
 
 * ``advance_members_serial`` -- one thread per member looping over its cells
-  and over many steps per launch (fluxes carried from cell to cell). Fastest on
+  and over many steps per launch (one sweep per stage with a sliding window of
+  cells: every face flux computed once). Fastest on
   the single-threaded CPU backend (see TOOLCHAIN.md, and docs/performance.md).
 * ``fused_stage_one_kernel`` / ``fused_stage_two_kernel`` / ``finish_step_kernel``
   -- one thread per cell, each computing its own two interface fluxes (shape
@@ -19,7 +20,8 @@ Two launch shapes share every @wp.func below:
   "cell_split"); kept to measure what the fusion gains.
 
 Per-member reductions (largest wave speed, largest |q|, last wet cell) use
-atomic max/min, whose result does not depend on thread order.
+atomic max/min, whose result does not depend on thread order, each skipped where
+a plain read shows it cannot change the value (record_cell_update).
 """
 
 from __future__ import annotations

@@ -6,7 +6,7 @@
 l = 0.02 m, exponential covariance, smallest scale 1.75 mm, static_dynamic with
 delta_s = delta, seed 7: the same members and beds at each resolution. Prints, per
 resolution, the bed's weak patches (delta < theta) and P(refailure), events per member and
-the members reaching the time limit (CPU; the solve time grows about as cells^2)."""
+surges (events before the front's first arrest), and the members reaching the time limit (CPU; the solve time grows about as cells^2)."""
 import sys
 import time
 
@@ -24,7 +24,7 @@ bed = BedFriction(std_deg=0.5, length=0.02 / x0, delta_mean_deg=case.delta_deg, 
                   member_index=np.arange(n), smallest_scale=5 * 350e-6 / x0)
 closure = ClosureParameters.static_dynamic(S, np.full(n, case.delta_deg), np.full(n, case.delta_deg))
 print("cells/lock | weak fraction | weak patches per x0 | mean patch [cm] | P(refail) ± se |"
-      " median events | mean events | limit_reached | s", flush=True)
+      " median events | mean events | mean surges | limit_reached | s", flush=True)
 for c in cells_list:
     xi = unit_field(bed, int(60 * c), 1.0 / c).numpy()
     weak = 19.0 + 0.5 * xi < 18.0
@@ -38,4 +38,5 @@ for c in cells_list:
     ev = np.asarray(r.refailure_count); p = np.mean(ev > 0)
     status = np.asarray(r.status)
     print(f"{c} | {weak.mean():.4f} | {per_x0:.3f} | {patch:.3f} | {p:.2f} ± {np.sqrt(p * (1 - p) / n):.2f} |"
-          f" {np.median(ev):g} | {ev.mean():.2f} | {int(np.sum(status == 3))} | {dt:.0f}", flush=True)
+          f" {np.median(ev):g} | {ev.mean():.2f} | {np.mean(r.surge_count):.2f} | {int(np.sum(status == 3))}"
+          f" | {dt:.0f}", flush=True)

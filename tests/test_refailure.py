@@ -136,3 +136,24 @@ def test_cell_on_a_patch_below_gravity_that_moves_no_mass_counts_as_arrested():
         assert 2.0 < r.t_stop[0] < 10.0
         np.testing.assert_array_equal(r.deposit, off.deposit)
         np.testing.assert_array_equal(r.t_stop, on[0].t_stop)
+
+
+def test_events_before_the_front_first_arrests_are_surges_not_refailures():
+    """Rough beds: deposited tail cells pause and move on during the primary slump. Those
+    events are surges; a refailure starts only after the front's first arrest."""
+    from slumpwarp import SlumpCase
+    from slumpwarp.core.rheology import ClosureParameters
+    n = 12
+    case = SlumpCase.from_material("ballotini-350", 18.0, area=0.005, aspect_ratio=0.5, chute_length=6.0)
+    x0 = case.lock_length
+    members = MemberParameters.from_cases([case] * n)
+    scale = x0 / (case.K * case.lock_height)
+    bed = BedFriction(std_deg=1.0, length=0.02 / x0, delta_mean_deg=case.delta_deg, scale=scale, seed=7,
+                      member_index=np.arange(n), smallest_scale=5 * 350e-6 / x0)
+    closure = ClosureParameters.static_dynamic(scale, np.full(n, case.delta_deg), np.full(n, case.delta_deg))
+    r = solve(members, Numerics(cells_per_lock=10), device="cpu", closure=closure, bed=bed,
+              rheology=Rheology(law="static_dynamic", refailure_min_rest=5.0))
+    assert np.sum(r.surge_count) > 0  # these beds do make the tail pause
+    refailed = r.refailure_count > 0
+    assert np.all(r.t_refailure[refailed] >= r.t_first_arrest[refailed])
+    assert np.all(np.isnan(r.t_refailure[~refailed]))

@@ -62,6 +62,10 @@ CELL_FLOWING = wp.constant(1)  # moving in the first failure
 CELL_DEPOSITED = wp.constant(2)  # came to rest after moving
 CELL_REMOBILISED = wp.constant(3)  # moving again after at least refailure_min_rest at rest
 NO_CELL = wp.constant(2147483647)
+# The event in progress (Members.in_refailure).
+NO_EVENT = wp.constant(0)
+REFAILURE_EVENT = wp.constant(1)
+SURGE_EVENT = wp.constant(2)
 # Values per slip event in Members.slip_events: start, end, x_low, x_high, friction drop.
 SLIP_VALUES = wp.constant(5)
 
@@ -127,8 +131,9 @@ class Members:
     remob_moving: wp.array(dtype=wp.int32)  # per step: remobilised cells still moving
     front_next: wp.array(dtype=wp.int32)  # per step: last cell deeper than runout_threshold
     moving_end: wp.array(dtype=wp.int32)  # per step: last wet cell (h > h_dry) that moves
-    refailure_count: wp.array(dtype=wp.int32)
-    in_refailure: wp.array(dtype=wp.int32)
+    refailure_count: wp.array(dtype=wp.int32)  # events after the front's first arrest
+    surge_count: wp.array(dtype=wp.int32)  # events before it
+    in_refailure: wp.array(dtype=wp.int32)  # NO_EVENT, REFAILURE_EVENT or SURGE_EVENT
     t_refailure: wp.array(dtype=wp.float64)  # start of the first event
     refailure_start_cell: wp.array(dtype=wp.int32)  # where it started (first cell remobilised)
     refailure_min_cell: wp.array(dtype=wp.int32)  # extent of every remobilised cell
@@ -387,24 +392,33 @@ def finish_refailure_step(members: Members, m: int, c: StepConstants, t: wp.floa
 
     An event starts on a step in which a deposited cell (at rest for at least
     refailure_min_rest after moving) moves again, and ends on the first step in which no
-    remobilised cell moves. The front's first arrest: the first time the last cell deeper
+    remobilised cell moves. As the paper means it, a refailure is such an event after the
+    front's first arrest; one before it (tail material pausing and moving on during the
+    primary slump) is a surge, counted apart (issue 16: every first "refailure" checked had
+    come before the front's first arrest). The front's first arrest: the first time the last cell deeper
     than runout_threshold has stayed the same for refailure_min_rest with no wet cell at or
     beyond it moving. A moving film thinner than the threshold beyond a resting front cell
     would still drain it (HLL moves mass between a resting and a moving cell; only between
     two resting cells is the flux pressure-only), so the front would later retreat below
     its 'arrested' position: the film must be at rest too."""
     if members.remob_new[m] > 0:
-        if members.in_refailure[m] == 0:
-            members.refailure_count[m] = members.refailure_count[m] + 1
-            members.in_refailure[m] = 1
-            if members.refailure_count[m] == 1:
-                members.t_refailure[m] = t
-                members.refailure_start_cell[m] = members.remob_new_min[m]
-        members.refailure_min_cell[m] = wp.min(members.refailure_min_cell[m], members.remob_new_min[m])
-        members.refailure_max_cell[m] = wp.max(members.refailure_max_cell[m], members.remob_new_max[m])
-    if members.in_refailure[m] == 1 and members.remob_moving[m] == 0:
-        members.in_refailure[m] = 0
-        members.t_refailure_end[m] = t
+        if members.in_refailure[m] == NO_EVENT:
+            if members.front_arrest_cell[m] >= 0:
+                members.refailure_count[m] = members.refailure_count[m] + 1
+                members.in_refailure[m] = REFAILURE_EVENT
+                if members.refailure_count[m] == 1:
+                    members.t_refailure[m] = t
+                    members.refailure_start_cell[m] = members.remob_new_min[m]
+            else:
+                members.surge_count[m] = members.surge_count[m] + 1
+                members.in_refailure[m] = SURGE_EVENT
+        if members.in_refailure[m] == REFAILURE_EVENT:
+            members.refailure_min_cell[m] = wp.min(members.refailure_min_cell[m], members.remob_new_min[m])
+            members.refailure_max_cell[m] = wp.max(members.refailure_max_cell[m], members.remob_new_max[m])
+    if members.in_refailure[m] != NO_EVENT and members.remob_moving[m] == 0:
+        if members.in_refailure[m] == REFAILURE_EVENT:
+            members.t_refailure_end[m] = t
+        members.in_refailure[m] = NO_EVENT
     front = members.front_next[m]
     if members.front_arrest_cell[m] < 0:
         if front >= 0 and members.moving_end[m] < front:

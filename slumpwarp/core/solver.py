@@ -132,6 +132,11 @@ class SolveResult:
 
     Refailure fields (``Rheology.track_refailure``; NaN where the event did not happen):
 
+    * ``refailure_count``: events in which a deposited region (at rest for at least
+      ``refailure_min_rest`` after moving) moved again after the front's first arrest, the
+      paper's refailures; ``t_refailure``, ``x_refailure`` and the extent describe the first;
+    * ``surge_count``: such events before the front's first arrest (tail material pausing
+      during the primary slump), counted apart;
     * ``runout_first_arrest``: far edge of the front cell (the last cell deeper than
       ``runout_threshold``) the first time it stayed the same for ``refailure_min_rest``
       with no wet cell (h > h_dry) at or beyond it moving, or when the whole layer
@@ -167,6 +172,7 @@ class SolveResult:
     friction_law: str = "coulomb"
     shape_factor: float = 1.0
     refailure_count: np.ndarray | None = None
+    surge_count: np.ndarray | None = None
     t_refailure: np.ndarray | None = None
     x_refailure: np.ndarray | None = None
     refailure_x_min: np.ndarray | None = None
@@ -178,8 +184,8 @@ class SolveResult:
     deposit_peak_x: np.ndarray | None = None
     deposit_peak_rise: np.ndarray | None = None
 
-    REFAILURE_FIELDS = ("refailure_count", "t_refailure", "x_refailure", "refailure_x_min",
-                        "refailure_x_max", "t_refailure_end", "runout_first_arrest",
+    REFAILURE_FIELDS = ("refailure_count", "surge_count", "t_refailure", "x_refailure",
+                        "refailure_x_min", "refailure_x_max", "t_refailure_end", "runout_first_arrest",
                         "t_first_arrest", "runout_extension", "deposit_peak_x", "deposit_peak_rise")
 
     @property
@@ -473,6 +479,7 @@ class SlumpSolver:
         peak_x, peak_rise = deposit_interior_maximum(h_inside, self.x, self.numerics.runout_threshold)
         return dict(
             refailure_count=count,
+            surge_count=ms.surge_count.numpy().copy(),
             t_refailure=ms.t_refailure.numpy().copy(),
             x_refailure=np.where(refailed, (start + 0.5) * dx, np.nan),
             refailure_x_min=np.where(refailed, lo * dx, np.nan),
@@ -677,6 +684,7 @@ def add_refailure_fields(ms: kernels.Members, rheology: Rheology, initial_deposi
     ms.front_next = i32(np.full(n, -1))
     ms.moving_end = i32(np.full(n, -1))
     ms.refailure_count = i32(zeros)
+    ms.surge_count = i32(zeros)
     ms.in_refailure = i32(zeros)
     ms.t_refailure = f64(np.full(n, np.nan))
     ms.refailure_start_cell = i32(np.full(n, -1))

@@ -173,7 +173,10 @@ RESULTS = {
     "status": ("int8", -1, "1", "solver status (-1: not run)"),
     "reason": ("int8", -1, "1", "why the member stopped (-1: not run)"),
     # refailure detection and the front's first arrest (SolveResult.REFAILURE_FIELDS)
-    "refailure_count": ("int32", -1, "1", "times a deposited region started moving again (-1: not run)"),
+    "refailure_count": ("int32", -1, "1", "times a deposited region started moving again after the "
+                        "front's first arrest (-1: not run)"),
+    "surge_count": ("int32", -1, "1", "times a deposited region started moving again before the "
+                    "front's first arrest, during the primary slump (-1: not run)"),
     "t_refailure": ("float64", np.nan, TIME_UNITS, "start of the first refailure (NaN: none)"),
     "x_refailure": ("float64", np.nan, "x0", "centre of the first remobilised cell (NaN: no refailure)"),
     "refailure_x_min": ("float64", np.nan, "x0", "upslope edge reached by the first refailure's region"),

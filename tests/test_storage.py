@@ -195,18 +195,16 @@ def test_snapshots_for_every_member_and_the_batching_does_not_matter(tmp_path):
     assert np.isfinite(a.snapshot_front.values).all()
 
 
-def test_a_store_whose_bed_was_drawn_cell_by_cell_is_not_resumed(tmp_path):
-    """Before schema 4 bed fields were drawn per cell: continuing such a store would mix two
-    beds in one ensemble, so the resume is refused (plain stores of version 3 still resume)."""
+def test_a_store_of_an_older_schema_is_not_resumed(tmp_path):
+    """Before schema 4 bed fields were drawn per cell and every event counted as a refailure:
+    continuing such a store would mix two beds or two meanings in one ensemble."""
     text = tiny_text(4).replace('name = "b100 12deg"',
                                 'name = "b100 12deg"\nbed = { std_deg = 0.5, length = 0.02 }')
-    for with_bed, body in ((True, text), (False, tiny_text(4))):
+    for name, body in (("bed", text), ("plain", tiny_text(4))):
         spec = parse_spec(body)
-        path = tmp_path / f"bed{with_bed}.zarr"
+        path = tmp_path / f"{name}.zarr"
         root = storage.open_store(path, spec, _sample(spec), "cpu")
+        assert storage.open_store(path, spec, _sample(spec), "cpu").attrs["schema_version"] == 4
         root.attrs["schema_version"] = 3
-        if with_bed:
-            with pytest.raises(storage.StoreError, match="cell by cell"):
-                storage.open_store(path, spec, _sample(spec), "cpu")
-        else:
-            assert storage.open_store(path, spec, _sample(spec), "cpu").attrs["schema_version"] == 3
+        with pytest.raises(storage.StoreError, match="cannot be continued"):
+            storage.open_store(path, spec, _sample(spec), "cpu")

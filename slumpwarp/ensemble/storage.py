@@ -50,13 +50,14 @@ log = logging.getLogger(__name__)
 
 SCHEMA = "slumpwarp-ensemble"
 SCHEMA_VERSION = 4  # 2: batch_digest, snapshots; 3: refailure results, closure inputs, variants;
-#                     4: bed fields as functions of position in metres (bed.smallest_scale)
+#                     4: bed fields as functions of position in metres (bed.smallest_scale),
+#                        refailure_count after the front's first arrest only, surge_count
 # versions a run may resume: a version-2 store lacks the arrays of version 3, and every
 # reader and writer keys off which arrays the store has
-RESUMABLE_VERSIONS = (2, 3, 4)
-# Stores before version 4 drew bed fields cell by cell: resuming one with a bed would mix
-# two different beds in one ensemble.
-FIRST_VERSION_OF_THE_BED = 4
+# Stores before version 4 drew bed fields cell by cell and counted every event as a
+# refailure: resuming one would mix two beds or two meanings of refailure_count in one
+# ensemble. They still open, verify and summarize.
+RESUMABLE_VERSIONS = (4,)
 
 
 class StoreError(ParameterError):
@@ -417,12 +418,9 @@ def open_store(path: str | Path, spec: EnsembleSpec, samples_factory, device: st
             version = root.attrs.get("schema_version")
             if version not in RESUMABLE_VERSIONS:
                 raise StoreError(f"output {str(path)!r} was written with store schema version {version} "
-                                 f"(this is version {SCHEMA_VERSION}); pass --overwrite to rebuild it")
-            if version < FIRST_VERSION_OF_THE_BED and any(c.bed is not None for c in spec.cases):
-                raise StoreError(f"output {str(path)!r} was written with store schema version {version}, "
-                                 "whose bed fields were drawn cell by cell; this version draws them as "
-                                 "functions of position, so its finished batches cannot be continued: "
-                                 "pass --overwrite to rebuild it")
+                                 f"(this is version {SCHEMA_VERSION}: bed fields as functions of "
+                                 "position, refailures counted after the front's first arrest), so its "
+                                 "finished batches cannot be continued; pass --overwrite to rebuild it")
             _note_device(root, device)
             return root
         empty_dir = root is None and path.is_dir()

@@ -168,16 +168,23 @@ def main(argv=None) -> None:
         "",
         *bed_grid_lines(),
         "",
-        "Refailure as counted below still grows with the resolution on these converged beds:"
-        " `scripts/refailure_grid.py 64 10,20,40,80` (the same 64 members, σ = 0.5°, l = 0.02 m,"
-        " δs = δ, CPU, about 8 minutes) gave P(refailure) 0.72 / 0.95 / 0.98 / 1.00 and mean events"
-        " per member 8.8 / 16 / 26 / 30 at 10 / 20 / 40 / 80 cells/lock: the count includes the"
-        " primary slump's pauses and grain-thin films (issue 16, item 2), so the table below is"
-        " a 10-cells-per-lock snapshot, not a converged statistic.",
+        "Against the grid, on these converged beds (`scripts/refailure_grid.py 64 10,20,40,80`: the"
+        " same 64 members, σ = 0.5°, l = 0.02 m, δs = δ, CPU, about 8 minutes). With every event"
+        " counted (before issue 16, item 2) P(refailure) was 0.72 / 0.95 / 0.98 / 1.00 and mean"
+        " events per member 8.8 / 16 / 26 / 30 at 10 / 20 / 40 / 80 cells/lock. Counting as"
+        " refailures only events after the front's first arrest (events before it are surges,"
+        " `surge_count`): P(refailure) 0.23 / 0.44 / 0.41 / 0.33 (± 0.06), mean refailures per"
+        " member 7.2 / 7.2 / 12.6 / 12.0 (median 0: a few members flicker many times), mean surges"
+        " 1.6 / 8.8 / 13.2 / 17.9, members at the time limit 16 / 24 / 33 / 39. Between 40 and 80"
+        " cells/lock P(refailure) still moves by 0.08, more than its standard error: the remaining"
+        " grid dependence is the scheme's approximate arrest at resting/moving interfaces (issue 15,"
+        " docs/numerics.md) and the missing depth and mass thresholds (issue 16, item 2), so the"
+        " table below is a 10-cells-per-lock snapshot, not a converged statistic.",
         "",
         "## Refailure statistics",
         "",
-        f"Refailure = a deposited cell (at rest ≥ {MIN_REST:g} time units after moving) moving again; runout"
+        f"Refailure = a deposited cell (at rest ≥ {MIN_REST:g} time units after moving) moving again after"
+        " the front's first arrest (before it: a surge, not counted here); runout"
         " extension = final threshold runout − runout_first_arrest, the threshold runout when the"
         " front cell (last cell deeper than 10⁻³ h0) first stayed put for the same rest time with"
         " no wet cell at or beyond it moving (a sub-threshold film still moving beyond a resting"

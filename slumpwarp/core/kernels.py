@@ -196,21 +196,28 @@ def interface_flux(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), m: int, i
     u_b = velocity(h_b, q_b, h_dry)
     u_c = velocity(h_c, q_c, h_dry)
     u_d = velocity(h_d, q_d, h_dry)
-    half = type(h_a)(0.5)
-    h_left = h_b + half * minmod(h_b - h_a, h_c - h_b)
-    u_left = u_b + half * minmod(u_b - u_a, u_c - u_b)
-    h_right = h_c - half * minmod(h_c - h_b, h_d - h_c)
-    u_right = u_c - half * minmod(u_c - u_b, u_d - u_c)
-    zero = type(h_a)(0.0)
-    f_mass = zero
-    f_mom = zero
-    if q_b == zero and q_c == zero:
-        f_mass, f_mom = rest_flux(h_b, h_c)
-    else:
-        f_mass, f_mom = hll_flux_shaped(h_left, u_left, h_right, u_right, h_dry, beta)
+    f_mass, f_mom = face_flux(h_b, q_b, h_c, q_c, u_b, u_c,
+                              minmod(h_b - h_a, h_c - h_b), minmod(u_b - u_a, u_c - u_b),
+                              minmod(h_c - h_b, h_d - h_c), minmod(u_c - u_b, u_d - u_c),
+                              h_dry, beta)
     if i == 0:
-        f_mass = zero  # the back wall: no mass crosses it, exactly
+        f_mass = type(h_a)(0.0)  # the back wall: no mass crosses it, exactly
     return f_mass, f_mom
+
+
+@wp.func
+def face_flux(h_b: Any, q_b: Any, h_c: Any, q_c: Any, u_b: Any, u_c: Any, s_h_b: Any,
+              s_u_b: Any, s_h_c: Any, s_u_c: Any, h_dry: Any, beta: Any):
+    """Flux (mass, momentum) between cells b and c from their values and minmod slopes s_*:
+    pressure only between two resting cells (rest_flux), else HLL of the reconstructed face
+    states. interface_flux loads the cells for it; advance_members_serial carries the
+    values and slopes in a sliding window, so both give the same bits."""
+    half = type(h_b)(0.5)
+    zero = type(h_b)(0.0)
+    if q_b == zero and q_c == zero:
+        return rest_flux(h_b, h_c)
+    return hll_flux_shaped(h_b + half * s_h_b, u_b + half * s_u_b, h_c - half * s_h_c,
+                           u_c - half * s_u_c, h_dry, beta)
 
 
 @wp.func
@@ -654,32 +661,6 @@ def copy_snapshot_cell(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
 
 
 @wp.func
-def cell_slope(d_left: Any, d_right: Any):
-    """minmod slope of a cell from its two one-sided differences (as in interface_flux)."""
-    return minmod(d_left, d_right)
-
-
-@wp.func
-def window_face_flux(h_b: Any, q_b: Any, h_c: Any, q_c: Any, u_b: Any, u_c: Any, s_h_b: Any,
-                     s_u_b: Any, s_h_c: Any, s_u_c: Any, h_dry: Any, beta: Any):
-    """interface_flux between cells b and c from their values and minmod slopes (carried in a
-    sliding window): the same operations in the same order, so the same bits."""
-    half = type(h_b)(0.5)
-    h_left = h_b + half * s_h_b
-    u_left = u_b + half * s_u_b
-    h_right = h_c - half * s_h_c
-    u_right = u_c - half * s_u_c
-    zero = type(h_b)(0.0)
-    f_mass = zero
-    f_mom = zero
-    if q_b == zero and q_c == zero:
-        f_mass, f_mom = rest_flux(h_b, h_c)
-    else:
-        f_mass, f_mom = hll_flux_shaped(h_left, u_left, h_right, u_right, h_dry, beta)
-    return f_mass, f_mom
-
-
-@wp.func
 def window_at_wall(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), m: int, n: int,
                    h_dry: Any, beta: Any):
     """The sliding window of advance_members_serial at the back wall: cells 0 (c) and 1 (d)
@@ -697,11 +678,11 @@ def window_at_wall(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), m: int, n
     du_bc = u_c - u_b
     dh_cd = h_d - h_c
     du_cd = u_d - u_c
-    s_h_b = cell_slope(h_b - h_a, dh_bc)
-    s_u_b = cell_slope(u_b - u_a, du_bc)
-    s_h_c = cell_slope(dh_bc, dh_cd)
-    s_u_c = cell_slope(du_bc, du_cd)
-    f_mass_wall, f_mom_wall = window_face_flux(h_b, q_b, h_c, q_c, u_b, u_c, s_h_b, s_u_b,
+    s_h_b = minmod(h_b - h_a, dh_bc)
+    s_u_b = minmod(u_b - u_a, du_bc)
+    s_h_c = minmod(dh_bc, dh_cd)
+    s_u_c = minmod(du_bc, du_cd)
+    f_mass_wall, f_mom_wall = face_flux(h_b, q_b, h_c, q_c, u_b, u_c, s_h_b, s_u_b,
                                                s_h_c, s_u_c, h_dry, beta)
     return h_c, q_c, u_c, s_h_c, s_u_c, h_d, q_d, u_d, dh_cd, du_cd, f_mom_wall
 
@@ -730,9 +711,9 @@ def serial_stage_one(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
         u_e = velocity(h_e, q_e, h_dry)
         dh_de = h_e - h_d
         du_de = u_e - u_d
-        s_h_d = cell_slope(dh_cd, dh_de)
-        s_u_d = cell_slope(du_cd, du_de)
-        f_mass_right, f_mom_right = window_face_flux(h_c, q_c, h_d, q_d, u_c, u_d, s_h_c,
+        s_h_d = minmod(dh_cd, dh_de)
+        s_u_d = minmod(du_cd, du_de)
+        f_mass_right, f_mom_right = face_flux(h_c, q_c, h_d, q_d, u_c, u_d, s_h_c,
                                                      s_u_c, s_h_d, s_u_d, h_dry, beta)
         friction_term = friction_member
         if uniform_friction == 0:
@@ -788,9 +769,9 @@ def serial_stage_two(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
         u_e = velocity(h_e, q_e, h_dry)
         dh_de = h_e - h_d
         du_de = u_e - u_d
-        s_h_d = cell_slope(dh_cd, dh_de)
-        s_u_d = cell_slope(du_cd, du_de)
-        f_mass_right, f_mom_right = window_face_flux(h_c, q_c, h_d, q_d, u_c, u_d, s_h_c,
+        s_h_d = minmod(dh_cd, dh_de)
+        s_u_d = minmod(du_cd, du_de)
+        f_mass_right, f_mom_right = face_flux(h_c, q_c, h_d, q_d, u_c, u_d, s_h_c,
                                                      s_u_c, s_h_d, s_u_d, h_dry, beta)
         h_old = h[m, i]
         q_old = q[m, i]

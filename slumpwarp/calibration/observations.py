@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..core.parameters import CHUTE_LENGTH, ParameterError, Numerics, check_range, get_material
+from ..ensemble.distributions import check_keys
 
 #: observable -> what it is (SI): the solver's field and the scale that makes it metres
 OBSERVABLES = {
@@ -71,12 +72,6 @@ class Observations:
         return Numerics(cells_per_lock=self.cells_per_lock, cfl=self.cfl, precision=self.precision)
 
 
-def _unknown(table: dict, allowed: set, where: str) -> None:
-    extra = sorted(set(table) - allowed)
-    if extra:
-        raise ParameterError(f"{where}{extra[0]} is not a known key; allowed: {', '.join(sorted(allowed))}")
-
-
 def _number(table: dict, key: str, where: str, default=None, *, required=True) -> float:
     if key not in table:
         if default is None and required:
@@ -91,7 +86,7 @@ def _number(table: dict, key: str, where: str, default=None, *, required=True) -
 def _observation(raw, where: str) -> Observation:
     if not isinstance(raw, dict):
         raise ParameterError(f"{where} must be a table {{value = ..., sigma = ...}}, not {raw!r}")
-    _unknown(raw, {"value", "sigma"}, f"{where}.")
+    check_keys(f"{where}.", raw, {"value", "sigma"})
     value = _number(raw, "value", f"{where}.")
     sigma = _number(raw, "sigma", f"{where}.")
     check_range(f"{where}.value", value, 0.0, None, unit="m")
@@ -101,17 +96,17 @@ def _observation(raw, where: str) -> Observation:
 
 def parse_observations(data: dict, name: str = "observations") -> Observations:
     """Validate a parsed observations TOML (see the module docstring)."""
-    _unknown(data, TOP_KEYS, "")
+    check_keys("", data, TOP_KEYS)
     if "material" not in data:
         raise ParameterError("material is missing (a Table I key)")
     mat = get_material(data["material"])
     prior = data.get("prior", {})
-    _unknown(prior, {"delta_deg", "phi_deg"}, "prior.")
+    check_keys("prior.", prior, {"delta_deg", "phi_deg"})
     mean, sd = [], []
     for key, m0, s0 in (("delta_deg", mat.delta_deg, mat.delta_uncertainty_deg),
                         ("phi_deg", mat.phi_deg, mat.phi_uncertainty_deg)):
         p = prior.get(key, {})
-        _unknown(p, {"mean", "sd"}, f"prior.{key}.")
+        check_keys(f"prior.{key}.", p, {"mean", "sd"})
         m = _number(p, "mean", f"prior.{key}.", m0)
         s = _number(p, "sd", f"prior.{key}.", s0)
         check_range(f"prior.{key}.mean", m, 0.0, 90.0, unit="degrees")
@@ -119,7 +114,7 @@ def parse_observations(data: dict, name: str = "observations") -> Observations:
         mean.append(m)
         sd.append(s)
     sampler = data.get("sampler", {})
-    _unknown(sampler, SAMPLER_KEYS, "sampler.")
+    check_keys("sampler.", sampler, SAMPLER_KEYS)
     members = int(_number(sampler, "members", "sampler.", 400))
     rounds = int(_number(sampler, "rounds", "sampler.", 3))
     seed = int(_number(sampler, "seed", "sampler.", 0))
@@ -129,7 +124,7 @@ def parse_observations(data: dict, name: str = "observations") -> Observations:
     check_range("sampler.seed", seed, 0, None, low_open=False)
     check_range("sampler.df", df, 2.0, None)
     num = data.get("numerics", {})
-    _unknown(num, NUMERICS_KEYS, "numerics.")
+    check_keys("numerics.", num, NUMERICS_KEYS)
     cells = int(_number(num, "cells_per_lock", "numerics.", 25))
     cfl = _number(num, "cfl", "numerics.", 0.45)
     precision = num.get("precision", "float64")
@@ -138,7 +133,7 @@ def parse_observations(data: dict, name: str = "observations") -> Observations:
         raise ParameterError(f"numerics.K_mode = {K_mode!r} is unknown; allowed: active, passive")
     nerr = dict(DEFAULT_NUMERICAL_ERROR)
     raw_nerr = data.get("numerical_error", {})
-    _unknown(raw_nerr, set(OBSERVABLES), "numerical_error.")
+    check_keys("numerical_error.", raw_nerr, set(OBSERVABLES))
     for key in OBSERVABLES:
         nerr[key] = _number(raw_nerr, key, "numerical_error.", nerr[key])
         check_range(f"numerical_error.{key}", nerr[key], 0.0, 1.0, low_open=False)
@@ -150,7 +145,7 @@ def parse_observations(data: dict, name: str = "observations") -> Observations:
     exps = []
     for i, e in enumerate(raw_exps):
         where = f"experiment[{i}]."
-        _unknown(e, EXPERIMENT_KEYS, where)
+        check_keys(where, e, EXPERIMENT_KEYS)
         slope = _number(e, "slope_deg", where)
         x0 = _number(e, "lock_length", where)
         h0 = _number(e, "lock_height", where)

@@ -104,8 +104,10 @@ def test_front_first_arrest_waits_for_the_film_beyond_it():
     events = [[[0.0, weak_until, EDGE, 8.0, EPS3 + 0.5]]]  # friction below gravity beyond EDGE
     members = MemberParameters(GRAVITY, np.full(1, GRAVITY + EPS3), 8.0, 150.0)
     bed = BedFriction(std_deg=0.0, length=0.3, delta_mean_deg=20.0, scale=SCALE, events=events)
-    r = solve(members, Numerics(cells_per_lock=N), device="cpu", initial_depth=h0,
-              initial_deposit=True, bed=bed)
+    # minmod (theta = 1): its extra diffusion drains the front cell below the threshold here,
+    # which is the case the bookkeeping must handle (theta = 1.3 leaves 1.1e-3 in it)
+    r = solve(members, Numerics(cells_per_lock=N, limiter_theta=1.0), device="cpu",
+              initial_depth=h0, initial_deposit=True, bed=bed)
     front = int(EDGE * N) - 1
     assert h0[front] > 1e-3 > r.deposit[0, front]  # the resting front cell was drained
     assert r.runout[0] == pytest.approx(EDGE - 1.0 / N)

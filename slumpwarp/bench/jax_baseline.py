@@ -14,6 +14,7 @@ import time
 
 import numpy as np
 
+from ..core.parameters import DEFAULT_LIMITER_THETA
 from . import numpy_baseline
 
 
@@ -33,14 +34,16 @@ def _jax():
     return jax
 
 
-def advance_program(dx: float, cfl: float, h_dry: float, n_steps: int):
+def advance_program(dx: float, cfl: float, h_dry: float, n_steps: int,
+                    theta: float = DEFAULT_LIMITER_THETA):
     """A jitted ``(h, q, G, F) -> (h, q, t)`` making n_steps Heun steps of every member."""
     jax = _jax()
     jnp = jax.numpy
 
     def body(_, carry):
         h, q, t, G, F = carry
-        h, q, dt = numpy_baseline.heun_step(h, q, G, F, dx, cfl, h.dtype.type(h_dry), jnp)
+        h, q, dt = numpy_baseline.heun_step(h, q, G, F, dx, cfl, h.dtype.type(h_dry),
+                                              theta, jnp)
         return h, q, t + dt, G, F
 
     @jax.jit
@@ -53,7 +56,7 @@ def advance_program(dx: float, cfl: float, h_dry: float, n_steps: int):
 
 
 def time_advance(h0: np.ndarray, gravity_term, friction_term, dx, cfl, h_dry, n_steps,
-                 repeats: int = 3) -> tuple[float, np.ndarray, np.ndarray]:
+                 repeats: int = 3, theta: float = DEFAULT_LIMITER_THETA) -> tuple[float, np.ndarray, np.ndarray]:
     """Best wall time of n_steps steps (after a compiling warm-up) and the final (h, q)."""
     jax = _jax()
     jnp = jax.numpy
@@ -62,7 +65,7 @@ def time_advance(h0: np.ndarray, gravity_term, friction_term, dx, cfl, h_dry, n_
     q = jnp.zeros_like(h)
     G = jnp.asarray(np.asarray(gravity_term, dtype=dtype)[:, None])
     F = jnp.asarray(np.asarray(friction_term, dtype=dtype)[:, None])
-    run = advance_program(dx, cfl, h_dry, n_steps)
+    run = advance_program(dx, cfl, h_dry, n_steps, theta)
     out = run(h, q, G, F)
     jax.block_until_ready(out)
     walls = []

@@ -2,7 +2,7 @@
 
 Used only by the benchmark (``slumpwarp bench``) to time what slumpwarp is
 compared against and to check that both give the same numbers; the solver
-never calls it. Same scheme as slumpwarp.kernels: MUSCL (minmod) on h and u,
+never calls it. Same scheme as slumpwarp.kernels: MUSCL (generalized minmod, theta) on h and u,
 HLL with dry-front speeds, a pressure-only flux between resting cells, Heun
 stages with Coulomb friction as a bounded impulse, reflecting wall, open end.
 Every member takes its own CFL step; all cells are updated every step.
@@ -15,16 +15,30 @@ from __future__ import annotations
 
 import numpy as np
 
-
-def _minmod(a, b, xp=np):
-    return xp.where(a * b <= 0, 0.0, xp.where(xp.abs(a) < xp.abs(b), a, b)).astype(a.dtype)
+from ..core.parameters import DEFAULT_LIMITER_THETA
 
 
-def _with_ghosts(h, q, xp=np):
-    """Two ghost cells each side: mirror at the wall, copy (no inflow) at the end."""
-    h_g = xp.concatenate([h[:, 1::-1], h, h[:, -1:], h[:, -1:]], axis=1)
+def _limited_slope(a, b, theta, xp=np):
+    """Generalized minmod, in physics.limited_slope's order of operations."""
+    theta = a.dtype.type(theta)
+    slope = a.dtype.type(0.5) * (a + b)
+    slope = xp.where(xp.abs(theta * a) < xp.abs(slope), theta * a, slope)
+    slope = xp.where(xp.abs(theta * b) < xp.abs(slope), theta * b, slope)
+    return xp.where(a * b <= 0, 0.0, slope).astype(a.dtype)
+
+
+def _with_ghosts(h, q, h_dry, xp=np):
+    """Two ghost cells each side. At the wall: depth extrapolated linearly from cells 0
+    and 1 (h0 + k (h0 - h1), >= 0, for ghost -k), velocity reversed (ghost q = -u h_ghost
+    with u of the mirrored cell); at the end: copy (no inflow)."""
+    zero = h.dtype.type(0)
+    wall_step = h[:, :1] - h[:, 1:2]
+    h_ghost = xp.concatenate([xp.maximum(h[:, :1] + h.dtype.type(2) * wall_step, zero),
+                              xp.maximum(h[:, :1] + h.dtype.type(1) * wall_step, zero)], axis=1)
+    u_mirror = _velocity(h[:, 1::-1], q[:, 1::-1], h_dry, xp)
+    h_g = xp.concatenate([h_ghost, h, h[:, -1:], h[:, -1:]], axis=1)
     q_end = xp.maximum(q[:, -1:], 0)
-    q_g = xp.concatenate([-q[:, 1::-1], q, q_end, q_end], axis=1)
+    q_g = xp.concatenate([-(u_mirror * h_ghost), q, q_end, q_end], axis=1)
     return h_g, q_g
 
 
@@ -32,9 +46,9 @@ def _velocity(h, q, h_dry, xp=np):
     return xp.where(h > h_dry, q / xp.where(h > h_dry, h, 1), 0).astype(h.dtype)
 
 
-def interface_fluxes(h, q, h_dry, xp=np):
+def interface_fluxes(h, q, h_dry, theta=DEFAULT_LIMITER_THETA, xp=np):
     """Mass and momentum fluxes through the n + 1 interfaces of every member, (member, n + 1)."""
-    h_g, q_g = _with_ghosts(h, q, xp)
+    h_g, q_g = _with_ghosts(h, q, h_dry, xp)
     u_g = _velocity(h_g, q_g, h_dry, xp)
     half = h.dtype.type(0.5)
     n = h.shape[1]
@@ -42,10 +56,10 @@ def interface_fluxes(h, q, h_dry, xp=np):
     ha, hb, hc, hd = (h_g[:, k:k + n + 1] for k in range(4))
     ua, ub, uc, ud = (u_g[:, k:k + n + 1] for k in range(4))
     qb, qc = q_g[:, 1:n + 2], q_g[:, 2:n + 3]
-    hl = hb + half * _minmod(hb - ha, hc - hb, xp)
-    ul = ub + half * _minmod(ub - ua, uc - ub, xp)
-    hr = hc - half * _minmod(hc - hb, hd - hc, xp)
-    ur = uc - half * _minmod(uc - ub, ud - uc, xp)
+    hl = hb + half * _limited_slope(hb - ha, hc - hb, theta, xp)
+    ul = ub + half * _limited_slope(ub - ua, uc - ub, theta, xp)
+    hr = hc - half * _limited_slope(hc - hb, hd - hc, theta, xp)
+    ur = uc - half * _limited_slope(uc - ub, ud - uc, theta, xp)
     zero = h.dtype.type(0)
     cl, cr = xp.sqrt(xp.maximum(hl, zero)), xp.sqrt(xp.maximum(hr, zero))
     sl = xp.minimum(ul - cl, ur - cr)
@@ -75,7 +89,7 @@ def _friction(q_driven, impulse, xp=np):
                     q_driven - xp.sign(q_driven) * impulse).astype(q_driven.dtype)
 
 
-def heun_step(h, q, G, F, dx, cfl, h_dry, xp=np):
+def heun_step(h, q, G, F, dx, cfl, h_dry, theta=DEFAULT_LIMITER_THETA, xp=np):
     """One Heun step of every member: (h, q, dt in float64). G, F: (member, 1) in h's dtype."""
     dtype = h.dtype.type
     half = dtype(0.5)
@@ -83,12 +97,12 @@ def heun_step(h, q, G, F, dx, cfl, h_dry, xp=np):
     dt64 = cfl * dx / speed
     dt = dt64.astype(h.dtype)[:, None]
     ratio = dt / dtype(dx)
-    fm, fq = interface_fluxes(h, q, h_dry, xp)
+    fm, fq = interface_fluxes(h, q, h_dry, theta, xp)
     h1 = h - ratio * (fm[:, 1:] - fm[:, :-1])
     drive0 = -ratio * (fq[:, 1:] - fq[:, :-1]) + dt * G * h
     q1 = _friction(q + drive0, dt * F * h, xp)
     q1 = xp.where(h1 <= h_dry, 0, q1).astype(h.dtype)
-    fm, fq = interface_fluxes(h1, q1, h_dry, xp)
+    fm, fq = interface_fluxes(h1, q1, h_dry, theta, xp)
     h_new = half * (h + h1 - ratio * (fm[:, 1:] - fm[:, :-1]))
     drive1 = -ratio * (fq[:, 1:] - fq[:, :-1]) + dt * G * h1
     q_new = _friction(q + half * (drive0 + drive1), dt * F * (half * (h + h1)), xp)
@@ -96,13 +110,14 @@ def heun_step(h, q, G, F, dx, cfl, h_dry, xp=np):
     return h_new, q_new, dt64
 
 
-def advance(h, q, gravity_term, friction_term, dx, cfl, h_dry, n_steps):
+def advance(h, q, gravity_term, friction_term, dx, cfl, h_dry, n_steps,
+            theta=DEFAULT_LIMITER_THETA):
     """n_steps Heun steps of every member in place; returns the members' elapsed time."""
     G = gravity_term.astype(h.dtype)[:, None]
     F = friction_term.astype(h.dtype)[:, None]
     t = np.zeros(h.shape[0])
     for _ in range(n_steps):
-        h_new, q_new, dt64 = heun_step(h, q, G, F, dx, cfl, h_dry)
+        h_new, q_new, dt64 = heun_step(h, q, G, F, dx, cfl, h_dry, theta)
         h[:], q[:] = h_new, q_new
         t += dt64
     return t

@@ -31,7 +31,7 @@ from typing import Any
 import warp as wp
 
 from .physics import (coulomb_friction, friction_threshold, gravity_impulse,
-                      hll_flux_shaped, hysteresis_friction, minmod, mu_i_friction,
+                      hll_flux_shaped, hysteresis_friction, limited_slope, mu_i_friction,
                       pouliquen_friction, rest_flux, shaped_wave_speed, velocity, wave_speed)
 
 # Member status codes (stored in the zarr store; see solver.Status).
@@ -159,6 +159,7 @@ class StepConstants:
     snapshot_times: wp.array(dtype=wp.float64)  # sorted, > 0
     friction_law: wp.int32  # LAW_*
     shape_factor: wp.float64  # beta of int u^2 dz = beta u^2 h (1: plug flow)
+    limiter_theta: wp.float64  # generalized minmod parameter (1: minmod), physics.limited_slope
     has_field: wp.int32  # 1: add Members.friction_field to every cell's friction number
     n_slip_max: wp.int32  # slip events per member (columns of slip_events / SLIP_VALUES)
     track_refailure: wp.int32
@@ -173,12 +174,36 @@ class StepConstants:
 
 
 @wp.func
-def load_cell(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), m: int, i: int, n: int):
-    """(h, q) of cell i, ghost cells included: a reflecting wall at x = 0 (mirror
-    image, velocity reversed) and an open chute end (copy, no inflow)."""
+def wall_ghost(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), m: int, i: int,
+               h_dry: Any, axisymmetric: int):
+    """(h, q) of the ghost cell i = -1 or -2 behind the back wall x = 0.
+
+    Velocity: reversed (u = -u of the mirrored cell -1 - i), so that u(0) = 0.
+    Depth, planar: extrapolated linearly from cells 0 and 1 (h0 + |i| (h0 - h1), >= 0).
+    A moving Coulomb layer at a wall has h_x(0) = S_g - S_f, not 0: a mirrored depth
+    imposes h_x(0) = 0, under-estimates the pressure on the wall face by O(h S_f dx), an
+    O(1) error in the wall cell's force balance, and brings the wall to rest early
+    (docs/numerics.md). The extrapolated ghost also gives a linear deposit exactly the
+    force s h in the wall cell, as in every interior cell.
+    Depth, axisymmetric: mirrored; r = 0 is a symmetry point of the radial slump, where
+    a smooth depth has h_r = 0 and u = 0."""
+    j = -1 - i
+    h_mirror = h[m, j]
+    q_mirror = q[m, j]
+    if axisymmetric != 0:
+        return h_mirror, -q_mirror
+    h_wall = h[m, 0]
+    h_ghost = wp.max(h_wall + type(h_wall)(-i) * (h_wall - h[m, 1]), type(h_wall)(0.0))
+    return h_ghost, -(velocity(h_mirror, q_mirror, h_dry) * h_ghost)
+
+
+@wp.func
+def load_cell(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), m: int, i: int, n: int,
+              h_dry: Any, axisymmetric: int):
+    """(h, q) of cell i, ghost cells included: a reflecting wall at x = 0 (wall_ghost) and
+    an open chute end (copy, no inflow)."""
     if i < 0:
-        j = -1 - i
-        return h[m, j], -q[m, j]
+        return wall_ghost(h, q, m, i, h_dry, axisymmetric)
     if i >= n:
         return h[m, n - 1], wp.max(q[m, n - 1], type(q[m, n - 1])(0.0))
     return h[m, i], q[m, i]
@@ -186,19 +211,21 @@ def load_cell(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), m: int, i: int
 
 @wp.func
 def interface_flux(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), m: int, i: int, n: int,
-                   h_dry: Any, beta: Any):
+                   h_dry: Any, beta: Any, theta: Any, axisymmetric: int):
     """Numerical flux (mass, momentum) through interface i, between cells i-1 and i."""
-    h_a, q_a = load_cell(h, q, m, i - 2, n)
-    h_b, q_b = load_cell(h, q, m, i - 1, n)
-    h_c, q_c = load_cell(h, q, m, i, n)
-    h_d, q_d = load_cell(h, q, m, i + 1, n)
+    h_a, q_a = load_cell(h, q, m, i - 2, n, h_dry, axisymmetric)
+    h_b, q_b = load_cell(h, q, m, i - 1, n, h_dry, axisymmetric)
+    h_c, q_c = load_cell(h, q, m, i, n, h_dry, axisymmetric)
+    h_d, q_d = load_cell(h, q, m, i + 1, n, h_dry, axisymmetric)
     u_a = velocity(h_a, q_a, h_dry)
     u_b = velocity(h_b, q_b, h_dry)
     u_c = velocity(h_c, q_c, h_dry)
     u_d = velocity(h_d, q_d, h_dry)
     f_mass, f_mom = face_flux(h_b, q_b, h_c, q_c, u_b, u_c,
-                              minmod(h_b - h_a, h_c - h_b), minmod(u_b - u_a, u_c - u_b),
-                              minmod(h_c - h_b, h_d - h_c), minmod(u_c - u_b, u_d - u_c),
+                              limited_slope(h_b - h_a, h_c - h_b, theta),
+                              limited_slope(u_b - u_a, u_c - u_b, theta),
+                              limited_slope(h_c - h_b, h_d - h_c, theta),
+                              limited_slope(u_c - u_b, u_d - u_c, theta),
                               h_dry, beta)
     if i == 0:
         f_mass = type(h_a)(0.0)  # the back wall: no mass crosses it, exactly
@@ -662,14 +689,14 @@ def copy_snapshot_cell(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
 
 @wp.func
 def window_at_wall(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), m: int, n: int,
-                   h_dry: Any, beta: Any):
+                   h_dry: Any, beta: Any, theta: Any, axisymmetric: int):
     """The sliding window of advance_members_serial at the back wall: cells 0 (c) and 1 (d)
     with their velocities, cell 0's limited slopes, the differences d - c, and the momentum
     flux through the wall face (the same operations as interface_flux at i = 0)."""
-    h_a, q_a = load_cell(h, q, m, -2, n)
-    h_b, q_b = load_cell(h, q, m, -1, n)
-    h_c, q_c = load_cell(h, q, m, 0, n)
-    h_d, q_d = load_cell(h, q, m, 1, n)
+    h_a, q_a = load_cell(h, q, m, -2, n, h_dry, axisymmetric)
+    h_b, q_b = load_cell(h, q, m, -1, n, h_dry, axisymmetric)
+    h_c, q_c = load_cell(h, q, m, 0, n, h_dry, axisymmetric)
+    h_d, q_d = load_cell(h, q, m, 1, n, h_dry, axisymmetric)
     u_a = velocity(h_a, q_a, h_dry)
     u_b = velocity(h_b, q_b, h_dry)
     u_c = velocity(h_c, q_c, h_dry)
@@ -678,10 +705,10 @@ def window_at_wall(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), m: int, n
     du_bc = u_c - u_b
     dh_cd = h_d - h_c
     du_cd = u_d - u_c
-    s_h_b = minmod(h_b - h_a, dh_bc)
-    s_u_b = minmod(u_b - u_a, du_bc)
-    s_h_c = minmod(dh_bc, dh_cd)
-    s_u_c = minmod(du_bc, du_cd)
+    s_h_b = limited_slope(h_b - h_a, dh_bc, theta)
+    s_u_b = limited_slope(u_b - u_a, du_bc, theta)
+    s_h_c = limited_slope(dh_bc, dh_cd, theta)
+    s_u_c = limited_slope(du_bc, du_cd, theta)
     f_mass_wall, f_mom_wall = face_flux(h_b, q_b, h_c, q_c, u_b, u_c, s_h_b, s_u_b,
                                                s_h_c, s_u_c, h_dry, beta)
     return h_c, q_c, u_c, s_h_c, s_u_c, h_d, q_d, u_d, dh_cd, du_cd, f_mom_wall
@@ -699,20 +726,21 @@ def serial_stage_one(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
     h_dry = type(dt)(c.h_dry)
     dx = type(dt)(c.dx)
     beta = type(dt)(c.shape_factor)
+    theta = type(dt)(c.limiter_theta)
     gravity_term = type(dt)(members.gravity_term[m])
     (h_c, q_c, u_c, s_h_c, s_u_c, h_d, q_d, u_d, dh_cd, du_cd,
-     f_mom_left) = window_at_wall(h, q, m, n, h_dry, beta)
+     f_mom_left) = window_at_wall(h, q, m, n, h_dry, beta, theta, c.axisymmetric)
     f_mass_left = zero  # the back wall: no mass crosses it, exactly
     outflow = zero
     i = int(0)
     while i < n_active:
         # window: cell i (c), i + 1 (d); load i + 2 (e)
-        h_e, q_e = load_cell(h, q, m, i + 2, n)
+        h_e, q_e = load_cell(h, q, m, i + 2, n, h_dry, c.axisymmetric)
         u_e = velocity(h_e, q_e, h_dry)
         dh_de = h_e - h_d
         du_de = u_e - u_d
-        s_h_d = minmod(dh_cd, dh_de)
-        s_u_d = minmod(du_cd, du_de)
+        s_h_d = limited_slope(dh_cd, dh_de, theta)
+        s_u_d = limited_slope(du_cd, du_de, theta)
         f_mass_right, f_mom_right = face_flux(h_c, q_c, h_d, q_d, u_c, u_d, s_h_c,
                                                      s_u_c, s_h_d, s_u_d, h_dry, beta)
         friction_term = friction_member
@@ -759,18 +787,19 @@ def serial_stage_two(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
     h_dry = type(dt)(c.h_dry)
     dx = type(dt)(c.dx)
     beta = type(dt)(c.shape_factor)
+    theta = type(dt)(c.limiter_theta)
     gravity_term = type(dt)(members.gravity_term[m])
     (h_c, q_c, u_c, s_h_c, s_u_c, h_d, q_d, u_d, dh_cd, du_cd,
-     f_mom_left) = window_at_wall(h_stage, q_stage, m, n, h_dry, beta)
+     f_mom_left) = window_at_wall(h_stage, q_stage, m, n, h_dry, beta, theta, c.axisymmetric)
     f_mass_left = zero  # the back wall
     i = int(0)
     while i < n_active:
-        h_e, q_e = load_cell(h_stage, q_stage, m, i + 2, n)
+        h_e, q_e = load_cell(h_stage, q_stage, m, i + 2, n, h_dry, c.axisymmetric)
         u_e = velocity(h_e, q_e, h_dry)
         dh_de = h_e - h_d
         du_de = u_e - u_d
-        s_h_d = minmod(dh_cd, dh_de)
-        s_u_d = minmod(du_cd, du_de)
+        s_h_d = limited_slope(dh_cd, dh_de, theta)
+        s_u_d = limited_slope(du_cd, du_de, theta)
         f_mass_right, f_mom_right = face_flux(h_c, q_c, h_d, q_d, u_c, u_d, s_h_c,
                                                      s_u_c, s_h_d, s_u_d, h_dry, beta)
         h_old = h[m, i]
@@ -911,9 +940,11 @@ def cell_fluxes(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), members: Mem
     """Fluxes (mass, momentum) through cell i's left and right interfaces, from the state (h, q)."""
     h_dry = type(h[m, i])(c.h_dry)
     beta = type(h[m, i])(c.shape_factor)
+    theta = type(h[m, i])(c.limiter_theta)
     n = members.n_cells[m]
-    f_mass_left, f_mom_left = interface_flux(h, q, m, i, n, h_dry, beta)
-    f_mass_right, f_mom_right = interface_flux(h, q, m, i + 1, n, h_dry, beta)
+    f_mass_left, f_mom_left = interface_flux(h, q, m, i, n, h_dry, beta, theta, c.axisymmetric)
+    f_mass_right, f_mom_right = interface_flux(h, q, m, i + 1, n, h_dry, beta, theta,
+                                               c.axisymmetric)
     return f_mass_left, f_mom_left, f_mass_right, f_mom_right
 
 
@@ -952,7 +983,8 @@ def interface_flux_kernel(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
     if members.status[m] != RUNNING or i > active_cells(members, m, c):
         return
     fm, fq = interface_flux(h, q, m, i, members.n_cells[m], type(h[m, 0])(c.h_dry),
-                            type(h[m, 0])(c.shape_factor))
+                            type(h[m, 0])(c.shape_factor), type(h[m, 0])(c.limiter_theta),
+                            c.axisymmetric)
     f_mass[m, i] = fm
     f_mom[m, i] = fq
 

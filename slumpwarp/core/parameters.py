@@ -240,6 +240,10 @@ class Scales:
 # --------------------------------------------------------------------------- numerics
 
 
+# Generalized minmod parameter of the reconstruction (physics.limited_slope); see Numerics.
+DEFAULT_LIMITER_THETA = 1.3
+
+
 @dataclass(frozen=True)
 class Numerics:
     """Numerical choices shared by every member of a solve.
@@ -262,6 +266,9 @@ class Numerics:
     kernel_shape: KernelShape = "auto"
     velocity_blowup: float = 1e6
     geometry: Geometry = "planar"  # "axisymmetric": radial slump over a horizontal plane (2.21)
+    # Generalized minmod limiter parameter (physics.limited_slope): 1 is minmod; 1.3 halves
+    # minmod's error near the front (docs/numerics.md); h >= 0 needs it below 2.
+    limiter_theta: float = DEFAULT_LIMITER_THETA
 
     def __post_init__(self):
         if not isinstance(self.cells_per_lock, (int, np.integer)):
@@ -283,6 +290,7 @@ class Numerics:
             check_range("t_max", self.t_max, 0.0, None)
         if self.h_dry is not None:
             check_range("h_dry", self.h_dry, 0.0, 1e-2)
+        check_range("limiter_theta", self.limiter_theta, 1.0, 2.0, low_open=False)
 
     @property
     def dx(self) -> float:

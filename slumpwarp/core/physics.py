@@ -31,6 +31,27 @@ def minmod(a: Any, b: Any):
 
 
 @wp.func
+def limited_slope(a: Any, b: Any, theta: Any):
+    """Generalized minmod slope from the one-sided differences a, b:
+    minmod(theta a, (a + b) / 2, theta b), zero at extrema.
+
+    theta = 1 is minmod (bitwise: the result is a or b); 1 < theta < 2 is less diffusive
+    at smooth extrema-free slopes and still keeps the face values between the neighbours'
+    (so h >= 0); theta = 2 is the monotonized-central limiter."""
+    zero = type(a)(0.0)
+    if a * b <= zero:
+        return zero
+    slope = type(a)(0.5) * (a + b)
+    theta_a = theta * a
+    if wp.abs(theta_a) < wp.abs(slope):
+        slope = theta_a
+    theta_b = theta * b
+    if wp.abs(theta_b) < wp.abs(slope):
+        slope = theta_b
+    return slope
+
+
+@wp.func
 def velocity(h: Any, q: Any, h_dry: Any):
     """Depth-averaged velocity; zero in (nearly) dry cells, where q/h is noise."""
     if h > h_dry:

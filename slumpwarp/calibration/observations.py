@@ -31,6 +31,12 @@ DEFAULT_NUMERICAL_ERROR = {"h_inf_m": 0.005, "runout_m": 0.05}
 TOP_KEYS = {"name", "description", "material", "prior", "sampler", "numerics", "numerical_error", "experiment"}
 EXPERIMENT_KEYS = {"name", "slope_deg", "lock_length", "lock_height", "chute_length", *OBSERVABLES}
 SAMPLER_KEYS = {"members", "rounds", "seed", "df"}
+#: members per round, from the file or --members: fewer cannot fit a proposal; more than
+#: MAX_MEMBERS is refused before anything is drawn (a round of 1e8 members held ~18 GB of
+#: host arrays before its solve was even sized); what fits the memory is checked as well
+#: (sampler.check_round_fits)
+MIN_MEMBERS = 10
+MAX_MEMBERS = 10_000_000
 NUMERICS_KEYS = {"cells_per_lock", "precision", "cfl", "K_mode"}
 
 
@@ -83,15 +89,30 @@ def _number(table: dict, key: str, where: str, default=None, *, required=True) -
     return float(v)
 
 
-def _observation(raw, where: str) -> Observation:
+def _observation(raw, where: str, low: float, high: float, *, low_open: bool, why: str) -> Observation:
+    """An observed {value, sigma}: sigma > 0, the value inside what a slump can produce,
+    (low, high] or [low, high] m, ``why`` saying where the bounds come from."""
     if not isinstance(raw, dict):
         raise ParameterError(f"{where} must be a table {{value = ..., sigma = ...}}, not {raw!r}")
     check_keys(f"{where}.", raw, {"value", "sigma"})
     value = _number(raw, "value", f"{where}.")
     sigma = _number(raw, "sigma", f"{where}.")
-    check_range(f"{where}.value", value, 0.0, None, unit="m")
+    check_range(f"{where}.value", value, low, high, low_open=low_open, high_open=False, unit=f"m ({why})")
     check_range(f"{where}.sigma", sigma, 0.0, None, unit="m")
     return Observation(value, sigma)
+
+
+def _observed(e: dict, where: str, x0: float, h0: float, chute: float) -> dict[str, Observation]:
+    """The experiment's observations, refused where no slump can produce them: the deposit
+    at the back wall is never deeper than the lock (material only leaves it), and the front
+    starts at the lock's end and never retreats, nor is it seen past the chute's end (a
+    value in mm, or h0 and x0 swapped, lands here)."""
+    bounds = {"h_inf_m": (0.0, h0, True, f"positive and at most lock_height = {h0:g} m: the deposit "
+                                           "cannot be deeper than the lock"),
+              "runout_m": (x0, chute, False, f"from lock_length = {x0:g} m, the front's start, to "
+                                             f"chute_length = {chute:g} m")}
+    return {k: _observation(e[k], f"{where}{k}", lo, hi, low_open=lo_open, why=why)
+            for k, (lo, hi, lo_open, why) in bounds.items() if k in e}
 
 
 def parse_observations(data: dict, name: str = "observations") -> Observations:
@@ -119,7 +140,7 @@ def parse_observations(data: dict, name: str = "observations") -> Observations:
     rounds = int(_number(sampler, "rounds", "sampler.", 3))
     seed = int(_number(sampler, "seed", "sampler.", 0))
     df = _number(sampler, "df", "sampler.", 5.0)
-    check_range("sampler.members", members, 10, 10_000_000, low_open=False, high_open=False)
+    check_range("sampler.members", members, MIN_MEMBERS, MAX_MEMBERS, low_open=False, high_open=False)
     check_range("sampler.rounds", rounds, 1, 100, low_open=False, high_open=False)
     check_range("sampler.seed", seed, 0, None, low_open=False)
     check_range("sampler.df", df, 2.0, None)
@@ -154,7 +175,7 @@ def parse_observations(data: dict, name: str = "observations") -> Observations:
         check_range(f"{where}lock_length", x0, 0.0, None, unit="m")
         check_range(f"{where}lock_height", h0, 0.0, None, unit="m")
         check_range(f"{where}chute_length", chute, x0, None, unit=f"m (longer than lock_length = {x0:g} m)")
-        observed = {k: _observation(e[k], f"{where}{k}") for k in OBSERVABLES if k in e}
+        observed = _observed(e, where, x0, h0, chute)
         if not observed:
             raise ParameterError(f"{where}h_inf_m / runout_m: the experiment observes nothing; "
                                  "give at least one of them as {value = ..., sigma = ...}")

@@ -15,6 +15,13 @@ failure) has L = 0. When a round's effective sample size is below ``members / 10
 next proposal is fitted to tempered weights L^beta (beta chosen so that their ESS is
 members / 2): only the proposal changes, the reported weights stay exact. The posterior is
 the last round's weighted sample.
+
+Before round 0, one round's solve is sized (:func:`check_round_fits`: refused, exit status 2,
+when it cannot fit the memory or the work bound). After the last round,
+:func:`posterior_warnings` flags a posterior that the observations did not really determine:
+its ESS below :func:`ess_floor`, or a posterior predictive more than
+``PREDICTIVE_SIGMA_LIMIT`` sigma from an observation (docs/calibration.md, "When the model
+cannot reach the observations").
 """
 
 from __future__ import annotations
@@ -25,14 +32,29 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import stats
 
+from ..core import memory
 from ..core.parameters import MemberParameters, ParameterError, earth_pressure_coefficient, eps_cubed
 from ..core.solver import Status, solve
 from ..ensemble.distributions import weighted_quantile
-from .observations import Observations
+from .observations import MAX_MEMBERS, MIN_MEMBERS, Observations
 
 log = logging.getLogger(__name__)
 
 PARAMETERS = ("delta_deg", "phi_deg")
+
+#: the last round's ESS below max(ESS_FLOOR_MIN, ESS_FLOOR_FRACTION x members) is warned of:
+#: a weighted sample resting on fewer members gives no usable quantiles, and a smaller fraction
+#: means the proposal missed the likelihood (the example's ESS is ~90% of its members)
+ESS_FLOOR_MIN = 20
+ESS_FLOOR_FRACTION = 0.01
+#: a posterior predictive mean further than this from an observation, in units of
+#: sqrt(sigma_total^2 + predictive variance), is warned of: the model cannot reach it
+PREDICTIVE_SIGMA_LIMIT = 3.0
+
+
+def ess_floor(members: int) -> float:
+    """The ESS below which the posterior of ``members`` weighted members is warned of."""
+    return max(ESS_FLOOR_MIN, ESS_FLOOR_FRACTION * members)
 
 
 def simulate(obs: Observations, delta, phi, device: str | None = "cpu") -> tuple[dict, np.ndarray]:
@@ -75,6 +97,43 @@ def simulate(obs: Observations, delta, phi, device: str | None = "cpu") -> tuple
         out["h_inf_m"] = flat_h.reshape(E, n).T
         out["runout_m"] = flat_r.reshape(E, n).T
     return out, ok.reshape(E, n).all(axis=0)
+
+
+def check_members(members: int, name: str = "--members") -> int:
+    """``members`` per round as an int in [MIN_MEMBERS, MAX_MEMBERS] (ParameterError naming
+    ``name`` and the range otherwise)."""
+    from ..core.parameters import check_range
+    check_range(name, members, MIN_MEMBERS, MAX_MEMBERS, low_open=False, high_open=False)
+    if float(members) != int(members):
+        raise ParameterError(f"{name} = {members!r} must be a whole number of members in "
+                             f"[{MIN_MEMBERS}, {MAX_MEMBERS:g}]")
+    return int(members)
+
+
+def check_round_fits(obs: Observations, members: int, device: str | None = "cpu", calibrations: int = 1) -> dict:
+    """Refuse (memory.ResourceError, one line naming --members) a round of ``members`` members
+    (times ``calibrations`` run in lockstep) times every experiment that cannot fit the memory
+    available or the work bound, sized as the solver sizes it (memory.check_solve_fits) at the
+    prior mean; nothing is drawn or solved. Returns the estimate.
+
+    The probe holds a few scalars per member and experiment, a small fraction of what the
+    round itself holds (every cell of every member), and ``members`` is at most MAX_MEMBERS."""
+    n = check_members(members)
+    total = n * int(calibrations)
+    d, p = obs.prior_mean
+    E = len(obs.experiments)
+    per = lambda f: np.repeat([f(e) for e in obs.experiments], total)  # experiment-major, as simulate
+    K = earth_pressure_coefficient(p, d, obs.K_mode, warn=False)
+    probe = MemberParameters.from_dimensional(per(lambda e: e.slope_deg), per(lambda e: e.lock_length),
+                                              per(lambda e: e.lock_height), np.full(total * E, d),
+                                              per(lambda e: e.chute_length), np.full(total * E, K))
+    what = f"one round of --members {n}" + (f" x {calibrations} calibrations" if calibrations > 1 else "") \
+        + f" x {E} experiment(s)"
+    try:
+        return memory.check_solve_fits(probe, obs.numerics, device, what=what)
+    except memory.ResourceError as err:
+        raise memory.ResourceError(f"{err}; use fewer --members (or [sampler] members; allowed: "
+                                   f"[{MIN_MEMBERS}, {MAX_MEMBERS:g}] and what fits here)") from None
 
 
 def log_likelihood(obs: Observations, sim: dict, ok: np.ndarray) -> np.ndarray:
@@ -133,6 +192,7 @@ class Posterior:
     proposal_mean: list[list[float]]
     proposal_cov: list[list[list[float]]]
     observations: Observations = field(repr=False)
+    warnings: list[str] = field(default_factory=list)  # posterior_warnings, set by calibrate
 
     @property
     def ess(self) -> float:
@@ -157,9 +217,64 @@ class Posterior:
 
 def calibrate(obs: Observations, device: str | None = "cpu", *, members: int | None = None,
               rounds: int | None = None, seed: int | None = None, progress=None) -> Posterior:
-    """Run the adaptive importance sampler (module docstring) and return the posterior."""
-    return calibrate_many([obs], device, members=members, rounds=rounds,
+    """Run the adaptive importance sampler (module docstring) and return the posterior; each
+    of its :func:`posterior_warnings` is logged (WARNING) and kept in ``Posterior.warnings``."""
+    post = calibrate_many([obs], device, members=members, rounds=rounds,
                           seeds=None if seed is None else [seed], progress=progress)[0]
+    post.warnings = posterior_warnings(post)
+    for message in post.warnings:
+        log.warning("%s", message)
+    return post
+
+
+def predictive_check(post: Posterior) -> list[dict]:
+    """Per experiment and observation: the weighted posterior predictive mean and sd of the
+    simulated observable, and its distance from the observation in sigma,
+    |mean - value| / sqrt(sigma_total^2 + sd^2), sigma_total the likelihood's (the
+    observation's sigma with the numerical error in quadrature). Members with a non-finite
+    value or zero weight are left out (none left: mean, sd and sigma NaN)."""
+    obs = post.observations
+    rows = []
+    for j, e in enumerate(obs.experiments):
+        for key, o in e.observed.items():
+            x = post.simulated[key][:, j]
+            keep = np.isfinite(x) & (post.weights > 0)
+            s_total = float(np.hypot(o.sigma, obs.numerical_error[key] * o.value))
+            mean = sd = z = float("nan")
+            if np.any(keep):
+                w = post.weights[keep] / post.weights[keep].sum()
+                mean = float(w @ x[keep])
+                sd = float(np.sqrt(w @ (x[keep] - mean) ** 2))
+                z = abs(mean - o.value) / float(np.hypot(s_total, sd))
+            rows.append({"experiment": e.name, "observable": key, "observed": o.value, "sigma_total": s_total,
+                         "predictive_mean": mean, "predictive_sd": sd, "sigma": z})
+    return rows
+
+
+def posterior_warnings(post: Posterior) -> list[str]:
+    """Why the posterior may be falsely precise, one line each (none: an empty list): the last
+    round's ESS (the posterior's) below :func:`ess_floor`; a posterior predictive further than
+    PREDICTIVE_SIGMA_LIMIT sigma from an observation (:func:`predictive_check`). Earlier
+    rounds only adapt the proposal: a low ESS there is usual and is recovered from."""
+    out = []
+    n = int(post.weights.size)
+    floor = ess_floor(n)
+    last = post.round_ess[-1] if post.round_ess else post.ess
+    if last < floor:
+        out.append(f"ESS of the posterior (last round) is {last:.1f} of {n} members, below the floor {floor:g} "
+                   f"(max({ESS_FLOOR_MIN}, {ESS_FLOOR_FRACTION:g} x members); ESS per round "
+                   + ", ".join(f"{e:.1f}" for e in post.round_ess)
+                   + "): the weights rest on a few members and the posterior's spread is not to be "
+                     "trusted; check the observations (units, values the model can reach) or use more "
+                     "--members / --rounds")
+    for row in predictive_check(post):
+        if row["sigma"] > PREDICTIVE_SIGMA_LIMIT:
+            out.append(f"experiment {row['experiment']!r}: the posterior predictive {row['observable']} "
+                       f"{row['predictive_mean']:.4g} +- {row['predictive_sd']:.2g} m lies {row['sigma']:.1f} "
+                       f"sigma from the observed {row['observed']:.4g} +- {row['sigma_total']:.2g} m (limit "
+                       f"{PREDICTIVE_SIGMA_LIMIT:g} sigma): the model with this prior cannot reach the "
+                       "observation; check its value and units, the geometry and the prior")
+    return out
 
 
 def calibrate_many(obs_list: list[Observations], device: str | None = "cpu", *, members: int | None = None,
@@ -175,6 +290,8 @@ def calibrate_many(obs_list: list[Observations], device: str | None = "cpu", *, 
             raise ParameterError("calibrate_many: every calibration needs the same experiments' geometry and numerics")
     N = ref.members if members is None else int(members)
     R = ref.rounds if rounds is None else int(rounds)
+    # sized before anything is drawn: a round that cannot fit is refused now, not after hours
+    check_round_fits(ref, N, device, calibrations=len(obs_list))
     seeds = [o.seed for o in obs_list] if seeds is None else list(seeds)
     states = []
     for o, sd in zip(obs_list, seeds):

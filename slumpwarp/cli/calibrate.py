@@ -7,6 +7,9 @@ import json
 from pathlib import Path
 
 from ..calibration import calibrate, load_observations, write_posterior
+from ..calibration.observations import MAX_MEMBERS, MIN_MEMBERS
+from ..calibration.sampler import check_members
+from ..calibration.store import check_posterior_output
 from ..core.parameters import ParameterError
 
 
@@ -17,30 +20,47 @@ def register(sub) -> None:
                                    "store (docs/calibration.md).")
     p.add_argument("observations", help="observations TOML (format: docs/calibration.md)")
     p.add_argument("--out", required=True, metavar="POSTERIOR.zarr", help="posterior store to write")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace an existing posterior store (an ensemble store is never replaced)")
     p.add_argument("--device", default="cpu", help="cpu, cuda, cuda:N (default cpu)")
-    p.add_argument("--members", type=int, help="members per round (overrides [sampler] members)")
+    # parsed here, not by argparse, so that 1e8 is read as a count and refused in one line
+    p.add_argument("--members", metavar="N",
+                   help=f"members per round, {MIN_MEMBERS} to {MAX_MEMBERS:g} and what fits the memory "
+                        "(overrides [sampler] members)")
     p.add_argument("--rounds", type=int, help="adaptive rounds (overrides [sampler] rounds)")
     p.add_argument("--seed", type=int, help="seed (overrides [sampler] seed)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.set_defaults(func=run_calibrate)
 
 
+def _member_count(text: str | None) -> int | None:
+    """--members as a whole number in [MIN_MEMBERS, MAX_MEMBERS]; 1e5 and 100000 alike."""
+    if text is None:
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        raise ParameterError(f"--members = {text!r} is not a number; allowed: a whole number in "
+                             f"[{MIN_MEMBERS}, {MAX_MEMBERS:g}]") from None
+    return check_members(value, "--members")
+
+
 def run_calibrate(args) -> int:
+    members = _member_count(args.members)
+    if args.rounds is not None and args.rounds < 1:
+        raise ParameterError(f"--rounds = {args.rounds} must be at least 1")
     obs = load_observations(args.observations)
     out = Path(args.out)
-    if out.parent != Path("") and not out.parent.is_dir():
-        raise ParameterError(f"--out {out}: directory {out.parent} does not exist")
-    for name in ("members", "rounds"):
-        v = getattr(args, name)
-        if v is not None and v < (10 if name == "members" else 1):
-            raise ParameterError(f"--{name} = {v} must be at least {10 if name == 'members' else 1}")
+    # refused before any sampling (calibrate then sizes one round before drawing it)
+    check_posterior_output(out, args.overwrite)
     device = None if args.device == "auto" else args.device
-    post = calibrate(obs, device, members=args.members, rounds=args.rounds, seed=args.seed)
-    write_posterior(out, post)
+    post = calibrate(obs, device, members=members, rounds=args.rounds, seed=args.seed)
+    write_posterior(out, post, overwrite=args.overwrite)
     summary = post.summary()
     if args.json:
         print(json.dumps({"observations": str(args.observations), "out": str(out), "ess": post.ess,
-                          "round_ess": post.round_ess, "members": int(post.weights.size), "summary": summary}))
+                          "round_ess": post.round_ess, "members": int(post.weights.size), "summary": summary,
+                          "warnings": post.warnings}))
         return 0
     print(f"{obs.name}: {obs.material}, {len(obs.experiments)} experiment(s), "
           f"{post.weights.size} members x {len(post.round_ess)} rounds; ESS per round "
@@ -48,5 +68,8 @@ def run_calibrate(args) -> int:
     print(f"{'parameter':<24} {'mean':>9} {'sd':>9} {'5%':>9} {'50%':>9} {'95%':>9}")
     for name, s in summary.items():
         print(f"{name:<24} {s['mean']:9.4f} {s['sd']:9.4f} {s['q05']:9.4f} {s['q50']:9.4f} {s['q95']:9.4f}")
+    if post.warnings:
+        print(f"{len(post.warnings)} warning(s) above: this posterior may be falsely precise "
+              "(docs/calibration.md, \"When the model cannot reach the observations\")")
     print(f"posterior samples with weights: {out}")
     return 0

@@ -2,7 +2,7 @@
 
     python scripts/validation.py [--quick] [--out docs/validation.md]
 
-For eps in {0.3, 0.5, 0.7, 1.0}: h_inf/eps^2, t_wall_arrest*eps^2, the threshold
+For eps in {0.2, 0.3, 0.5, 0.7, 0.8, 1.0}: h_inf/eps^2, t_wall_arrest*eps^2, the threshold
 runout, the 99%-mass runout at several resolutions (float64, CPU), the observed
 order of convergence from the three finest, a Richardson estimate, and the
 coarsest resolution from which h_inf is within 0.5% of the finest.
@@ -21,7 +21,7 @@ from slumpwarp import MemberParameters, Numerics, solve
 from slumpwarp.theory.analytic import runout_exact
 from slumpwarp.core.solver import init_warp
 
-EPS = (0.3, 0.5, 0.7, 1.0)
+EPS = (0.2, 0.3, 0.5, 0.7, 0.8, 1.0)
 
 
 def observed(values):

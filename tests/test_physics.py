@@ -53,7 +53,7 @@ def _friction_kernel(q: wp.array(dtype=wp.float64), impulse: wp.array(dtype=wp.f
 def _minmod_kernel(a: wp.array(dtype=wp.float32), b: wp.array(dtype=wp.float32),
                    out: wp.array(dtype=wp.float32)):
     k = wp.tid()
-    out[k] = physics.minmod(a[k], b[k])
+    out[k] = physics.limited_slope(a[k], b[k], wp.float32(1.0))  # theta = 1: minmod
 
 
 def test_hll_flux_matches_oracle():

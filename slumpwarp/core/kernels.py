@@ -1,6 +1,6 @@
 """Warp kernels over (member, cell): they index arrays and call the physics.
 
-Scheme (per member, on its own time step): finite volumes, MUSCL (minmod)
+Scheme (per member, on its own time step): finite volumes, MUSCL (generalized minmod)
 reconstruction of h and u, HLL fluxes (pressure-only flux between two resting
 cells), Heun (SSP-RK2) in time, gravity as an explicit source and Coulomb
 friction as a bounded impulse applied after each stage (exact arrest).
@@ -235,7 +235,7 @@ def interface_flux(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), m: int, i
 @wp.func
 def face_flux(h_b: Any, q_b: Any, h_c: Any, q_c: Any, u_b: Any, u_c: Any, s_h_b: Any,
               s_u_b: Any, s_h_c: Any, s_u_c: Any, h_dry: Any, beta: Any):
-    """Flux (mass, momentum) between cells b and c from their values and minmod slopes s_*:
+    """Flux (mass, momentum) between cells b and c from their values and limited slopes s_*:
     pressure only between two resting cells (rest_flux), else HLL of the reconstructed face
     states. interface_flux loads the cells for it; advance_members_serial carries the
     values and slopes in a sliding window, so both give the same bits."""
@@ -844,7 +844,7 @@ def advance_members_serial(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
     """Up to n_steps Heun steps of one member (thread = member); stops with the member.
 
     Each stage is one sweep over the cells with a sliding window in local variables: every
-    cell is loaded, its velocity, one-sided differences and minmod slopes computed, and every
+    cell is loaded, its velocity, one-sided differences and limited slopes computed, and every
     interface flux computed once (the operations of interface_flux, in its order: bitwise
     equal to the "cell" shapes). ``while`` counters rather than ``range`` let the C++
     compiler treat the index as an induction variable (TOOLCHAIN.md)."""

@@ -267,7 +267,7 @@ class Numerics:
     velocity_blowup: float = 1e6
     geometry: Geometry = "planar"  # "axisymmetric": radial slump over a horizontal plane (2.21)
     # Generalized minmod limiter parameter (physics.limited_slope): 1 is minmod; 1.3 halves
-    # minmod's error near the front (docs/numerics.md); h >= 0 needs it below 2.
+    # minmod's error at the rarefaction's kink (docs/numerics.md); h >= 0 needs it <= 2.
     limiter_theta: float = DEFAULT_LIMITER_THETA
 
     def __post_init__(self):

@@ -20,17 +20,6 @@ import warp as wp
 
 
 @wp.func
-def minmod(a: Any, b: Any):
-    """Slope limiter: the smaller one-sided difference, zero at extrema (keeps h >= 0)."""
-    zero = type(a)(0.0)
-    if a * b <= zero:
-        return zero
-    if wp.abs(a) < wp.abs(b):
-        return a
-    return b
-
-
-@wp.func
 def limited_slope(a: Any, b: Any, theta: Any):
     """Generalized minmod slope from the one-sided differences a, b:
     minmod(theta a, (a + b) / 2, theta b), zero at extrema.

@@ -6,9 +6,6 @@ before anything is drawn. Coarse grid (12 cells per lock), tens of members: seco
 
 import hashlib
 import logging
-import os
-import subprocess
-import sys
 import tomllib
 from pathlib import Path
 
@@ -27,7 +24,6 @@ from slumpwarp.ensemble import parse_spec, sample_members, storage
 
 from ensemble_fixtures import tiny_text
 
-REPO = Path(__file__).resolve().parents[1]
 # the deposit of ballotini-100 at Table I's delta and phi, 15 deg, x0 = 0.1 m, h0 = 0.05 m,
 # 12 cells per lock: about 0.027 m deep at the back wall, front at about 0.68 m
 REACHABLE = {"h_inf": (0.026, 0.002), "runout": (0.68, 0.03)}
@@ -235,18 +231,24 @@ def test_reachable_observations_give_no_warning(tmp_path, caplog):
     assert read_posterior(tmp_path / "p.zarr")["attrs"]["warnings"] == []
 
 
-def test_warnings_are_visible_in_cli_output(tmp_path):
-    """The command as a user runs it (its own log handler, not pytest's)."""
+def test_warnings_are_visible_in_cli_output(tmp_path, monkeypatch, capsys):
+    """The command's own log handler (the one a user's terminal gets: main installs it only
+    where the root logger has none, so pytest's are set aside here) prints the warnings."""
+    root = logging.getLogger()
+    monkeypatch.setattr(root, "handlers", [])
+    level = root.level
     obs_path = _file(tmp_path, h_inf=(0.045, 0.001), members=30)
-    env = {**os.environ, "PYTHONPATH": str(REPO)}
-    done = subprocess.run([sys.executable, "-m", "slumpwarp.cli.main", "calibrate", str(obs_path),
-                           "--out", str(tmp_path / "p.zarr")], capture_output=True, text=True, env=env,
-                          cwd=tmp_path, timeout=120)
-    assert done.returncode == 0, done.stderr
-    lines = done.stderr.splitlines()
-    assert any(l.startswith("WARNING") and "below the floor 20" in l for l in lines), done.stderr
-    assert any(l.startswith("WARNING") and "limit 3 sigma" in l for l in lines), done.stderr
-    assert "2 warning(s) above" in done.stdout
+    try:
+        assert main(["calibrate", str(obs_path), "--out", str(tmp_path / "p.zarr")]) == 0
+        for handler in root.handlers:
+            handler.flush_pending()  # the CollapsingHandler may hold a line back for 0.25 s
+    finally:
+        root.setLevel(level)
+    out, err = capsys.readouterr()
+    lines = err.splitlines()
+    assert any(l.startswith("WARNING") and "below the floor 20" in l for l in lines), err
+    assert any(l.startswith("WARNING") and "limit 3 sigma" in l for l in lines), err
+    assert "2 warning(s) above" in out
 
 
 # --------------------------------------------------------------------------- item 3: --members

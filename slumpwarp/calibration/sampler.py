@@ -33,7 +33,8 @@ import numpy as np
 from scipy import stats
 
 from ..core import memory
-from ..core.parameters import MemberParameters, ParameterError, earth_pressure_coefficient, eps_cubed
+from ..core.parameters import (MemberParameters, ParameterError, check_range, earth_pressure_coefficient,
+                               eps_cubed)
 from ..core.solver import Status, solve
 from ..ensemble.distributions import weighted_quantile
 from .observations import MAX_MEMBERS, MIN_MEMBERS, Observations
@@ -99,10 +100,9 @@ def simulate(obs: Observations, delta, phi, device: str | None = "cpu") -> tuple
     return out, ok.reshape(E, n).all(axis=0)
 
 
-def check_members(members: int, name: str = "--members") -> int:
+def check_members(members: float, name: str = "--members") -> int:
     """``members`` per round as an int in [MIN_MEMBERS, MAX_MEMBERS] (ParameterError naming
     ``name`` and the range otherwise)."""
-    from ..core.parameters import check_range
     check_range(name, members, MIN_MEMBERS, MAX_MEMBERS, low_open=False, high_open=False)
     if float(members) != int(members):
         raise ParameterError(f"{name} = {members!r} must be a whole number of members in "

@@ -2,7 +2,7 @@
 
     ds = storage.open_results("fig4.zarr")
     summary = statistics.summarize(ds)                 # per case and overall, dask reductions
-    curve = reference.full_model_curve(reference.eps_grid_for(summary))
+    curve = reference.full_model_curve(reference.eps_grid_for(summary), reference.store_numerics(ds))
     fig = figures.fig4_h_inf(summary, curve)           # plots take reduced data, return a Figure
     figures.save_figure(fig, "out/fig4")               # out/fig4.png and out/fig4.pdf
 

@@ -22,7 +22,7 @@ from matplotlib import animation, cm
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
-from matplotlib.ticker import LogLocator, NullFormatter
+from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
 from ..core.parameters import ParameterError
 from .figures import styled
@@ -53,7 +53,8 @@ class ProfileSeries:
     outside the chute or at times not reached); front, tip: shape (time,). ``units``: the
     axis labels' units, e.g. {"x": "x / x0", "h": "h / h0", "u": U_LABEL, "t": "t"} or SI
     (U_LABEL: u over the velocity scale (K g cos(theta) h0)^(1/2)).
-    ``radial``: x is the radius r (eq. 2.21).
+    ``radial``: x is the radius r (eq. 2.21). ``velocity``: False where u holds no data (a
+    final deposit, ``from_deposit``): the figures then draw no velocity panel.
     """
 
     times: np.ndarray
@@ -65,6 +66,7 @@ class ProfileSeries:
     label: str = ""
     units: dict | None = None
     radial: bool = False
+    velocity: bool = True
 
     @classmethod
     def from_snapshots(cls, snapshots, k: int, scales=None, label: str = "",
@@ -94,7 +96,8 @@ class ProfileSeries:
         return cls(times=np.array([result.t_stop[k] * time]), x=result.x * length, h=h,
                    u=np.where(np.isfinite(h), 0.0, np.nan),
                    front=np.array([result.runout[k] * length]),
-                   tip=np.array([result.runout[k] * length]), label=label, units=units, radial=radial)
+                   tip=np.array([result.runout[k] * length]), label=label, units=units, radial=radial,
+                   velocity=False)
 
     @property
     def labels(self) -> dict:
@@ -116,27 +119,37 @@ def _time_colours(n: int):
 @styled
 def profiles_figure(series: ProfileSeries | list[ProfileSeries], title: str | None = None) -> Figure:
     """h(x) (top) and u(x) (bottom) at each snapshot time, one column per series; the
-    threshold front marked on the depth axis."""
+    threshold front marked on the depth axis. Series without velocity data (final deposits,
+    ``ProfileSeries.velocity`` False) get the depth panel only: no empty velocity axes."""
     series = [series] if isinstance(series, ProfileSeries) else list(series)
     if not series:
         raise ParameterError("profiles_figure: no series to draw")
-    fig = _figure(4.5 * len(series) + 1.0, 6.0)
-    axes = fig.subplots(2, len(series), squeeze=False, sharex="col")
+    with_u = any(s.velocity for s in series)
+    fig = _figure(4.5 * len(series) + 1.0, 6.0 if with_u else 3.6)
+    axes = fig.subplots(2 if with_u else 1, len(series), squeeze=False, sharex="col")
     for col, s in enumerate(series):
-        ax_h, ax_u = axes[0, col], axes[1, col]
+        ax_h = axes[0, col]
+        ax_u = axes[1, col] if with_u else None
         lab = s.labels
         x_max = s.x_extent()
         keep = s.x <= x_max
         fronts = False
         for j, (t, colour) in enumerate(zip(s.times, _time_colours(len(s.times)))):
-            ax_h.plot(s.x[keep], s.h[j, keep], color=colour, lw=1.0, label=f"{lab['t']} = {t:.3g}")
-            ax_u.plot(s.x[keep], s.u[j, keep], color=colour, lw=1.0)
+            label = f"{lab['t']} = {t:.3g}" if s.velocity else f"final deposit ({lab['t']} = {t:.3g})"
+            ax_h.plot(s.x[keep], s.h[j, keep], color=colour, lw=1.0, label=label)
+            if ax_u is not None and s.velocity:
+                ax_u.plot(s.x[keep], s.u[j, keep], color=colour, lw=1.0)
             if np.isfinite(s.front[j]):
                 ax_h.axvline(s.front[j], color=colour, lw=0.5, ls=":")
                 fronts = True
         ax_h.set_ylabel(lab["h"])
-        ax_u.set_ylabel(lab["u"])
-        ax_u.set_xlabel(lab["x"])
+        if ax_u is not None:
+            ax_u.set_ylabel(lab["u"])
+            ax_u.set_xlabel(lab["x"])
+            if not s.velocity:
+                ax_u.set_axis_off()
+        else:
+            ax_h.set_xlabel(lab["x"])
         ax_h.set_title(s.label, fontsize=9)
         handles, _ = ax_h.get_legend_handles_labels()
         if fronts:
@@ -275,14 +288,32 @@ def h_inf_curve_figure(curve, h_inf_coefficient: float, t_s_coefficient: float,
     ax_r.set_xlabel(r"$\epsilon$")
     ax_r.set_ylabel("ratio to the asymptote")
     ax_r.set_ylim(0.6, 1.4)
-    for ax in (ax_h, ax_t, ax_r):  # decades only: minor labels collide on a log axis
-        ax.xaxis.set_major_locator(LogLocator(base=10, numticks=6))
-        ax.xaxis.set_minor_formatter(NullFormatter())
+    for ax in (ax_h, ax_t, ax_r):
+        readable_log_ticks(ax.xaxis, *ax.get_xlim())
     for ax in (ax_h, ax_t):
-        ax.yaxis.set_major_locator(LogLocator(base=10, numticks=6))
-        ax.yaxis.set_minor_formatter(NullFormatter())
+        readable_log_ticks(ax.yaxis, *ax.get_ylim())
     ax_r.legend(fontsize=7)
     return fig
+
+
+def log_tick_subs(lo: float, hi: float) -> tuple[float, ...]:
+    """Mantissas of the labelled ticks of a log axis over [lo, hi]: 1, 2, 3, 5, 7 per decade
+    within one decade, 1, 2, 5 up to two, 1 and 3 up to four, decades only beyond (three or
+    more labels whatever the range, none colliding)."""
+    decades = np.log10(hi / lo) if lo > 0 and hi > lo else 0.0
+    if decades <= 1.0:
+        return (1.0, 2.0, 3.0, 5.0, 7.0)
+    return (1.0, 2.0, 5.0) if decades <= 2.0 else (1.0, 3.0) if decades <= 4.0 else (1.0,)
+
+
+def readable_log_ticks(axis, lo: float, hi: float) -> None:
+    """Labelled major ticks on a log axis whose view is [lo, hi] (``log_tick_subs``), as plain
+    numbers (0.2, 0.5, 1, 2; 1e-05 below 1e-3), unlabelled minor ticks: a matplotlib log axis
+    over less than a decade otherwise shows one label or none."""
+    axis.set_major_locator(LogLocator(base=10, subs=log_tick_subs(lo, hi), numticks=30))
+    axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:.3g}" if 1e-3 <= abs(v) < 1e4 else f"{v:.0e}"))
+    axis.set_minor_locator(LogLocator(base=10, subs=np.arange(2, 10) * 1.0, numticks=30))
+    axis.set_minor_formatter(NullFormatter())
 
 
 @styled

@@ -17,7 +17,8 @@ arrested members; two kinds of bars sit on it:
   (``statistics.median_intervals``): the Monte Carlo error of the plotted statistic, which
   shrinks as 1/sqrt(n).
 
-Beside each point, n = arrested / members run. An open marker marks a case where fewer than
+Beside each point, n = arrested / members run (``thin_labels`` leaves out a label that would
+overlap another, measured on the drawn figure; the sidecar holds every n). An open marker marks a case where fewer than
 ``DOMINATED_BELOW`` of the members run arrested (the others left the chute or reached the time
 limit): its median describes the survivors only and is biased (for the runout, towards short
 runouts, since the members that left are the long ones). Cases with no arrested member are
@@ -46,8 +47,8 @@ from matplotlib.ticker import MaxNLocator
 from .profiles import DepositProfiles
 from .reference import (FullModelCurve, RescaledSolution, h_inf_asymptote, runout_mass_conservation,
                         runout_model)
-from .statistics import (BOOTSTRAP_LEVEL, BOOTSTRAP_RESAMPLES, BOOTSTRAP_SEED, QUANTITIES, GroupStatistics,
-                         RefailureSummary, Summary)
+from .statistics import (BOOTSTRAP_LEVEL, BOOTSTRAP_RESAMPLES, BOOTSTRAP_SEED, PROBABILITY_LEVEL, QUANTITIES,
+                         GroupStatistics, RefailureSummary, Summary)
 
 log = logging.getLogger(__name__)
 
@@ -70,10 +71,12 @@ MATERIAL_COLOUR = {  # colour per Table I material
 ASPECT_MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*")  # one per aspect ratio, ascending
 ERROR_BAR = (0.05, 0.95)
 DOMINATED_BELOW = 0.5  # open marker: arrested / members run below this
+#: the legend entry of the n labels (fixed text: the layout must not depend on how many are left out)
+N_LEGEND = "n = arrested / members run\n(left out where labels would overlap;\nevery n in the .json sidecar)"
 CAPTION_CASES = ("Marker: median over the arrested members of each case. Thin bars: 5-95% of the "
                  "arrested members (the spread over the input uncertainty). Thick bars: 95% bootstrap "
                  "interval of the median ({resamples} resamples; the Monte Carlo error). n: arrested / "
-                 "members run. Open marker: fewer than {dominated:.0%} of the members run arrested (the "
+                 "members run (left out where labels would overlap; every n in the .json sidecar). Open marker: fewer than {dominated:.0%} of the members run arrested (the "
                  "rest left the chute or hit the time limit), so the median is of the survivors only.")
 
 
@@ -154,7 +157,7 @@ def _plot_cases(ax, summary: Summary, x_name: str, y_name: str, intervals: dict 
     bootstrap interval of the median (thick) and n; the legend explains every mark. Returns
     the sidecar dict (points and the cases not drawn)."""
     markers = _aspect_markers(summary)
-    points, missing = [], []
+    points, missing, labels = [], [], []
     for case in summary.cases:
         ys, xs = case[y_name], case[x_name]
         n_arr, n_run = ys.count, case.members_run
@@ -182,10 +185,40 @@ def _plot_cases(ax, summary: Summary, x_name: str, y_name: str, intervals: dict 
             point.update(x_mc=x_mc, y_mc=y_mc)
         ax.plot([x], [y], marker, color=colour, mfc="white" if dominated else colour, mew=1.0, ms=5,
                 zorder=3)
-        ax.annotate(f"{n_arr}/{n_run}", (x, y), xytext=(3, 3), textcoords="offset points", fontsize=5,
-                    color="0.25")
+        label = ax.annotate(f"{n_arr}/{n_run}", (x, y), xytext=(3, 3), textcoords="offset points",
+                            fontsize=5, color="0.25")
+        label.set_in_layout(False)  # leaving a label out (thin_labels) must not move the axes
+        labels.append(label)
         points.append(point)
-    return {"points": points, "not_plotted": missing, "markers": markers}
+    return {"points": points, "not_plotted": missing, "markers": markers, "labels": labels}
+
+
+#: gap [pixels at the figure's dpi] kept between two n labels
+LABEL_GAP_PX = 2.0
+
+
+def thin_labels(fig: Figure, labels: list) -> list[bool]:
+    """Leave out every text of ``labels`` that would overlap one kept before it (in order) or
+    stick out of its axes, measured on the drawn figure (text extents); returns kept flags.
+    The texts must not take part in the layout (``set_in_layout(False)``), so that removing
+    one moves nothing else."""
+    if not labels:
+        return []
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    kept, flags = [], []
+    for text in labels:
+        bb = text.get_window_extent(renderer)
+        padded = bb.padded(LABEL_GAP_PX / 2)
+        ax_bb = text.axes.bbox if text.axes is not None else fig.bbox
+        inside = bb.x0 >= ax_bb.x0 and bb.x1 <= ax_bb.x1 and bb.y0 >= ax_bb.y0 and bb.y1 <= ax_bb.y1
+        ok = inside and not any(padded.overlaps(k) for k in kept)
+        if ok:
+            kept.append(padded)
+        else:
+            text.remove()
+        flags.append(ok)
+    return flags
 
 
 def _legend_handles(summary: Summary, markers: dict, have_mc: bool) -> list:
@@ -199,7 +232,7 @@ def _legend_handles(summary: Summary, markers: dict, have_mc: bool) -> list:
     if have_mc:
         h.append(Line2D([], [], color="0.3", lw=2.2,
                         label=f"{100 * BOOTSTRAP_LEVEL:g}% bootstrap CI of the median (MC error)"))
-    h.append(Line2D([], [], ls="", marker="$n$", color="0.25", label="n = arrested / members run"))
+    h.append(Line2D([], [], ls="", marker="$n$", color="0.25", label=N_LEGEND))
     return h
 
 
@@ -218,10 +251,18 @@ def _finish_case_axes(fig, ax, xlabel: str, ylabel: str, summary: Summary, side:
     curves, _ = ax.get_legend_handles_labels()
     handles = curves + _legend_handles(summary, side.pop("markers"), intervals is not None)
     ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=6.5)
+    flags = thin_labels(fig, side.pop("labels"))
+    for point, shown in zip(side["points"], flags):
+        point["n_label_drawn"] = shown
+    side["n_labels_left_out"] = flags.count(False)
+    if flags.count(False):
+        log.info("%s: %d of %d n labels left out (they would overlap); every n is in the sidecar",
+                 summary.ensemble_name, flags.count(False), len(flags))
 
 
-def _case_sidecar(name, summary, side, x_label, y_label, intervals) -> dict:
+def _case_sidecar(name, summary, side, x_label, y_label, intervals, curve=None) -> dict:
     return {"figure": name, "ensemble_name": summary.ensemble_name, "x": x_label, "y": y_label,
+            "full_model": None if curve is None or not curve.eps.size else curve.to_dict(),
             "statistic": "median over the arrested members",
             "spread": {"quantiles": list(ERROR_BAR), "of": "arrested members"},
             "mc_interval": None if intervals is None else
@@ -242,11 +283,11 @@ def fig4_h_inf(summary: Summary, curve: FullModelCurve | None = None, intervals:
     ax.plot(e2, h_inf_asymptote(np.sqrt(e2)), "k-", lw=1.2, label=r"$1.155\,\epsilon^2$ (2.20)")
     if curve is not None and curve.eps.size:
         ax.plot(curve.eps ** 2, curve.h_inf_over_h0, "k--", lw=1.2,
-                label=f"full model ({curve.cells_per_lock} cells/lock)")
+                label=f"full model ({curve.label})")
     side = _plot_cases(ax, summary, "eps_arrested", "h_inf_over_h0", intervals, x_transform=lambda e: e * e)
     _finish_case_axes(fig, ax, r"$\epsilon^2$ (median $\epsilon$ of the arrested members, squared)",
                       r"$h_\infty / h_0$", summary, side, intervals)
-    fig.sidecar = _case_sidecar("fig4_h_inf", summary, side, "eps^2", "h_inf/h0", intervals)
+    fig.sidecar = _case_sidecar("fig4_h_inf", summary, side, "eps^2", "h_inf/h0", intervals, curve)
     return fig
 
 
@@ -262,11 +303,11 @@ def fig5_runout(summary: Summary, curve: FullModelCurve | None = None, intervals
     ax.plot(e, runout_mass_conservation(e), "k:", lw=1.2, label=r"mass conservation $2\epsilon/1.155$")
     if curve is not None and curve.eps.size:
         ax.plot(curve.eps, curve.runout_eps3, "k--", lw=1.0,
-                label=f"full model, depth threshold ({curve.cells_per_lock} cells/lock)")
+                label=f"full model, depth threshold ({curve.label})")
     side = _plot_cases(ax, summary, "eps_arrested", "runout_eps3", intervals)
     _finish_case_axes(fig, ax, r"$\epsilon$ (median of the arrested members)", r"$x_\infty \epsilon^3 / x_0$",
                       summary, side, intervals)
-    fig.sidecar = _case_sidecar("fig5_runout", summary, side, "eps", "runout eps^3/x0", intervals)
+    fig.sidecar = _case_sidecar("fig5_runout", summary, side, "eps", "runout eps^3/x0", intervals, curve)
     return fig
 
 
@@ -373,21 +414,35 @@ def histograms(summary: Summary, quantity: str) -> Figure:
 
 @styled
 def refailure_probability(refailure: RefailureSummary) -> Figure:
-    """Probability of refailure per case (one series per variant), bars one standard error."""
+    """Probability of refailure per case (one series per variant), bars the 95% Clopper-Pearson
+    interval (``statistics.binomial_interval``): where no member refailed the bar still reaches
+    the upper bound 1 - 0.025^(1/n), not zero. Sidecar: every group's p, n and interval."""
     fig = _figure(max(6.0, 0.5 * len(refailure.groups) + 2.0), 4.5)
     ax = fig.add_subplot()
     cases = list(dict.fromkeys(g.case for g in refailure.groups))
     variants = list(refailure.variants) if refailure.variants is not None else [None]
     width = 0.8 / len(variants)
+    groups = []
     for j, variant in enumerate(variants):
-        sel = [g for g in refailure.groups if g.variant == variant]
+        sel = [g for g in refailure.groups if g.variant == variant and g.members > 0]
         x = np.array([cases.index(g.case) for g in sel]) + (j - (len(variants) - 1) / 2) * width
-        ax.errorbar(x, [g.probability for g in sel], yerr=[g.standard_error for g in sel], fmt="o",
-                    capsize=3, label=variant)
+        p = np.array([g.probability for g in sel])
+        lo = np.array([g.interval[0] for g in sel])
+        hi = np.array([g.interval[1] for g in sel])
+        ax.errorbar(x, p, yerr=[np.maximum(p - lo, 0.0), np.maximum(hi - p, 0.0)], fmt="o", capsize=3,
+                    label=variant)
+        groups += [{"case": g.case, "variant": g.variant, "members_run": g.members, "refailed": g.refailed,
+                    "probability": g.probability, "interval": list(g.interval),
+                    "standard_error": g.standard_error} for g in sel]
     ax.set_xticks(range(len(cases)), cases, rotation=45, ha="right", fontsize=8)
     ax.set_ylim(-0.05, 1.05)
     ax.set_ylabel("P(refailure)")
-    ax.set_title("Probability of refailure per case (bars: one standard error)")
+    level = f"{100 * PROBABILITY_LEVEL:g}%"
+    ax.set_title(f"Probability of refailure per case (bars: {level} Clopper-Pearson interval; "
+                 "at P = 0 the bar is the upper bound)", fontsize=8)
     if refailure.variants is not None:
         ax.legend(title="variant", fontsize=8)
+    fig.sidecar = {"figure": "refailure_probability", "interval": {"method": "Clopper-Pearson",
+                                                                   "level": PROBABILITY_LEVEL},
+                   "groups": groups}
     return fig

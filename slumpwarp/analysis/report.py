@@ -36,7 +36,9 @@ def write_store_figures(ds: xr.Dataset, outdir: str | Path, *, summary: statisti
 
     Skipped, with the reason in the report: everything but the status counts when no member
     arrested; the profiles when the store has no deposits. ``full_model``: add the full-model
-    curve (deterministic solves over the arrested members' eps, eps >= 0.25).
+    curve (deterministic solves over the arrested members' eps, eps >= 0.25) with the store's
+    numerics (``reference.store_numerics``: its cells per lock and precision), on ``device``
+    (cpu, cuda, auto).
     ``profile_groups``: [(stem, [case names])] to plot instead of every (material, slope) group.
     """
     outdir = Path(outdir)
@@ -47,8 +49,15 @@ def write_store_figures(ds: xr.Dataset, outdir: str | Path, *, summary: statisti
         figures.save_figure(fig, outdir / stem)
         report.written.append(outdir / stem)
 
+    if summary.all.members_run == 0:
+        for name in ("fig4_h_inf", "fig5_runout", "hist_h_inf", "hist_runout", "deposit_profiles",
+                     "refailure_probability"):
+            report.skipped[name] = "no member has been run"
+        return report
     if summary.refailure is not None:
         save(figures.refailure_probability(summary.refailure), "refailure_probability")
+    elif summary.refailure_note:
+        report.skipped["refailure_probability"] = summary.refailure_note
     if summary.n_arrested == 0:
         for name in ("fig4_h_inf", "fig5_runout", "hist_h_inf", "hist_runout", "deposit_profiles"):
             report.skipped[name] = "no arrested member"
@@ -57,7 +66,7 @@ def write_store_figures(ds: xr.Dataset, outdir: str | Path, *, summary: statisti
     if full_model:
         grid = reference.eps_grid_for(summary)
         if grid.size:
-            curve = reference.full_model_curve(grid, device=device)
+            curve = reference.full_model_curve(grid, reference.store_numerics(ds), device=device)
         else:
             report.skipped["full-model curve"] = f"no arrested member with eps >= {reference.EPS_MIN_FULL_MODEL}"
     intervals = statistics.median_intervals(ds)  # Monte Carlo error of each case's medians

@@ -24,10 +24,13 @@ percentiles). ``GroupStatistics.quantile_method`` says which was used.
 
 Refailure (stores with the refailure results, ``summarize_refailure``): per (case,
 variant) group and over all members, the probability of refailure (refailure_count > 0)
-among the members run (status >= 0), its standard error (p (1 - p) / n)^(1/2), and the
+among the members run (status >= 0), its standard error (p (1 - p) / n)^(1/2) and its 95%
+Clopper-Pearson interval (an upper bound above 0 where no member refailed), and the
 distribution of ``runout_extension`` [m] (final runout minus the runout when the front
 first came to rest, times x0) over the members run whose front came to rest (finite
 value). Members stopped at the time limit are in both (their extension is a lower bound).
+A store without a bed field in which no member refailed gets no refailure summary
+(``Summary.refailure`` None, ``refailure_note`` says why): refailure was not modelled there.
 
 Sensitivity (which sampled input explains the variance of h_inf and runout):
 ``S1``, a first-order variance-based (Sobol) index estimated as the bias-
@@ -199,6 +202,7 @@ class Summary:
     all: GroupStatistics
     attrs: dict = field(default_factory=dict)
     refailure: "RefailureSummary | None" = None  # when the store has the refailure results
+    refailure_note: str | None = None  # why ``refailure`` is None although the store has the fields
 
     @property
     def n_arrested(self) -> int:
@@ -422,9 +426,23 @@ def summarize(ds: xr.Dataset, *, quantile_method: QuantileMethod = "auto",
         name = meta["name"] if meta else "all"
         out.append(_group(g, name, r, meta, m, s, quantiles[g], exact[g], hist_edges, input_names, sens))
     attrs = dict(ds.attrs)
+    refailure = summarize_refailure(ds, quantile_method=quantile_method)
+    note = None
+    if refailure is not None and not has_bed_field(ds) and refailure.all.refailed == 0:
+        note = ("the store has no bed field (no case has a [bed] table) and no member refailed: "
+                "refailure was not modelled, so there is no refailure table or figure")
+        log.info("%s: %s", attrs.get("ensemble_name", "store"), note)
+        refailure = None
     return Summary(ensemble_name=str(attrs.get("ensemble_name", "")), store=store,
-                   cases=tuple(out[:-1]), all=out[-1], attrs=attrs,
-                   refailure=summarize_refailure(ds, quantile_method=quantile_method))
+                   cases=tuple(out[:-1]), all=out[-1], attrs=attrs, refailure=refailure,
+                   refailure_note=note)
+
+
+def has_bed_field(ds: xr.Dataset) -> bool:
+    """Whether a case of the store has a stochastic bed-friction field: the store holds the
+    bed inputs (bed_std_deg, ...) only when one has a [bed] table (EnsembleSpec.closure_inputs)."""
+    from ..ensemble.bed_spec import BED_INPUTS
+    return any(stored in ds for stored, _, _ in BED_INPUTS.values())
 
 
 def _quantiles(table: da.Array, exact: bool) -> da.Array:
@@ -570,7 +588,11 @@ class RefailureStatistics:
 
     ``members``: members run (status >= 0); ``refailed``: those with refailure_count > 0;
     ``probability`` = refailed / members, ``standard_error`` = (p (1 - p) / members)^(1/2);
-    ``extension``: runout_extension [m] over the members run with a finite value."""
+    ``interval``: the Clopper-Pearson (exact binomial) ``PROBABILITY_LEVEL`` interval of the
+    probability, which stays honest where the standard error does not: at p = 0 its upper
+    bound is 1 - ((1 - level)/2)^(1/n) (about 3.7/n at 95%; the rule of three's 3/n is the
+    one-sided bound); ``extension``: runout_extension [m] over the members run with a finite
+    value."""
 
     case: str
     variant: str | None
@@ -579,10 +601,13 @@ class RefailureStatistics:
     probability: float
     standard_error: float
     extension: QuantityStatistics
+    interval: tuple[float, float] = (math.nan, math.nan)
 
     def to_dict(self) -> dict:
         out = {"case": self.case, "members_run": self.members, "refailed": self.refailed,
                "probability": _num(self.probability), "standard_error": _num(self.standard_error),
+               "interval": [_num(v) for v in self.interval], "interval_level": PROBABILITY_LEVEL,
+               "interval_method": "Clopper-Pearson",
                "runout_extension": self.extension.to_dict(EXTENSION.units, EXTENSION.members, False)}
         if self.variant is not None:
             out["variant"] = self.variant
@@ -597,6 +622,23 @@ class RefailureSummary:
 
     def to_dict(self) -> dict:
         return {"groups": [g.to_dict() for g in self.groups], "all": self.all.to_dict()}
+
+
+#: level of the refailure probability's interval (``binomial_interval``)
+PROBABILITY_LEVEL = 0.95
+
+
+def binomial_interval(k: int, n: int, level: float = PROBABILITY_LEVEL) -> tuple[float, float]:
+    """Clopper-Pearson interval of a probability from ``k`` successes in ``n`` trials: the
+    (1-level)/2 and (1+level)/2 quantiles of Beta(k, n-k+1) and Beta(k+1, n-k); [0, upper]
+    at k = 0 with upper = 1 - ((1-level)/2)^(1/n), [lower, 1] at k = n; NaN for n = 0."""
+    if n <= 0:
+        return (math.nan, math.nan)
+    from scipy.stats import beta
+    a = (1.0 - level) / 2.0
+    lo = 0.0 if k == 0 else float(beta.ppf(a, k, n - k + 1))
+    hi = 1.0 if k == n else float(beta.ppf(1.0 - a, k + 1, n - k))
+    return (lo, hi)
 
 
 def _refailure_block(status, count, extension, x0) -> np.ndarray:
@@ -666,6 +708,7 @@ def _refailure_group(m, g, name, variant, quantiles) -> RefailureStatistics:
                                  {q: float(v) for q, v in zip(QUANTILES, quantiles)}, None)
     else:
         ext = QuantityStatistics(0, math.nan, math.nan, math.nan, math.nan, {q: math.nan for q in QUANTILES}, None)
-    return RefailureStatistics(case=name, variant=variant, members=n, refailed=int(round(p * n)) if n else 0,
+    refailed = int(round(p * n)) if n else 0
+    return RefailureStatistics(case=name, variant=variant, members=n, refailed=refailed,
                                probability=p, standard_error=math.sqrt(p * (1 - p) / n) if n else math.nan,
-                               extension=ext)
+                               extension=ext, interval=binomial_interval(refailed, n))

@@ -10,6 +10,7 @@ import sys
 import time
 from pathlib import Path
 
+from ..core.parameters import ParameterError
 from ..ensemble import storage
 from .main import UsageError
 
@@ -75,7 +76,10 @@ def register(sub) -> None:
     f.add_argument("store", metavar="STORE.zarr")
     f.add_argument("--outdir", required=True, metavar="DIR")
     f.add_argument("--no-full-model", action="store_true",
-                   help="skip the full-model curve (deterministic solves, about a second on a CPU)")
+                   help="skip the full-model curve (deterministic solves at the store's resolution "
+                        "and precision; seconds on a CPU)")
+    f.add_argument("--device", default="cpu", metavar="{cpu,cuda,auto}",
+                   help="where the full-model curve is solved (cpu, cuda or auto: CUDA if present)")
     f.add_argument("--theory", action="store_true", help="also Fig. 2 (the rescaled problem)")
     f.add_argument("--scheduler", metavar="ADDRESS", help="reduce on an existing dask cluster")
     _add_damage_argument(f)
@@ -88,16 +92,20 @@ def _add_damage_argument(p) -> None:
                         "their digests; counted as not_run) instead of refusing the store")
 
 
-def _open(path: str, exclude_damaged: bool = False):
+def _open(path: str, exclude_damaged: bool = False, need_members: bool = False):
     """The store as a Dataset, after checking every finished batch against its digest: a
     damaged store is refused (exit 2) unless ``exclude_damaged``, which counts its damaged
-    batches as not run."""
+    batches as not run. ``need_members``: refuse a store with no finished member (figures
+    of nothing)."""
     from ..ensemble import verify
     if not Path(path).exists():
         raise UsageError(f"store {path!r} does not exist")
     if not (Path(path) / "zarr.json").is_file():
         raise UsageError(f"store {path!r} is not a zarr store (no zarr.json)")
     info = storage.store_summary(path)  # raises ParameterError for a store that is not ours
+    if need_members and info["members_done"] == 0:
+        raise UsageError(f"store {path!r} has no finished member (0 of {info['members_total']} done): "
+                         f"nothing to draw; run `slumpwarp run` on it first")
     damaged = verify.damaged_batches(verify.open_for_verify(path))
     if damaged and not exclude_damaged:
         first = min(damaged)
@@ -211,20 +219,25 @@ def format_summary(summary) -> str:
                  "x0/sqrt(K g cos(theta) h0)): arrested members only; eps: every member run.")
     if summary.refailure is not None:
         lines += format_refailure(summary.refailure)
+    elif summary.refailure_note:
+        lines.append(f"\nrefailure: not reported ({summary.refailure_note})")
     return "\n".join(lines) + "\n"
 
 
 def format_refailure(refailure) -> list[str]:
     """Lines of the refailure table: P(refailure) and runout extension [m] per (case, variant)."""
     lines = ["\nrefailure (members run; extension = final runout - runout at the front's first arrest)",
-             f"  {'group':<44} {'n':>6} {'P(refail)':>10} {'se':>7} {'ext n':>6} {'ext mean':>10} "
-             f"{'q05':>10} {'q50':>10} {'q95':>10}"]
+             f"  {'group':<44} {'n':>6} {'P(refail)':>10} {'se':>7} {'95% CI':>15} {'ext n':>6} "
+             f"{'ext mean':>10} {'q05':>10} {'q50':>10} {'q95':>10}"]
     for g in list(refailure.groups) + [refailure.all]:
         label = g.case if g.variant is None else f"{g.case} / {g.variant}"
         e = g.extension
+        ci = f"{_fmt(g.interval[0])}-{_fmt(g.interval[1])}"
         lines.append(f"  {label[:44]:<44} {g.members:>6} {_fmt(g.probability):>10} {_fmt(g.standard_error):>7} "
-                     f"{e.count:>6} {_fmt(e.mean):>10} {_fmt(e.q(0.05)):>10} {_fmt(e.q(0.5)):>10} "
+                     f"{ci:>15} {e.count:>6} {_fmt(e.mean):>10} {_fmt(e.q(0.05)):>10} {_fmt(e.q(0.5)):>10} "
                      f"{_fmt(e.q(0.95)):>10}")
+    lines.append("95% CI: Clopper-Pearson (exact binomial); where no member refailed it is 0 to an upper "
+                 "bound, not 0.")
     lines.append("runout extension in m; members stopped at the time limit count (a lower bound).")
     return lines
 
@@ -242,19 +255,34 @@ def _check_outdir(outdir: str) -> None:
         raise UsageError(f"--outdir {outdir}: is not writable")
 
 
+FIGURE_DEVICES = ("cpu", "cuda", "auto")
+
+
+def _check_device(device: str) -> str:
+    """--device of figures: cpu, cuda or auto; cuda without a GPU is refused before any work."""
+    if device not in FIGURE_DEVICES:
+        raise UsageError(f"--device = {device!r} is unknown; allowed: {', '.join(FIGURE_DEVICES)}")
+    from ..core.solver import resolve_device
+    try:
+        return resolve_device(device)
+    except ParameterError:
+        raise UsageError(f"--device = {device!r}: no CUDA device is available here; allowed: cpu, auto") from None
+
+
 def figures_command(args) -> int:
     from ..analysis import posterior, report
+    device = _check_device(args.device)
     _check_outdir(args.outdir)
     post = _posterior_store(args.store)
     if post is not None:  # docs/calibration.md
         for stem in posterior.write_posterior_figures(post, args.outdir):
             print(f"{stem}.png, .pdf, .json (plotted values)")
         return 0
-    ds = _open(args.store, args.exclude_damaged)
+    ds = _open(args.store, args.exclude_damaged, need_members=True)
     t0 = time.perf_counter()
     client = _client(args.scheduler)
     try:
-        rep = report.write_store_figures(ds, args.outdir, full_model=not args.no_full_model)
+        rep = report.write_store_figures(ds, args.outdir, full_model=not args.no_full_model, device=device)
     finally:
         if client is not None:
             client.close()

@@ -9,7 +9,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
+import math
 import sys
+import time
 
 from dataclasses import replace
 from pathlib import Path
@@ -19,7 +22,123 @@ import numpy as np
 from ..api import member_records
 from ..core.parameters import MATERIALS, MemberParameters, Numerics, ParameterError, SlumpCase
 from ..core import memory
-from ..core.solver import solve
+from ..core.solver import SlumpSolver, Status
+
+log = logging.getLogger(__name__)
+
+#: a progress bar appears once a solve has run this long (short solves stay quiet)
+PROGRESS_DELAY_S = 1.0
+#: without a terminal, with -v: a progress log line at most this often
+PROGRESS_LOG_INTERVAL_S = 5.0
+
+
+def progress_mode(args, stream=None) -> str:
+    """"bar" (tqdm on a terminal), "log" (INFO lines: -v without a terminal) or "none" (-q, or
+    no terminal without -v)."""
+    stream = sys.stderr if stream is None else stream
+    if getattr(args, "quiet", False):
+        return "none"
+    try:
+        tty = stream.isatty()
+    except (AttributeError, ValueError):
+        tty = False
+    if tty:
+        return "bar"
+    return "log" if getattr(args, "verbose", False) else "none"
+
+
+def expected_stop_time(eps3, geometry: str = "planar") -> np.ndarray:
+    """The planar model's arrest time, max(2/eps^3, 1.2652/eps^2) (the front's exact arrest
+    and the back wall's, eq. 2.20): what a progress bar measures against. NaN where it does not
+    apply (eps^3 <= 0: no arrest; axisymmetric)."""
+    eps3 = np.asarray(eps3, dtype=float)
+    if geometry != "planar":
+        return np.full(eps3.shape, np.nan)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.maximum(2.0 / eps3, 1.2652 / np.cbrt(eps3) ** 2)
+    return np.where(eps3 > 0, t, np.nan)
+
+
+class SolveProgress:
+    """Progress of one ``SlumpSolver.run`` on stderr, at each host synchronisation (its
+    ``progress`` callback): the simulated time t of the least advanced running member against
+    the model's expected arrest time (``expected_stop_time``; the bar) and the time limit, its
+    step count, and how many members have stopped. A bar (tqdm) on a terminal, shown once the
+    solve has run PROGRESS_DELAY_S; INFO log lines (every PROGRESS_LOG_INTERVAL_S) otherwise."""
+
+    def __init__(self, solver: SlumpSolver, mode: str, time_unit: float = 1.0, unit: str = ""):
+        self.solver, self.mode = solver, mode
+        self.time_unit, self.unit = time_unit, unit
+        self.expected = expected_stop_time(solver.members.eps3, solver.numerics.geometry)
+        self.t0 = time.perf_counter()
+        self.last_log = self.t0
+        self.last_bar = self.t0
+        self.bar = None  # made at the first call after PROGRESS_DELAY_S
+
+    def state(self) -> dict:
+        """t, expected arrest, limit and steps of the least advanced running member (by t
+        over its expected arrest, else its limit), and the members stopped."""
+        ms = self.solver.member_state
+        t, t_max = ms.t.numpy(), ms.t_max.numpy()
+        steps, status = ms.step.numpy(), ms.status.numpy()
+        running = status == int(Status.RUNNING)
+        n = status.size
+        scale = np.where(np.isfinite(self.expected), np.minimum(self.expected, t_max), t_max)
+        if running.any():
+            idx = np.flatnonzero(running)
+            k = int(idx[np.argmin(t[idx] / scale[idx])])
+        else:
+            k = int(np.argmax(t))
+        return {"member": k, "t": float(t[k]), "t_max": float(t_max[k]), "expected": float(self.expected[k]),
+                "fraction": float(min(t[k] / scale[k], 1.0)) if scale[k] > 0 else 0.0,
+                "steps": int(steps[k]), "stopped": int(n - running.sum()), "members": int(n)}
+
+    def text(self, st: dict) -> str:
+        u = self.time_unit
+        unit = f" {self.unit}" if self.unit else ""
+        who = f"member {st['member']}: " if st["members"] > 1 else ""
+        expected = (f"arrest expected near {st['expected'] * u:.4g}{unit}, " if math.isfinite(st["expected"])
+                    else "")
+        stopped = f", {st['stopped']} of {st['members']} stopped" if st["members"] > 1 else ""
+        return (f"solve: {who}t = {st['t'] * u:.4g}{unit} ({expected}limit {st['t_max'] * u:.4g}{unit}), "
+                f"step {st['steps']}{stopped}")
+
+    def __call__(self, n_finished: int, n_members: int) -> None:
+        if self.mode == "none":
+            return
+        now = time.perf_counter()
+        if self.mode == "bar":
+            if now - self.t0 < PROGRESS_DELAY_S or (self.bar is not None and now - self.last_bar < 0.1):
+                return
+            st = self.state()
+            if self.bar is None:
+                from tqdm import tqdm
+                self.bar = tqdm(total=1000, initial=int(1000 * st["fraction"]), file=sys.stderr, leave=False,
+                                dynamic_ncols=True, bar_format="{desc} |{bar}| {elapsed}", desc=self.text(st))
+            self.last_bar = now
+            self.bar.set_description_str(self.text(st), refresh=False)
+            self.bar.n = int(1000 * st["fraction"])
+            self.bar.refresh()
+            return
+        if now - self.last_log >= PROGRESS_LOG_INTERVAL_S:
+            st = self.state()
+            self.last_log = now
+            log.info("%s (%.0f s)", self.text(st), now - self.t0)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def solve_with_progress(args, members, numerics, device, snapshot_times=None, time_unit: float = 1.0,
+                        unit: str = ""):
+    """``solver.solve`` with the progress of ``progress_mode(args)`` on stderr."""
+    solver = SlumpSolver(members, numerics, device, snapshot_times=snapshot_times)
+    progress = SolveProgress(solver, progress_mode(args), time_unit, unit)
+    try:
+        return solver.run(progress=progress)
+    finally:
+        progress.close()
 
 def add_numerics_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--cells-per-lock", type=int, default=100, help="grid cells per lock length")
@@ -152,7 +271,8 @@ def run_solve(args) -> int:
         raise ParameterError(f"--animate-member = {args.animate_member} is outside [0, {members.n_members - 1}]")
     memory.check_solve_fits(members, numerics, args.device, 0 if times is None else times.size,
                             what=f"solve ({members.n_members} member(s))")
-    result = solve(members, numerics, device=args.device, snapshot_times=times)
+    result = solve_with_progress(args, members, numerics, args.device, snapshot_times=times,
+                                 time_unit=float(scales[0].time) if scales else 1.0, unit="s" if scales else "")
     records = contract_records(result, scales, A, include_deposit=not args.no_deposit)
     for rec, more in zip(records, extra):
         rec.update(more)

@@ -18,7 +18,6 @@ import os
 import sys
 import tempfile
 from dataclasses import dataclass, field
-from enum import IntEnum
 from typing import Callable
 
 import numpy as np
@@ -27,28 +26,9 @@ import warp as wp
 from . import friction_fields, kernels
 from .parameters import MemberParameters, Numerics, ParameterError, Scales
 from .rheology import BedFriction, ClosureParameters, Rheology
+from .status import Reason, Status  # noqa: F401 (re-exported)
 
 log = logging.getLogger(__name__)
-
-
-class Status(IntEnum):
-    RUNNING = 0
-    ARRESTED = 1  # the whole layer is at rest inside the chute
-    LEFT_CHUTE = 2  # material passed the chute end (the rest, if any, is at rest)
-    LIMIT_REACHED = 3  # time or step limit before arrest
-    FAILED = 4  # the numerics went wrong for this member (see Reason)
-
-
-class Reason(IntEnum):
-    NONE = 0
-    TIME_LIMIT = 1
-    STEP_LIMIT = 2
-    NOT_FINITE = 3
-    NEGATIVE_DEPTH = 4
-    VELOCITY_BLOWUP = 5
-    ALL_MASS_LEFT = 6
-    PART_OF_MASS_LEFT = 7
-    NO_MASS_MOVING = 8  # arrested: no depth changed for Rheology.steady_depth_time, some q != 0
 
 
 # --------------------------------------------------------------------------- devices
@@ -400,7 +380,7 @@ class SlumpSolver:
             if self._graph is None:
                 # Load the kernels outside the capture without launching them: a launch here
                 # would advance the state one step more than asked for.
-                wp.load_module(kernels, device=self.device)
+                kernels.load(self.device)
                 with wp.ScopedCapture(device=self.device) as capture:
                     for _ in range(n_steps):
                         self._launch_cell_step()

@@ -1,0 +1,76 @@
+"""Warp kernels over (member, cell): they index arrays and call the physics.
+
+Scheme (per member, on its own time step): finite volumes, MUSCL (generalized minmod)
+reconstruction of h and u, HLL fluxes (pressure-only flux between two resting
+cells), Heun (SSP-RK2) in time, gravity as an explicit source and Coulomb
+friction as a bounded impulse applied after each stage (exact arrest).
+
+Modules, in the order they build on each other:
+
+* ``codes`` -- integer codes (status, reason and friction law derived from the Python
+  enums; cell states, events); ``structs`` -- ``Members`` and ``StepConstants``;
+* ``scheme`` -- ghost cells, reconstruction, face fluxes, cell geometry, the stage updates;
+* ``closures`` -- friction number per cell (laws, bed field, slip drops), collapse source;
+* ``refailure``, ``bookkeeping`` -- per-cell records and, after a step, the member's
+  clock, status and next dt;
+* one module per launch shape, sharing every @wp.func above:
+
+  * ``member``: ``advance_members_serial`` -- one thread per member looping over its cells
+    and over many steps per launch (one sweep per stage with a sliding window of
+    cells: every face flux computed once). Fastest on
+    the single-threaded CPU backend (see TOOLCHAIN.md, and docs/performance.md).
+  * ``cell``: ``fused_stage_one_kernel`` / ``fused_stage_two_kernel`` / ``finish_step_kernel``
+    -- one thread per cell, each computing its own two interface fluxes; three launches a
+    step, no host synchronisation, recordable in a CUDA graph. For CUDA.
+  * ``cell_split``: ``interface_flux_kernel`` + ``stage_one_kernel`` / ``stage_two_kernel``
+    -- the same with fluxes computed once per interface and stored; kept to measure what
+    the fusion gains.
+
+* ``overloads`` -- the explicit float32/float64 overloads of every kernel.
+
+Per-member reductions (largest wave speed, largest |q|, last wet cell) use
+atomic max/min, whose result does not depend on thread order, each skipped where
+a plain read shows it cannot change the value (record_cell_update).
+
+Every name of these modules is re-exported here: ``from slumpwarp.core import kernels;
+kernels.X``. Warp builds one module per Python module that defines kernels: the three
+launch shapes', which ``load(device)`` builds (or loads from the kernel cache) at once.
+"""
+
+from __future__ import annotations
+
+import warp as wp
+
+from . import cell, cell_split, member
+from .bookkeeping import (active_cells, advance_member_clock, copy_snapshot_cell,
+                          fault_or_limit_status, finish_member_step, next_time_step,
+                          record_cell_update, record_wall_arrest, reset_member_reductions,
+                          rest_status, wall_cell_changed)
+from .cell import (cell_fluxes, cell_is_idle, finish_step_kernel, fused_stage_one_kernel,
+                   fused_stage_two_kernel, snapshot_kernel, stage_one_cell, stage_two_cell)
+from .cell_split import interface_flux_kernel, stage_one_kernel, stage_two_kernel
+from .closures import (cell_at_rest, cell_friction_term, collapse_source, slip_drop,
+                       stage_two_friction_term)
+from .codes import (ARRESTED, CELL_DEPOSITED, CELL_FLOWING, CELL_REMOBILISED, CELL_UNTOUCHED,
+                    FAILED, LAW_COULOMB, LAW_HYSTERESIS, LAW_MU_I, LAW_POULIQUEN,
+                    LAW_STATIC_DYNAMIC, LEFT_CHUTE, LIMIT_REACHED, NO_CELL, NO_EVENT,
+                    REASON_ALL_MASS_LEFT, REASON_NEGATIVE_DEPTH, REASON_NO_MASS_MOVING,
+                    REASON_NONE, REASON_NOT_FINITE, REASON_PART_OF_MASS_LEFT, REASON_STEP_LIMIT,
+                    REASON_TIME_LIMIT, REASON_VELOCITY_BLOWUP, REFAILURE_EVENT, RUNNING,
+                    SLIP_VALUES, SURGE_EVENT, WET_MARGIN)
+from .member import (advance_members_serial, lock_source, serial_stage_one, serial_stage_two,
+                     slide_window, window_at_wall)
+from .overloads import overload_kernels
+from .refailure import finish_refailure_step, record_refailure_cell
+from .scheme import (cell_geometry, conservative_increments, face_flux, interface_flux,
+                     load_cell, outlet_area, stage_one_update, stage_two_update, wall_ghost)
+from .structs import Members, StepConstants
+
+
+LAUNCH_MODULES = (member, cell, cell_split)
+
+
+def load(device: str) -> None:
+    """Build (or load) the launch shapes' kernel modules on ``device`` without launching any."""
+    for module in LAUNCH_MODULES:
+        wp.load_module(module, device=device)

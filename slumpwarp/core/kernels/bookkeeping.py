@@ -1,0 +1,215 @@
+"""Per-member bookkeeping as Warp functions: the reductions of a cell update
+(record_cell_update, order-independent atomics), the cells a step can change, and after a
+step (finish_member_step) the clock, the wall arrest, the rest, fault and limit status and
+the next time step; the snapshot copy."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import warp as wp
+
+from ..physics import shaped_wave_speed, wave_speed
+from .codes import (ARRESTED, FAILED, LEFT_CHUTE, LIMIT_REACHED, REASON_ALL_MASS_LEFT,
+                    REASON_NEGATIVE_DEPTH, REASON_NO_MASS_MOVING, REASON_NONE, REASON_NOT_FINITE,
+                    REASON_STEP_LIMIT, REASON_TIME_LIMIT, REASON_VELOCITY_BLOWUP, RUNNING,
+                    WET_MARGIN)
+from .refailure import finish_refailure_step, record_refailure_cell
+from .structs import Members, StepConstants
+
+
+@wp.func
+def wall_cell_changed(h_old: Any, h_new: Any, q_new: Any):
+    if h_new != h_old or q_new != type(h_new)(0.0):
+        return 1
+    return 0
+
+
+@wp.func
+def active_cells(members: Members, m: int, c: StepConstants):
+    """Cells this step can change: up to WET_MARGIN beyond the last wet cell (and the lock
+    while the collapse source feeds it)."""
+    n_active = wp.min(members.n_cells[m], members.wet_end[m] + WET_MARGIN)
+    if members.t[m] < members.collapse_time[m]:
+        n_active = wp.max(n_active, wp.min(members.n_cells[m], c.collapse_cells + WET_MARGIN))
+    return n_active
+
+
+@wp.func
+def finish_member_step(members: Members, m: int, c: StepConstants):
+    """After a step: advance the clock, classify the member, choose its next dt."""
+    t, step = advance_member_clock(members, m, c)
+    members.mass_out[m] = members.mass_out[m] + members.outflow_step[m]
+    record_wall_arrest(members, m, t)
+    if c.track_refailure != 0:
+        finish_refailure_step(members, m, c, t)
+    status, reason = rest_status(members, m, c, t)
+    status, reason = fault_or_limit_status(members, m, c, t, step, status, reason)
+    if c.track_refailure != 0 and status == ARRESTED and members.front_arrest_cell[m] < 0:
+        if members.front_rest_cell[m] >= 0:  # the front came to rest with the whole layer
+            members.front_arrest_cell[m] = members.front_rest_cell[m]
+            members.t_front_arrest[m] = members.front_rest_since[m]
+    members.status[m] = status
+    members.reason[m] = reason
+    members.wet_end[m] = members.wet_next[m]
+    members.dt[m] = next_time_step(members, m, c, t)
+    reset_member_reductions(members, m)
+
+
+@wp.func
+def advance_member_clock(members: Members, m: int, c: StepConstants):
+    """The time and step count at the end of the step (landing exactly on a snapshot time
+    where the step was shortened to reach it)."""
+    t = members.t[m] + members.dt[m]
+    members.snapshot_pending[m] = -1
+    if members.landing[m] == 1:
+        k = members.next_snapshot[m]
+        t = c.snapshot_times[k]
+        members.snapshot_pending[m] = k
+        members.next_snapshot[m] = k + 1
+        members.landing[m] = 0
+    members.t[m] = t
+    step = members.step[m] + 1
+    members.step[m] = step
+    return t, step
+
+
+@wp.func
+def record_wall_arrest(members: Members, m: int, t: wp.float64):
+    """Wall: the end of the last step in which the back-wall cell changed. Its velocity
+    alone is not enough: a cell with q = 0 still drains into a moving neighbour, so the
+    wall depth is final only once h stops changing too (docs/numerics.md)."""
+    if members.wall_changed[m] == 1:
+        members.wall_moving[m] = 1
+    elif members.wall_moving[m] == 1:
+        members.wall_moving[m] = 0
+        members.t_wall_arrest[m] = t
+
+
+@wp.func
+def rest_status(members: Members, m: int, c: StepConstants, t: wp.float64):
+    """(status, reason) from rest: ARRESTED once a step starts and ends with every cell
+    exactly at rest (no mass moves between resting cells: the state is final), or once no
+    depth has changed for steady_depth_time (REASON_NO_MASS_MOVING); else RUNNING."""
+    zero = wp.float64(0.0)
+    status = RUNNING
+    reason = REASON_NONE
+    if members.q_abs_max[m] == zero and t >= members.hold_until[m]:
+        if members.was_at_rest[m] == 1:
+            status = ARRESTED
+            members.t_stop[m] = members.rest_since[m]
+        else:
+            members.rest_since[m] = t
+        members.was_at_rest[m] = 1
+    else:
+        members.was_at_rest[m] = 0
+    # No mass moves: with no flux through the back wall, a step that leaves every depth
+    # unchanged had (to round-off) zero mass flux through every face. Cells on a patch
+    # where gravity beats friction can keep q != 0 for ever in such a state (HLL's
+    # numerical viscosity against resting neighbours balancing the excess of gravity,
+    # its mass diffusion balancing the advection): the deposit is static, so it has arrested.
+    if members.depth_changed[m] == 1 or t < members.hold_until[m]:
+        members.depth_steady_since[m] = t
+    elif status == RUNNING and c.steady_depth_time > zero:
+        if t - members.depth_steady_since[m] >= c.steady_depth_time:
+            status = ARRESTED
+            reason = REASON_NO_MASS_MOVING
+            members.t_stop[m] = members.depth_steady_since[m]
+    members.depth_changed[m] = 0
+    return status, reason
+
+
+@wp.func
+def fault_or_limit_status(members: Members, m: int, c: StepConstants, t: wp.float64, step: int,
+                          status: int, reason: int):
+    """A numerical fault overrides everything; a running member may have lost all its mass
+    through the chute end or reached its time or step limit."""
+    speed = members.speed_next[m]
+    if not wp.isfinite(speed) or not wp.isfinite(members.h_min[m]):
+        return FAILED, REASON_NOT_FINITE
+    if members.h_min[m] < -c.h_dry:
+        return FAILED, REASON_NEGATIVE_DEPTH
+    if speed > c.velocity_blowup:
+        return FAILED, REASON_VELOCITY_BLOWUP
+    if status == RUNNING:
+        if members.mass_out[m] >= members.lock_mass[m] * wp.float64(1.0 - 1.0e-9):
+            members.t_stop[m] = t
+            return LEFT_CHUTE, REASON_ALL_MASS_LEFT
+        if t >= members.t_max[m] * wp.float64(1.0 - 1.0e-12):
+            return LIMIT_REACHED, REASON_TIME_LIMIT
+        if step >= c.max_steps:
+            return LIMIT_REACHED, REASON_STEP_LIMIT
+    return status, reason
+
+
+@wp.func
+def next_time_step(members: Members, m: int, c: StepConstants, t: wp.float64):
+    """The member's CFL step from this step's largest wave speed, shortened to land on the
+    next snapshot time (flagged in members.landing) and not past t_max."""
+    dt_next = wp.min(c.cfl * c.dx / wp.max(members.speed_next[m], wp.float64(1.0e-30)),
+                     members.t_max[m] - t)
+    if t < members.collapse_time[m]:
+        # the source adds depth the CFL speed of this state does not see: bound the step by
+        # the speed of the full lock (|u| + sqrt(h) <= 3 for h <= 1, u <= 2)
+        dt_next = wp.min(dt_next, c.cfl * c.dx / wp.float64(3.0))
+    k = members.next_snapshot[m]
+    if k < c.n_snapshots:
+        if t + dt_next >= c.snapshot_times[k]:
+            dt_next = c.snapshot_times[k] - t
+            members.landing[m] = 1
+    return dt_next
+
+
+@wp.func
+def reset_member_reductions(members: Members, m: int):
+    zero = wp.float64(0.0)
+    members.speed_next[m] = zero
+    members.q_abs_max[m] = zero
+    members.h_min[m] = zero
+    members.wet_next[m] = 0
+    members.outflow_step[m] = zero
+
+
+@wp.func
+def record_cell_update(members: Members, c: StepConstants, m: int, i: int, n: int, h_old: Any,
+                       h_new: Any, q_new: Any, h_dry: Any, outflow_step: Any):
+    """Per-member reductions of a stage-two cell update (order-independent atomics).
+    ``outflow_step``: the mass that left through the chute end this step (last cell only).
+
+    Each atomic is skipped where a plain read shows it cannot change the value: within a
+    step the reductions only grow, so a stale read can cost an atomic but never lose one,
+    and the thousands of cells of one member no longer queue on one address (on CUDA the
+    stage-two kernel took 12x the time of stage one, ncu: docs/gpu)."""
+    beta = type(h_new)(c.shape_factor)
+    speed = wp.float64(0.0)
+    if beta == type(h_new)(1.0):
+        speed = wp.float64(wave_speed(h_new, q_new, h_dry))
+    else:
+        speed = wp.float64(shaped_wave_speed(h_new, q_new, h_dry, beta))
+    if speed > members.speed_next[m] or not wp.isfinite(speed):
+        wp.atomic_max(members.speed_next, m, speed)
+    q_abs = wp.float64(wp.abs(q_new))
+    if q_abs > members.q_abs_max[m] or not wp.isfinite(q_abs):
+        wp.atomic_max(members.q_abs_max, m, q_abs)
+    if h_new < type(h_new)(0.0) or not wp.isfinite(h_new):
+        wp.atomic_min(members.h_min, m, wp.float64(h_new))
+    if h_new > h_dry and i > members.wet_next[m]:
+        wp.atomic_max(members.wet_next, m, i)
+    if i == 0:
+        members.wall_changed[m] = wall_cell_changed(h_old, h_new, q_new)
+    if h_new != h_old and members.depth_changed[m] == 0:
+        members.depth_changed[m] = 1  # every writer writes 1: no race on the value
+    if i == n - 1:
+        members.outflow_step[m] = wp.float64(outflow_step)  # one thread per member: no race
+    if c.track_refailure != 0:
+        record_refailure_cell(members, c, m, i, h_new, q_new, h_dry)
+
+
+@wp.func
+def copy_snapshot_cell(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
+                       snapshot_h: wp.array3d(dtype=Any), snapshot_q: wp.array3d(dtype=Any),
+                       members: Members, m: int, i: int):
+    k = members.snapshot_pending[m]
+    if k >= 0 and i < members.n_cells[m]:
+        snapshot_h[m, k, i] = h[m, i]
+        snapshot_q[m, k, i] = q[m, i]

@@ -1,0 +1,141 @@
+"""Launch shape "cell": one thread per (member, cell), each computing its own two interface
+fluxes (every interface is computed twice, by its two cells); three launches a step
+(``fused_stage_one_kernel``, ``fused_stage_two_kernel``, ``finish_step_kernel``), no host
+synchronisation, recordable in a CUDA graph. For CUDA. The cell updates and the per-member
+kernels (finish_step_kernel, snapshot_kernel) serve the "cell_split" shape too."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import warp as wp
+
+from .bookkeeping import active_cells, copy_snapshot_cell, finish_member_step, record_cell_update
+from .closures import cell_at_rest, cell_friction_term, collapse_source, stage_two_friction_term
+from .codes import RUNNING
+from .scheme import interface_flux, outlet_area, stage_one_update, stage_two_update
+from .structs import Members, StepConstants
+
+
+@wp.func
+def cell_is_idle(members: Members, c: StepConstants, m: int, i: int):
+    return members.status[m] != RUNNING or i >= active_cells(members, m, c)
+
+
+@wp.func
+def stage_one_cell(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
+                   h_stage: wp.array2d(dtype=Any), q_stage: wp.array2d(dtype=Any),
+                   drive_stage: wp.array2d(dtype=Any), members: Members, c: StepConstants,
+                   m: int, i: int, f_mass_left: Any, f_mom_left: Any, f_mass_right: Any,
+                   f_mom_right: Any):
+    zero = h[m, i] - h[m, i]
+    h_dry = type(zero)(c.h_dry)
+    dt = type(zero)(members.dt[m])
+    friction_term = cell_friction_term(members, c, m, i, h[m, i], q[m, i],
+                                       cell_at_rest(h[m, i], q[m, i], h_dry), members.t[m], h_dry)
+    h1, q1, drive = stage_one_update(h[m, i], q[m, i], f_mass_left, f_mom_left, f_mass_right,
+                                     f_mom_right, dt, type(zero)(c.dx), i,
+                                     c.axisymmetric, type(zero)(members.gravity_term[m]),
+                                     friction_term, h_dry, collapse_source(members, c, m, i, dt))
+    h_stage[m, i] = h1
+    q_stage[m, i] = q1
+    drive_stage[m, i] = drive
+    if i == members.n_cells[m] - 1:
+        members.outflow_step[m] = wp.float64(f_mass_right)  # completed in stage two
+
+
+@wp.func
+def stage_two_cell(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
+                   h_stage: wp.array2d(dtype=Any), q_stage: wp.array2d(dtype=Any),
+                   drive_stage: wp.array2d(dtype=Any),
+                   members: Members, c: StepConstants, m: int, i: int, f_mass_left: Any,
+                   f_mom_left: Any, f_mass_right: Any, f_mom_right: Any):
+    """Writes h, q of its own cell only (neighbours come from the stage arrays): safe in place."""
+    zero = h[m, i] - h[m, i]
+    h_dry = type(zero)(c.h_dry)
+    dx = type(zero)(c.dx)
+    dt = type(zero)(members.dt[m])
+    n = members.n_cells[m]
+    friction_term = stage_two_friction_term(members, c, m, i, h[m, i], q[m, i], h_stage[m, i],
+                                            q_stage[m, i], members.t[m], h_dry)
+    h_new, q_new = stage_two_update(h[m, i], q[m, i], h_stage[m, i], drive_stage[m, i],
+                                    f_mass_left, f_mom_left, f_mass_right, f_mom_right, dt, dx, i,
+                                    c.axisymmetric, type(zero)(members.gravity_term[m]),
+                                    friction_term, h_dry, collapse_source(members, c, m, i, dt))
+    outflow = zero
+    if i == n - 1:
+        outflow = type(zero)(0.5) * dt * (type(zero)(members.outflow_step[m]) + f_mass_right) \
+            * outlet_area(n, dx, c.axisymmetric)
+    record_cell_update(members, c, m, i, n, h[m, i], h_new, q_new, h_dry, outflow)
+    h[m, i] = h_new
+    q[m, i] = q_new
+
+
+@wp.func
+def cell_fluxes(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), members: Members,
+                c: StepConstants, m: int, i: int):
+    """Fluxes (mass, momentum) through cell i's left and right interfaces, from the state (h, q)."""
+    h_dry = type(h[m, i])(c.h_dry)
+    beta = type(h[m, i])(c.shape_factor)
+    theta = type(h[m, i])(c.limiter_theta)
+    n = members.n_cells[m]
+    f_mass_left, f_mom_left = interface_flux(h, q, m, i, n, h_dry, beta, theta, c.axisymmetric)
+    f_mass_right, f_mom_right = interface_flux(h, q, m, i + 1, n, h_dry, beta, theta,
+                                               c.axisymmetric)
+    return f_mass_left, f_mom_left, f_mass_right, f_mom_right
+
+
+@wp.func
+def fused_cell_stage(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
+                     h_stage: wp.array2d(dtype=Any), q_stage: wp.array2d(dtype=Any),
+                     drive_stage: wp.array2d(dtype=Any), members: Members, c: StepConstants,
+                     m: int, i: int, stage: int):
+    """Heun stage ``stage`` (1 or 2, a literal in each kernel) of cell i, computing its own two
+    interface fluxes from that stage's input state."""
+    if cell_is_idle(members, c, m, i):
+        return
+    if stage == 1:
+        f_mass_left, f_mom_left, f_mass_right, f_mom_right = cell_fluxes(h, q, members, c, m, i)
+        stage_one_cell(h, q, h_stage, q_stage, drive_stage, members, c, m, i,
+                       f_mass_left, f_mom_left, f_mass_right, f_mom_right)
+    else:
+        f_mass_left, f_mom_left, f_mass_right, f_mom_right = cell_fluxes(h_stage, q_stage, members,
+                                                                         c, m, i)
+        stage_two_cell(h, q, h_stage, q_stage, drive_stage, members, c, m, i,
+                       f_mass_left, f_mom_left, f_mass_right, f_mom_right)
+
+
+@wp.kernel(enable_backward=False)
+def fused_stage_one_kernel(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
+                           h_stage: wp.array2d(dtype=Any), q_stage: wp.array2d(dtype=Any),
+                           drive_stage: wp.array2d(dtype=Any), members: Members, c: StepConstants):
+    """Stage one, each cell computing its own two interface fluxes (every interface is
+    computed twice, by its two cells): no flux arrays in global memory."""
+    m, i = wp.tid()
+    fused_cell_stage(h, q, h_stage, q_stage, drive_stage, members, c, m, i, 1)
+
+
+@wp.kernel(enable_backward=False)
+def fused_stage_two_kernel(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
+                           h_stage: wp.array2d(dtype=Any), q_stage: wp.array2d(dtype=Any),
+                           drive_stage: wp.array2d(dtype=Any), members: Members, c: StepConstants):
+    """Stage two, fluxes from the stage-one state; (h, q) updated in place."""
+    m, i = wp.tid()
+    fused_cell_stage(h, q, h_stage, q_stage, drive_stage, members, c, m, i, 2)
+
+
+@wp.kernel(enable_backward=False)
+def finish_step_kernel(members: Members, c: StepConstants):
+    m = wp.tid()
+    if members.status[m] != RUNNING:
+        return
+    finish_member_step(members, m, c)
+
+
+@wp.kernel(enable_backward=False)
+def snapshot_kernel(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
+                    snapshot_h: wp.array3d(dtype=Any), snapshot_q: wp.array3d(dtype=Any),
+                    members: Members):
+    """Copy the profiles of members that have just landed on a snapshot time."""
+    m, i = wp.tid()
+    copy_snapshot_cell(h, q, snapshot_h, snapshot_q, members, m, i)

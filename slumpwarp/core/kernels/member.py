@@ -1,0 +1,199 @@
+"""Launch shape "member": one thread per member looping over its cells and over many steps
+per launch (``advance_members_serial``), the CPU default.
+
+Each Heun stage is one sweep over the cells with a sliding window in local variables
+(``slide_window``, shared by both stages): every cell is loaded, its velocity, one-sided
+differences and limited slopes computed, and every interface flux computed once (the
+operations of scheme.interface_flux, in its order: bitwise equal to the "cell" shapes)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import warp as wp
+
+from ..physics import limited_slope, velocity
+from .bookkeeping import active_cells, copy_snapshot_cell, finish_member_step, record_cell_update
+from .closures import cell_at_rest, cell_friction_term, collapse_source, stage_two_friction_term
+from .codes import LAW_COULOMB, RUNNING
+from .scheme import face_flux, load_cell, outlet_area, stage_one_update, stage_two_update
+from .structs import Members, StepConstants
+
+
+@wp.func
+def window_at_wall(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), m: int, n: int,
+                   h_dry: Any, beta: Any, theta: Any, axisymmetric: int):
+    """The sliding window at the back wall: cells 0 (c) and 1 (d) with their velocities,
+    cell 0's limited slopes, the differences d - c, and the flux through the wall face (the
+    same operations as interface_flux at i = 0: no mass crosses it, exactly)."""
+    h_a, q_a = load_cell(h, q, m, -2, n, h_dry, axisymmetric)
+    h_b, q_b = load_cell(h, q, m, -1, n, h_dry, axisymmetric)
+    h_c, q_c = load_cell(h, q, m, 0, n, h_dry, axisymmetric)
+    h_d, q_d = load_cell(h, q, m, 1, n, h_dry, axisymmetric)
+    u_a = velocity(h_a, q_a, h_dry)
+    u_b = velocity(h_b, q_b, h_dry)
+    u_c = velocity(h_c, q_c, h_dry)
+    u_d = velocity(h_d, q_d, h_dry)
+    dh_bc = h_c - h_b
+    du_bc = u_c - u_b
+    dh_cd = h_d - h_c
+    du_cd = u_d - u_c
+    s_h_b = limited_slope(h_b - h_a, dh_bc, theta)
+    s_u_b = limited_slope(u_b - u_a, du_bc, theta)
+    s_h_c = limited_slope(dh_bc, dh_cd, theta)
+    s_u_c = limited_slope(du_bc, du_cd, theta)
+    f_mass_wall, f_mom_wall = face_flux(h_b, q_b, h_c, q_c, u_b, u_c, s_h_b, s_u_b,
+                                        s_h_c, s_u_c, h_dry, beta)
+    return h_c, q_c, u_c, s_h_c, s_u_c, h_d, q_d, u_d, dh_cd, du_cd, type(h_c)(0.0), f_mom_wall
+
+
+@wp.func
+def slide_window(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), m: int, i: int, n: int,
+                 h_dry: Any, beta: Any, theta: Any, axisymmetric: int, h_c: Any, q_c: Any,
+                 u_c: Any, s_h_c: Any, s_u_c: Any, h_d: Any, q_d: Any, u_d: Any, dh_cd: Any,
+                 du_cd: Any):
+    """One cell of a sweep. The window holds cell i (c: values, velocity, limited slopes) and
+    i + 1 (d: values, velocity, differences d - c); this loads i + 2 (e), completes d's
+    slopes and returns the flux (mass, momentum) through the face between c and d, then the
+    window moved on by one cell (d and e in the places of c and d)."""
+    h_e, q_e = load_cell(h, q, m, i + 2, n, h_dry, axisymmetric)
+    u_e = velocity(h_e, q_e, h_dry)
+    dh_de = h_e - h_d
+    du_de = u_e - u_d
+    s_h_d = limited_slope(dh_cd, dh_de, theta)
+    s_u_d = limited_slope(du_cd, du_de, theta)
+    f_mass, f_mom = face_flux(h_c, q_c, h_d, q_d, u_c, u_d, s_h_c, s_u_c, s_h_d, s_u_d,
+                              h_dry, beta)
+    return f_mass, f_mom, h_d, q_d, u_d, s_h_d, s_u_d, h_e, q_e, u_e, dh_de, du_de
+
+
+@wp.func
+def lock_source(c: StepConstants, i: int, source_lock: Any):
+    """The collapse source of cell i: the lock's (the same for each of its cells), else 0."""
+    if i < c.collapse_cells:
+        return source_lock
+    return type(source_lock)(0.0)
+
+
+@wp.func
+def sweep_scalars(members: Members, c: StepConstants, m: int, dt: Any):
+    """(h_dry, shape factor, limiter theta, gravity term) of member m in the sweep's precision."""
+    return (type(dt)(c.h_dry), type(dt)(c.shape_factor), type(dt)(c.limiter_theta),
+            type(dt)(members.gravity_term[m]))
+
+
+@wp.func
+def serial_stage_one(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
+                     h_stage: wp.array2d(dtype=Any), q_stage: wp.array2d(dtype=Any),
+                     drive_stage: wp.array2d(dtype=Any), members: Members, c: StepConstants,
+                     m: int, n: int, n_active: int, dt: Any, t: wp.float64, source_lock: Any,
+                     uniform_friction: int, friction_member: Any):
+    """Stage one of advance_members_serial: one sweep from (h, q) to (h_stage, q_stage);
+    returns the stage-one mass flux through the chute end."""
+    h_dry, beta, theta, gravity_term = sweep_scalars(members, c, m, dt)
+    (h_c, q_c, u_c, s_h_c, s_u_c, h_d, q_d, u_d, dh_cd, du_cd, f_mass_left,
+     f_mom_left) = window_at_wall(h, q, m, n, h_dry, beta, theta, c.axisymmetric)
+    outflow = dt - dt
+    i = int(0)
+    while i < n_active:
+        h_i = h_c
+        q_i = q_c
+        (f_mass_right, f_mom_right, h_c, q_c, u_c, s_h_c, s_u_c, h_d, q_d, u_d, dh_cd,
+         du_cd) = slide_window(h, q, m, i, n, h_dry, beta, theta, c.axisymmetric, h_c, q_c, u_c,
+                               s_h_c, s_u_c, h_d, q_d, u_d, dh_cd, du_cd)
+        friction_term = friction_member
+        if uniform_friction == 0:
+            at_rest = cell_at_rest(h_i, q_i, h_dry)
+            friction_term = cell_friction_term(members, c, m, i, h_i, q_i, at_rest, t, h_dry)
+        h1, q1, drive = stage_one_update(h_i, q_i, f_mass_left, f_mom_left, f_mass_right,
+                                         f_mom_right, dt, type(dt)(c.dx), i, c.axisymmetric,
+                                         gravity_term, friction_term, h_dry,
+                                         lock_source(c, i, source_lock))
+        h_stage[m, i] = h1
+        q_stage[m, i] = q1
+        drive_stage[m, i] = drive
+        if i == n - 1:
+            outflow = f_mass_right
+        f_mass_left = f_mass_right
+        f_mom_left = f_mom_right
+        i = i + 1
+    return outflow
+
+
+@wp.func
+def serial_stage_two(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
+                     h_stage: wp.array2d(dtype=Any), q_stage: wp.array2d(dtype=Any),
+                     drive_stage: wp.array2d(dtype=Any), members: Members, c: StepConstants,
+                     m: int, n: int, n_active: int, dt: Any, t: wp.float64, source_lock: Any,
+                     uniform_friction: int, friction_member: Any, outflow: Any):
+    """Stage two of advance_members_serial: fluxes from (h_stage, q_stage), (h, q) updated in
+    place and recorded (``outflow``: stage one's mass flux through the chute end)."""
+    h_dry, beta, theta, gravity_term = sweep_scalars(members, c, m, dt)
+    dx = type(dt)(c.dx)
+    (h_c, q_c, u_c, s_h_c, s_u_c, h_d, q_d, u_d, dh_cd, du_cd, f_mass_left,
+     f_mom_left) = window_at_wall(h_stage, q_stage, m, n, h_dry, beta, theta, c.axisymmetric)
+    i = int(0)
+    while i < n_active:
+        h_i = h_c  # stage one's state of cell i
+        q_i = q_c
+        (f_mass_right, f_mom_right, h_c, q_c, u_c, s_h_c, s_u_c, h_d, q_d, u_d, dh_cd,
+         du_cd) = slide_window(h_stage, q_stage, m, i, n, h_dry, beta, theta, c.axisymmetric,
+                               h_c, q_c, u_c, s_h_c, s_u_c, h_d, q_d, u_d, dh_cd, du_cd)
+        h_old = h[m, i]
+        q_old = q[m, i]
+        friction_term = friction_member
+        if uniform_friction == 0:
+            friction_term = stage_two_friction_term(members, c, m, i, h_old, q_old, h_i, q_i,
+                                                    t, h_dry)
+        h_new, q_new = stage_two_update(h_old, q_old, h_i, drive_stage[m, i], f_mass_left,
+                                        f_mom_left, f_mass_right, f_mom_right, dt, dx, i,
+                                        c.axisymmetric, gravity_term, friction_term, h_dry,
+                                        lock_source(c, i, source_lock))
+        if i == n - 1:
+            outflow = type(dt)(0.5) * dt * (outflow + f_mass_right) * outlet_area(
+                n, dx, c.axisymmetric)
+        record_cell_update(members, c, m, i, n, h_old, h_new, q_new, h_dry, outflow)
+        h[m, i] = h_new
+        q[m, i] = q_new
+        f_mass_left = f_mass_right
+        f_mom_left = f_mom_right
+        i = i + 1
+
+
+@wp.kernel(enable_backward=False)
+def advance_members_serial(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
+                           h_stage: wp.array2d(dtype=Any), q_stage: wp.array2d(dtype=Any),
+                           drive_stage: wp.array2d(dtype=Any),
+                           snapshot_h: wp.array3d(dtype=Any), snapshot_q: wp.array3d(dtype=Any),
+                           members: Members, c: StepConstants, n_steps: int):
+    """Up to n_steps Heun steps of one member (thread = member); stops with the member.
+
+    ``while`` counters rather than ``range`` let the C++ compiler treat the index as an
+    induction variable (TOOLCHAIN.md)."""
+    m = wp.tid()
+    zero = h[m, 0] - h[m, 0]
+    n = members.n_cells[m]
+    step_count = int(0)
+    while step_count < n_steps:
+        step_count = step_count + 1
+        if members.status[m] != RUNNING:
+            break
+        dt = type(zero)(members.dt[m])
+        t = members.t[m]
+        n_active = active_cells(members, m, c)
+        # per step, the same for every cell: the collapse source of the lock's cells and, for
+        # a uniform Coulomb bed, the friction number (the values cell_friction_term and
+        # collapse_source would return for each cell)
+        source_lock = collapse_source(members, c, m, 0, dt)
+        uniform_friction = int(0)
+        if c.friction_law == LAW_COULOMB and c.has_field == 0 and c.n_slip_max == 0:
+            uniform_friction = 1
+        friction_member = type(zero)(members.friction_term[m])
+        outflow = serial_stage_one(h, q, h_stage, q_stage, drive_stage, members, c, m, n, n_active,
+                                   dt, t, source_lock, uniform_friction, friction_member)
+        serial_stage_two(h, q, h_stage, q_stage, drive_stage, members, c, m, n, n_active, dt, t,
+                         source_lock, uniform_friction, friction_member, outflow)
+        finish_member_step(members, m, c)
+        if members.snapshot_pending[m] >= 0:
+            for k in range(n):
+                copy_snapshot_cell(h, q, snapshot_h, snapshot_q, members, m, k)

@@ -1,0 +1,96 @@
+"""Refailure bookkeeping as Warp functions: each cell's rest/motion state after a step
+(record_refailure_cell) and, per member, the events and the front's first arrest from the
+step's reductions (finish_refailure_step). Only with StepConstants.track_refailure."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import warp as wp
+
+from .codes import (CELL_DEPOSITED, CELL_FLOWING, CELL_REMOBILISED, CELL_UNTOUCHED, NO_CELL,
+                    NO_EVENT, REFAILURE_EVENT, SURGE_EVENT)
+from .structs import Members, StepConstants
+
+
+@wp.func
+def record_refailure_cell(members: Members, c: StepConstants, m: int, i: int, h_new: Any,
+                          q_new: Any, h_dry: Any):
+    """The cell's rest/motion state after a step; integer atomics and min/max only, so the
+    per-member results do not depend on thread order."""
+    t_end = members.t[m] + members.dt[m]
+    state = members.cell_state[m, i]
+    wet = h_new > h_dry
+    moving = wet and q_new != type(h_new)(0.0)
+    if moving:
+        if state == CELL_DEPOSITED:
+            if t_end - members.rest_start[m, i] >= c.refailure_min_rest:
+                state = CELL_REMOBILISED
+                wp.atomic_add(members.remob_new, m, 1)
+                wp.atomic_min(members.remob_new_min, m, i)
+                wp.atomic_max(members.remob_new_max, m, i)
+            else:
+                state = CELL_FLOWING  # flicker at the edge of the moving region
+        elif state == CELL_UNTOUCHED:
+            state = CELL_FLOWING
+        if state == CELL_REMOBILISED:
+            wp.atomic_add(members.remob_moving, m, 1)
+    elif wet and (state == CELL_FLOWING or state == CELL_REMOBILISED):
+        state = CELL_DEPOSITED
+        members.rest_start[m, i] = t_end
+    members.cell_state[m, i] = state
+    if moving and i > members.moving_end[m]:  # a plain read first, as in record_cell_update
+        wp.atomic_max(members.moving_end, m, i)
+    if h_new > type(h_new)(c.runout_threshold) and i > members.front_next[m]:
+        wp.atomic_max(members.front_next, m, i)
+
+@wp.func
+def finish_refailure_step(members: Members, m: int, c: StepConstants, t: wp.float64):
+    """Refailure events and the front's first arrest, from this step's cell reductions.
+
+    An event starts on a step in which a deposited cell (at rest for at least
+    refailure_min_rest after moving) moves again, and ends on the first step in which no
+    remobilised cell moves. As the paper means it, a refailure is such an event after the
+    front's first arrest; one before it (tail material pausing and moving on during the
+    primary slump) is a surge, counted apart (issue 16: every first "refailure" checked had
+    come before the front's first arrest). The front's first arrest: the first time the last cell deeper
+    than runout_threshold has stayed the same for refailure_min_rest with no wet cell at or
+    beyond it moving. A moving film thinner than the threshold beyond a resting front cell
+    would still drain it (HLL moves mass between a resting and a moving cell; only between
+    two resting cells is the flux pressure-only), so the front would later retreat below
+    its 'arrested' position: the film must be at rest too."""
+    if members.remob_new[m] > 0:
+        if members.in_refailure[m] == NO_EVENT:
+            if members.front_arrest_cell[m] >= 0:
+                members.refailure_count[m] = members.refailure_count[m] + 1
+                members.in_refailure[m] = REFAILURE_EVENT
+                if members.refailure_count[m] == 1:
+                    members.t_refailure[m] = t
+                    members.refailure_start_cell[m] = members.remob_new_min[m]
+            else:
+                members.surge_count[m] = members.surge_count[m] + 1
+                members.in_refailure[m] = SURGE_EVENT
+        if members.in_refailure[m] == REFAILURE_EVENT:
+            members.refailure_min_cell[m] = wp.min(members.refailure_min_cell[m], members.remob_new_min[m])
+            members.refailure_max_cell[m] = wp.max(members.refailure_max_cell[m], members.remob_new_max[m])
+    if members.in_refailure[m] != NO_EVENT and members.remob_moving[m] == 0:
+        if members.in_refailure[m] == REFAILURE_EVENT:
+            members.t_refailure_end[m] = t
+        members.in_refailure[m] = NO_EVENT
+    front = members.front_next[m]
+    if members.front_arrest_cell[m] < 0:
+        if front >= 0 and members.moving_end[m] < front:
+            if members.front_rest_cell[m] != front:
+                members.front_rest_cell[m] = front
+                members.front_rest_since[m] = t
+            elif t - members.front_rest_since[m] >= c.refailure_min_rest:
+                members.front_arrest_cell[m] = front
+                members.t_front_arrest[m] = members.front_rest_since[m]
+        else:
+            members.front_rest_cell[m] = -1
+    members.remob_new[m] = 0
+    members.remob_new_min[m] = NO_CELL
+    members.remob_new_max[m] = -1
+    members.remob_moving[m] = 0
+    members.front_next[m] = -1
+    members.moving_end[m] = -1

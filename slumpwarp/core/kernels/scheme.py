@@ -1,0 +1,158 @@
+"""The finite-volume scheme as Warp functions: ghost cells (the back wall, the open chute end),
+MUSCL (generalized minmod) reconstruction and face fluxes, cell geometry and the two Heun
+stages' cell updates. Every launch shape calls these, so all shapes give the same bits."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import warp as wp
+
+from ..physics import (coulomb_friction, friction_threshold, gravity_impulse, hll_flux_shaped,
+                       limited_slope, rest_flux, velocity)
+
+
+@wp.func
+def wall_ghost(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), m: int, i: int,
+               h_dry: Any, axisymmetric: int):
+    """(h, q) of the ghost cell i = -1 or -2 behind the back wall x = 0.
+
+    Velocity: reversed (u = -u of the mirrored cell -1 - i), so that u(0) = 0.
+    Depth, planar: extrapolated linearly from cells 0 and 1 (h0 + |i| (h0 - h1), >= 0).
+    A moving Coulomb layer at a wall has h_x(0) = S_g - S_f, not 0: a mirrored depth
+    imposes h_x(0) = 0, under-estimates the pressure on the wall face by O(h S_f dx), an
+    O(1) error in the wall cell's force balance, and brings the wall to rest early
+    (docs/numerics.md). The extrapolated ghost also gives a linear deposit exactly the
+    force s h in the wall cell, as in every interior cell.
+    Depth, axisymmetric: mirrored; r = 0 is a symmetry point of the radial slump, where
+    a smooth depth has h_r = 0 and u = 0."""
+    j = -1 - i
+    h_mirror = h[m, j]
+    q_mirror = q[m, j]
+    if axisymmetric != 0:
+        return h_mirror, -q_mirror
+    h_wall = h[m, 0]
+    h_ghost = wp.max(h_wall + type(h_wall)(-i) * (h_wall - h[m, 1]), type(h_wall)(0.0))
+    return h_ghost, -(velocity(h_mirror, q_mirror, h_dry) * h_ghost)
+
+
+@wp.func
+def load_cell(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), m: int, i: int, n: int,
+              h_dry: Any, axisymmetric: int):
+    """(h, q) of cell i, ghost cells included: a reflecting wall at x = 0 (wall_ghost) and
+    an open chute end (copy, no inflow)."""
+    if i < 0:
+        return wall_ghost(h, q, m, i, h_dry, axisymmetric)
+    if i >= n:
+        return h[m, n - 1], wp.max(q[m, n - 1], type(q[m, n - 1])(0.0))
+    return h[m, i], q[m, i]
+
+
+@wp.func
+def interface_flux(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), m: int, i: int, n: int,
+                   h_dry: Any, beta: Any, theta: Any, axisymmetric: int):
+    """Numerical flux (mass, momentum) through interface i, between cells i-1 and i."""
+    h_a, q_a = load_cell(h, q, m, i - 2, n, h_dry, axisymmetric)
+    h_b, q_b = load_cell(h, q, m, i - 1, n, h_dry, axisymmetric)
+    h_c, q_c = load_cell(h, q, m, i, n, h_dry, axisymmetric)
+    h_d, q_d = load_cell(h, q, m, i + 1, n, h_dry, axisymmetric)
+    u_a = velocity(h_a, q_a, h_dry)
+    u_b = velocity(h_b, q_b, h_dry)
+    u_c = velocity(h_c, q_c, h_dry)
+    u_d = velocity(h_d, q_d, h_dry)
+    f_mass, f_mom = face_flux(h_b, q_b, h_c, q_c, u_b, u_c,
+                              limited_slope(h_b - h_a, h_c - h_b, theta),
+                              limited_slope(u_b - u_a, u_c - u_b, theta),
+                              limited_slope(h_c - h_b, h_d - h_c, theta),
+                              limited_slope(u_c - u_b, u_d - u_c, theta),
+                              h_dry, beta)
+    if i == 0:
+        f_mass = type(h_a)(0.0)  # the back wall: no mass crosses it, exactly
+    return f_mass, f_mom
+
+
+@wp.func
+def face_flux(h_b: Any, q_b: Any, h_c: Any, q_c: Any, u_b: Any, u_c: Any, s_h_b: Any,
+              s_u_b: Any, s_h_c: Any, s_u_c: Any, h_dry: Any, beta: Any):
+    """Flux (mass, momentum) between cells b and c from their values and limited slopes s_*:
+    pressure only between two resting cells (rest_flux), else HLL of the reconstructed face
+    states. interface_flux loads the cells for it; advance_members_serial carries the
+    values and slopes in a sliding window, so both give the same bits."""
+    half = type(h_b)(0.5)
+    zero = type(h_b)(0.0)
+    if q_b == zero and q_c == zero:
+        return rest_flux(h_b, h_c)
+    return hll_flux_shaped(h_b + half * s_h_b, u_b + half * s_u_b, h_c - half * s_h_c,
+                           u_c - half * s_u_c, h_dry, beta)
+
+
+@wp.func
+def cell_geometry(i: int, dx: Any, axisymmetric: int):
+    """(area of the left face, area of the right face, cell volume / dx) of cell i.
+
+    Planar: 1, 1, 1. Axisymmetric (r = x, per radian): r_{i-1/2}, r_{i+1/2}, r_i.
+    The pressure acting on the face-area difference is the hoop source h^2/(2r),
+    which is exactly zero in planar geometry."""
+    one = type(dx)(1.0)
+    if axisymmetric == 0:
+        return one, one, one
+    r_left = type(dx)(i) * dx
+    return r_left, r_left + dx, r_left + type(dx)(0.5) * dx
+
+
+@wp.func
+def conservative_increments(h: Any, f_mass_left: Any, f_mom_left: Any, f_mass_right: Any,
+                            f_mom_right: Any, dt: Any, dx: Any, i: int, axisymmetric: int):
+    """(mass increment, frictionless momentum increment from fluxes and geometry) over dt."""
+    area_left, area_right, volume = cell_geometry(i, dx, axisymmetric)
+    ratio = dt / (dx * volume)
+    d_mass = -ratio * (area_right * f_mass_right - area_left * f_mass_left)
+    d_mom = -ratio * (area_right * f_mom_right - area_left * f_mom_left
+                      - (area_right - area_left) * type(h)(0.5) * h * h)
+    return d_mass, d_mom
+
+
+@wp.func
+def stage_one_update(h: Any, q: Any, f_mass_left: Any, f_mom_left: Any, f_mass_right: Any,
+                     f_mom_right: Any, dt: Any, dx: Any, i: int, axisymmetric: int,
+                     gravity_term: Any, friction_term: Any, h_dry: Any, source: Any):
+    """Forward-Euler stage: returns (h1, q1, drive), drive = the frictionless momentum impulse.
+    ``friction_term``: the friction number of this stage's state; ``source``: depth added at
+    rest over the step (initial-collapse model, 0 otherwise)."""
+    d_mass, d_mom = conservative_increments(h, f_mass_left, f_mom_left, f_mass_right, f_mom_right,
+                                            dt, dx, i, axisymmetric)
+    h_stage = h + d_mass
+    if source != type(h)(0.0):
+        h_stage = h_stage + source
+    drive = d_mom + gravity_impulse(h, gravity_term, dt)
+    q_stage = coulomb_friction(q + drive, friction_threshold(h, friction_term, dt))
+    if h_stage <= h_dry:
+        q_stage = type(h)(0.0)
+    return h_stage, q_stage, drive
+
+
+@wp.func
+def stage_two_update(h: Any, q: Any, h_stage: Any, drive_stage_one: Any, f_mass_left: Any,
+                     f_mom_left: Any, f_mass_right: Any, f_mom_right: Any, dt: Any, dx: Any,
+                     i: int, axisymmetric: int, gravity_term: Any, friction_term: Any, h_dry: Any,
+                     source: Any):
+    """Heun's second stage: the average of both stages' impulses, friction with the average depth
+    (``friction_term``: the friction number of the average state)."""
+    half = type(h)(0.5)
+    d_mass, d_mom = conservative_increments(h_stage, f_mass_left, f_mom_left, f_mass_right,
+                                            f_mom_right, dt, dx, i, axisymmetric)
+    h_new = half * (h + h_stage + d_mass)
+    if source != type(h)(0.0):
+        h_new = half * (h + h_stage + d_mass + source)
+    drive = d_mom + gravity_impulse(h_stage, gravity_term, dt)
+    q_new = coulomb_friction(q + half * (drive_stage_one + drive),
+                             friction_threshold(half * (h + h_stage), friction_term, dt))
+    if h_new <= h_dry:
+        q_new = type(h)(0.0)
+    return h_new, q_new
+
+
+@wp.func
+def outlet_area(n: int, dx: Any, axisymmetric: int):
+    area_left, area_right, volume = cell_geometry(n - 1, dx, axisymmetric)
+    return area_right

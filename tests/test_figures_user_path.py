@@ -145,10 +145,10 @@ def test_n_labels_never_overlap_with_32_cases(crowded, plot, tmp_path):
 
 def test_store_without_bed_field_has_no_refailure_table_or_figure(coarse, tmp_path, caplog):
     ds = storage.open_results(str(coarse))
-    assert "refailure_count" in ds and not statistics.has_bed_field(ds)
     with caplog.at_level(logging.INFO, logger="slumpwarp.analysis.statistics"):
         summary = statistics.summarize(ds)
-    assert summary.refailure is None and "no bed field" in summary.refailure_note
+    assert "refailure_count" in ds and summary.refailure is None and "no bed field" in summary.refailure_note
+    assert not statistics.has_bed_field(ds)
     assert any("no bed field" in r.getMessage() for r in caplog.records)
     assert "refailure" not in summary.to_dict()
     from slumpwarp.cli.analysis import format_summary

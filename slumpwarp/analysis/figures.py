@@ -18,7 +18,7 @@ arrested members; two kinds of bars sit on it:
   shrinks as 1/sqrt(n).
 
 Beside each point, n = arrested / members run (``thin_labels`` leaves out a label that would
-overlap another, measured on the drawn figure; the sidecar holds every n). An open marker marks a case where fewer than
+overlap another label or a marker, measured on the drawn figure; the sidecar holds every n). An open marker marks a case where fewer than
 ``DOMINATED_BELOW`` of the members run arrested (the others left the chute or reached the time
 limit): its median describes the survivors only and is biased (for the runout, towards short
 runouts, since the members that left are the long ones). Cases with no arrested member are
@@ -42,6 +42,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
+from matplotlib.transforms import Bbox
 from matplotlib.ticker import MaxNLocator
 
 from .profiles import DepositProfiles
@@ -72,11 +73,11 @@ ASPECT_MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*")  # one per aspect rati
 ERROR_BAR = (0.05, 0.95)
 DOMINATED_BELOW = 0.5  # open marker: arrested / members run below this
 #: the legend entry of the n labels (fixed text: the layout must not depend on how many are left out)
-N_LEGEND = "n = arrested / members run\n(left out where labels would overlap;\nevery n in the .json sidecar)"
+N_LEGEND = "n = arrested / members run\n(left out where it would overlap a label\nor a marker; every n in the .json sidecar)"
 CAPTION_CASES = ("Marker: median over the arrested members of each case. Thin bars: 5-95% of the "
                  "arrested members (the spread over the input uncertainty). Thick bars: 95% bootstrap "
                  "interval of the median ({resamples} resamples; the Monte Carlo error). n: arrested / "
-                 "members run (left out where labels would overlap; every n in the .json sidecar). Open marker: fewer than {dominated:.0%} of the members run arrested (the "
+                 "members run (left out where it would overlap another label or a marker; every n in the .json sidecar). Open marker: fewer than {dominated:.0%} of the members run arrested (the "
                  "rest left the chute or hit the time limit), so the median is of the survivors only.")
 
 
@@ -186,7 +187,7 @@ def _plot_cases(ax, summary: Summary, x_name: str, y_name: str, intervals: dict 
         ax.plot([x], [y], marker, color=colour, mfc="white" if dominated else colour, mew=1.0, ms=5,
                 zorder=3)
         label = ax.annotate(f"{n_arr}/{n_run}", (x, y), xytext=(3, 3), textcoords="offset points",
-                            fontsize=5, color="0.25")
+                            fontsize=5, color="0.25", zorder=4)
         label.set_in_layout(False)  # leaving a label out (thin_labels) must not move the axes
         labels.append(label)
         points.append(point)
@@ -197,22 +198,26 @@ def _plot_cases(ax, summary: Summary, x_name: str, y_name: str, intervals: dict 
 LABEL_GAP_PX = 2.0
 
 
-def thin_labels(fig: Figure, labels: list) -> list[bool]:
-    """Leave out every text of ``labels`` that would overlap one kept before it (in order) or
-    stick out of its axes, measured on the drawn figure (text extents); returns kept flags.
-    The texts must not take part in the layout (``set_in_layout(False)``), so that removing
-    one moves nothing else."""
+def thin_labels(fig: Figure, labels: list, marker_pt: float = 5.0) -> list[bool]:
+    """Leave out every annotation of ``labels`` that would overlap one kept before it (in
+    order), cover another annotated point's marker (``marker_pt`` wide) or stick out of its
+    axes, measured on the drawn figure (text extents); returns kept flags. The texts must not
+    take part in the layout (``set_in_layout(False)``), so that removing one moves nothing else."""
     if not labels:
         return []
     fig.canvas.draw()
     renderer = fig.canvas.get_renderer()
+    half = 0.5 * (marker_pt + 1.0) * fig.dpi / 72.0
+    centres = [t.axes.transData.transform(t.xy) for t in labels]
+    markers = [Bbox([[x - half, y - half], [x + half, y + half]]) for x, y in centres]
     kept, flags = [], []
-    for text in labels:
+    for k, text in enumerate(labels):
         bb = text.get_window_extent(renderer)
         padded = bb.padded(LABEL_GAP_PX / 2)
-        ax_bb = text.axes.bbox if text.axes is not None else fig.bbox
+        ax_bb = text.axes.bbox
         inside = bb.x0 >= ax_bb.x0 and bb.x1 <= ax_bb.x1 and bb.y0 >= ax_bb.y0 and bb.y1 <= ax_bb.y1
-        ok = inside and not any(padded.overlaps(k) for k in kept)
+        ok = (inside and not any(padded.overlaps(o) for o in kept)
+              and not any(bb.overlaps(m) for j, m in enumerate(markers) if j != k))
         if ok:
             kept.append(padded)
         else:

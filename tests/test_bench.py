@@ -31,3 +31,26 @@ def test_jax_baseline_equals_the_numpy_baseline(precision):
     tol = 1e-5 if precision == "float32" else 1e-12
     np.testing.assert_allclose(h_jax, h, atol=tol)
     np.testing.assert_allclose(q_jax, q, atol=tol)
+
+
+@pytest.mark.parametrize("precision", ["float64", "float32"])
+def test_numba_baseline_is_bitwise_the_numpy_baseline(precision):
+    """The numba loop (optional bench extra: skipped without numba) makes the NumPy
+    baseline's operations in the same order: equal bits, through a lock that arrests on a
+    resting film (friction both holding and yielding) and with the wall ghost at work."""
+    pytest.importorskip("numba")
+    from slumpwarp.bench import numba_baseline, numpy_baseline
+    n_members, n_cells, steps = 6, 96, 30
+    dtype = np.float32 if precision == "float32" else np.float64
+    x = (np.arange(n_cells) + 0.5) / 32
+    h0 = np.broadcast_to(np.where(x < 1.0, 1.0, 0.05).astype(dtype), (n_members, n_cells)).copy()
+    h0[1, 40:] = 0.0  # a dry bed: the dry-front speeds
+    gravity, friction = np.full(n_members, 0.1), np.linspace(0.2, 3.0, n_members)
+    h, q = h0.copy(), np.zeros_like(h0)
+    t = numpy_baseline.advance(h, q, gravity, friction, 1 / 32, 0.45, dtype(1e-6), steps)
+    h_nb, q_nb = h0.copy(), np.zeros_like(h0)
+    t_nb = numba_baseline.advance(h_nb, q_nb, gravity, friction, 1 / 32, 0.45, dtype(1e-6), steps)
+    assert np.any(q != 0.0) and np.any(q[:, :40] == 0.0)  # moving and held cells both occur
+    np.testing.assert_array_equal(h_nb, h)
+    np.testing.assert_array_equal(q_nb, q)
+    np.testing.assert_array_equal(t_nb, t)

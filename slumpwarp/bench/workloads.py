@@ -29,7 +29,7 @@ import warp as wp
 from ..core.parameters import MemberParameters, Numerics
 from ..core.rheology import Rheology
 from ..core.solver import SlumpSolver, init_warp, resolve_device
-from . import jax_baseline, numpy_baseline
+from . import jax_baseline, numba_baseline, numpy_baseline
 
 log = logging.getLogger(__name__)
 
@@ -162,7 +162,36 @@ def steps_workload(device: str, precisions=("float32", "float64"), shapes=None) 
             serial.extra.update(numpy_comparison(precision, sizes, serial))
             serial.numpy_member_cell_updates_per_s = serial.extra["numpy_member_cell_updates_per_s"]
             serial.speedup_vs_numpy_per_core = serial.extra["speedup_vs_numpy_per_core"]
+            if numba_baseline.available():
+                serial.extra.update(numba_comparison(precision, sizes, serial))
     return out
+
+
+def numba_comparison(precision: str, sizes, warp_measurement: Measurement) -> dict:
+    """Time the numba loop on the same workload (one core, best of three after a compiling
+    call) and check it is bitwise equal to the NumPy baseline on the first 16 members."""
+    n_members, n_cells, steps = sizes
+    members, h0 = steps_members(n_members, n_cells)
+    dtype = np.float32 if precision == "float32" else np.float64
+    numerics = Numerics(cells_per_lock=CELLS_PER_LOCK, precision=precision)
+    h_start = np.broadcast_to(h0.astype(dtype), (n_members, n_cells)).copy()
+    args = (members.gravity_term, members.friction_term, numerics.dx, numerics.cfl,
+            dtype(numerics.dry_depth))
+    k = min(16, n_members)
+    h_nb, q_nb = h_start[:k].copy(), np.zeros_like(h_start[:k])
+    numba_baseline.advance(h_nb, q_nb, args[0][:k], args[1][:k], *args[2:], steps)
+    h_np, q_np = h_start[:k].copy(), np.zeros_like(h_start[:k])
+    numpy_baseline.advance(h_np, q_np, args[0][:k], args[1][:k], *args[2:], steps)
+    walls = []
+    for _ in range(3):
+        h, q = h_start.copy(), np.zeros_like(h_start)
+        t0 = time.perf_counter()
+        numba_baseline.advance(h, q, *args, steps)
+        walls.append(time.perf_counter() - t0)
+    rate = n_members * n_cells * steps / min(walls)
+    return {"numba_member_cell_updates_per_s": rate,
+            "speedup_vs_numba_per_core": warp_measurement.member_cell_updates_per_s / rate,
+            "numba_equal_to_numpy": bool(np.array_equal(h_nb, h_np) and np.array_equal(q_nb, q_np))}
 
 
 def numpy_comparison(precision: str, sizes, warp_measurement: Measurement) -> dict:

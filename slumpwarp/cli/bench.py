@@ -39,4 +39,9 @@ def run_bench(args) -> int:
             print(f"  NumPy baseline {e['numpy_member_cell_updates_per_s']:.3g} updates/s; "
                   f"Warp/NumPy per core {e['speedup_vs_numpy_per_core']:.2f}x; "
                   f"equal results: {e['numpy_equal_to_solver']}")
+        if "speedup_vs_numba_per_core" in v["extra"]:
+            e = v["extra"]
+            print(f"  numba loop {e['numba_member_cell_updates_per_s']:.3g} updates/s; "
+                  f"Warp/numba per core {e['speedup_vs_numba_per_core']:.2f}x; "
+                  f"bitwise equal to NumPy: {e['numba_equal_to_numpy']}")
     return 0

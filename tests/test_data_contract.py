@@ -125,7 +125,7 @@ def test_figures_outdir_unwritable_is_one_line(store, tmp_path, capsys):
         assert expect in _one_line(capsys)
 
 
-def test_broken_pipe_and_full_disk_on_stdout_are_one_line(store, monkeypatch, capsys):
+def test_broken_pipe_is_quiet_and_full_disk_on_stdout_is_one_line(store, monkeypatch, capsys):
     class Closed:
         def write(self, s):
             raise BrokenPipeError(32, "Broken pipe")
@@ -136,9 +136,9 @@ def test_broken_pipe_and_full_disk_on_stdout_are_one_line(store, monkeypatch, ca
         def fileno(self):
             raise OSError("no fileno")
     monkeypatch.setattr(sys, "stdout", Closed())
-    assert cli.main(["status", str(store)]) == 2
+    assert cli.main(["status", str(store)]) == 141  # quietly, as a Unix tool (issue 27 item 12)
     monkeypatch.undo()
-    assert "broken pipe" in _one_line(capsys)
+    assert capsys.readouterr().err == ""
     with open("/dev/full", "w") as full:
         r = subprocess.run(CLI + ["status", str(store)], stdout=full, stderr=subprocess.PIPE, text=True)
     assert "the disk is full" in _assert_one_line(r)

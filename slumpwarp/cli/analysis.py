@@ -116,9 +116,9 @@ def _open(path: str, exclude_damaged: bool = False, need_members: bool = False):
     if not info["complete"]:
         log.warning("%s is incomplete: %d of %d members done; not-run members are counted as not_run",
                     path, info["members_done"], info["members_total"])
-    ds = storage.open_results(path)
+    # damaged batches are left out as the store is opened: none of their chunks is read
+    ds = storage.open_results(path, exclude_batches=sorted(damaged))
     if damaged:
-        ds = exclude_batches(ds, sorted(damaged), int(ds.attrs["batch_size"]))
         members = int(sum(min(ds.attrs["batch_size"], ds.sizes["member"] - b * ds.attrs["batch_size"])
                           for b in damaged))
         print(f"slumpwarp: excluding {len(damaged)} damaged batch(es) ({verify.ranges(damaged)}; "

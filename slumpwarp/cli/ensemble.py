@@ -50,12 +50,10 @@ def register(sub) -> None:
 
 
 def run_command(args) -> int:
-    if args.workers is not None and args.workers < 0:
-        raise runner.ParameterError(f"--workers = {args.workers} is outside the allowed range [0, inf)")
-    cores = os.cpu_count() or 1
-    if args.workers is not None and args.workers > cores:
-        log.warning("--workers %d exceeds the %d CPU cores here: workers share cores and the run is "
-                    "slower than with --workers %d", args.workers, cores, cores)
+    if args.scheduler is None and args.workers is not None:
+        kind = args.device if args.device != "auto" else (
+            "cuda" if runner.resolve_device("auto").startswith("cuda") else "cpu")
+        runner.check_workers(args.workers, kind, name="--workers")
     _dashboard(args)
     # dask's scheduler and nannies log every start and stop at INFO: keep only its problems
     # (after importing distributed, which sets its loggers' levels on import)
@@ -105,14 +103,14 @@ def _dashboard(args) -> None:
     cluster is up. Off with --no-dashboard, --workers 0, --scheduler (that cluster has its
     own), or without bokeh (said once)."""
     on = not (args.no_dashboard or args.workers == 0 or args.scheduler is not None)
-    if on and importlib.util.find_spec("bokeh") is None:
-        log.warning("dask dashboard off: it needs bokeh (pip install 'bokeh>=3.1'); --no-dashboard "
-                    "silences this")
-        on = False
-    os.environ["SLUMPWARP_DASHBOARD"] = DASHBOARD_ADDRESS if on else ""
+    without_bokeh = on and importlib.util.find_spec("bokeh") is None
+    os.environ["SLUMPWARP_DASHBOARD"] = DASHBOARD_ADDRESS if on and not without_bokeh else ""
     start = getattr(runner._start_local_cluster, "__wrapped__", runner._start_local_cluster)
 
     def announced(n):
+        if without_bokeh:  # said when a cluster starts: after the ensemble and store are checked
+            log.warning("dask dashboard off: it needs bokeh (pip install 'bokeh>=3.1'); --no-dashboard "
+                        "silences this")
         cluster = start(n)
         link = getattr(cluster, "dashboard_link", None) if os.environ.get("SLUMPWARP_DASHBOARD") else None
         if link and not args.quiet:
@@ -123,18 +121,28 @@ def _dashboard(args) -> None:
     runner._start_local_cluster = announced
 
 
+def _running(store) -> str | None:
+    """'a run holds its lock (pid ..., started ...)' when a live run holds the store's lock."""
+    from ..ensemble import store_lock
+    info = store_lock.holder(store)
+    return None if info is None else f"a run holds its lock ({store_lock.describe(info)})"
+
+
 def verify_command(args) -> int:
     from ..ensemble import store_lock, verify
     report = verify.verify_store(args.store)
+    running = _running(args.store)
     cleared = 0
-    if args.repair and (report.damaged or report.damaged_inputs):
+    if args.repair and (report.damaged or report.damaged_inputs or report.damaged_arrays):
         with store_lock.store_lock(args.store):
             cleared = verify.repair(storage.reopen(args.store), report)
     if args.json:
-        json.dump({**report.as_dict(), "repaired": cleared}, sys.stdout)
+        json.dump({**report.as_dict(), "repaired": cleared, "running": running}, sys.stdout)
         sys.stdout.write("\n")
         return 0 if report.ok else 1
     print(f"{args.store}: {report.batches_done}/{report.batches_total} batches done")
+    for name, why in sorted(report.damaged_arrays.items()):
+        print(f"  array {name}: {why}")
     for batch, why in sorted(report.damaged.items()):
         print(f"  damaged batch {batch}: {why}")
     bad_inputs = sorted(set(report.damaged_inputs) - set(report.damaged))
@@ -144,9 +152,13 @@ def verify_command(args) -> int:
         print(f"  missing batches ({len(report.missing)}): {verify.ranges(report.missing)}")
     if report.ok:
         print("  ok: complete, every batch intact and consistent")
-    elif cleared or (args.repair and bad_inputs):
-        print(f"  repaired: {cleared} damaged batches unmarked; run the same `slumpwarp run` command to redo them")
-    elif report.damaged or report.damaged_inputs:
+    elif cleared or (args.repair and (bad_inputs or report.damaged_arrays)):
+        arrays = f"{len(report.damaged_arrays)} arrays written back, " if report.damaged_arrays else ""
+        print(f"  repaired: {arrays}{cleared} damaged batches unmarked; run the same `slumpwarp run` "
+              "command to redo them")
+    elif running:
+        print(f"  in progress: {running}; verify again once it has finished")
+    elif report.damaged or report.damaged_inputs or report.damaged_arrays:
         print("  run `slumpwarp verify --repair STORE` (or simply `slumpwarp run` again: a resume repairs "
               "first) to redo them")
     else:
@@ -155,16 +167,37 @@ def verify_command(args) -> int:
 
 
 def status_command(args) -> int:
+    posterior = storage.posterior_info(args.store)
+    if posterior is not None:  # written by `slumpwarp calibrate`: no batches, nothing to resume
+        if args.json:
+            json.dump(posterior, sys.stdout)
+            sys.stdout.write("\n")
+            return 0
+        print(f"{args.store}: posterior store written by `slumpwarp calibrate`: {posterior['samples']} "
+              f"weighted samples, experiments {', '.join(posterior['experiments'])}; "
+              f"`slumpwarp summarize` and `slumpwarp figures` read it")
+        return 0
+    running = _running(args.store)
+    from pathlib import Path
+    if running and not Path(args.store).exists():  # its inputs are still being drawn (STORE.partial)
+        raise storage.StoreError(f"store {args.store!r} does not exist yet: {running} and is drawing "
+                                 "its inputs")
     info = storage.store_summary(args.store)
+    info["running"] = running
     if args.json:
         json.dump(info, sys.stdout)
         sys.stdout.write("\n")
         return 0
+    if info["complete"]:
+        state = ""
+    elif info["running"]:
+        state = f" - in progress: {info['running']}"
+    else:
+        state = " - incomplete: run the same command again to resume"
     print(f"{info['store']}: ensemble {info['ensemble_name']!r} (seed {info['seed']}), "
           f"{info['precision']} on {info['device']}")
     print(f"  members done: {info['members_done']}/{info['members_total']} "
-          f"(batches {info['batches_done']}/{info['batches_total']})"
-          f"{'' if info['complete'] else ' - incomplete: run the same command again to resume'}")
+          f"(batches {info['batches_done']}/{info['batches_total']}){state}")
     for name, count in info["status_counts"].items():
         print(f"  {name:>14}: {count}")
     return 0

@@ -25,6 +25,11 @@ COMMAND_MODULES = (
 )
 
 
+#: exit status after the reader of stdout went away: quietly, as a Unix tool killed by
+#: SIGPIPE (128 + 13, what a shell reports for one)
+BROKEN_PIPE_STATUS = 141
+
+
 class UsageError(Exception):
     """Bad command-line input found after parsing (exit status 2)."""
 
@@ -182,10 +187,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"slumpwarp {args.command}: interrupted", file=sys.stderr)
         return 130
-    except BrokenPipeError:
+    except BrokenPipeError:  # `slumpwarp ... | head`: the reader has all it wants
         _drop_stdout()
-        print(f"slumpwarp {args.command}: error: the output was closed early (broken pipe)", file=sys.stderr)
-        return 2
+        return BROKEN_PIPE_STATUS
     except OSError as err:  # the output cannot take more (stdout on a full disk: > /dev/full)
         import errno
         from ..ensemble.storage import WRITE_ERRNOS

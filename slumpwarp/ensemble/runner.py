@@ -24,6 +24,8 @@ import os
 import signal
 import sys
 import time
+import warnings
+from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Literal
@@ -188,6 +190,20 @@ def default_workers(device: str) -> int:
         return os.cpu_count() or 1
 
 
+def check_workers(workers: int | None, device_kind: str, name: str = "workers") -> None:
+    """Refuse (ParameterError, one line) more local workers than the run can use: one per
+    CPU core available to this process on CPU, one per GPU on CUDA (more only share them
+    and slow the run down)."""
+    if workers is None:
+        return
+    most = default_workers(device_kind)
+    what = (f"one worker per GPU ({most} here)" if device_kind == "cuda"
+            else f"one worker per CPU core available to this process ({most} here)")
+    if not 0 <= workers <= most:
+        raise ParameterError(f"{name} = {workers} is outside the allowed range [0, {most}]: at most "
+                             f"{what}; 0 runs the batches in this process")
+
+
 def warm_kernel_cache(spec: EnsembleSpec, device: str) -> None:
     """Compile (or load) the solver's kernels for this precision and device once, here, so
     worker processes sharing the kernel cache only load them."""
@@ -247,6 +263,8 @@ def run_ensemble(spec_or_path, store_path, *, device: str | None = "auto", worke
         raise ParameterError(f"progress = {progress!r} is unknown; allowed: bar, log, none")
     device = resolve_device(device)
     device_kind = "cuda" if device.startswith("cuda") else "cpu"
+    if scheduler is None:
+        check_workers(workers, device_kind)
     store_path = str(store_path)
     storage.check_output_path(store_path)
     if scheduler is not None:
@@ -278,8 +296,13 @@ def _run_locked(spec, store_path, device, device_kind, workers, scheduler, progr
     root = storage.open_store(store_path, spec, sample, device, overwrite=overwrite)
     for line in root.attrs.get("sampling_warnings", []):
         log.warning("%s", line)
-    if storage.done_batches(root).any():  # resume: redo whatever was damaged since it was written
-        report = verify.verify_store(root)
+    # an array whose metadata was lost: written back before anything reads the store
+    required = storage.schema_arrays(root)
+    recreated = verify.repair_arrays(root, verify.array_problems(root, required), required)
+    if recreated:
+        root = storage.reopen(store_path)
+    if recreated or storage.done_batches(root).any():  # resume: redo whatever was damaged since
+        report = verify.verify_store(root, arrays=(required, {}))
         if report.damaged or report.damaged_inputs:
             verify.repair(root, report)
     done = storage.done_batches(root)
@@ -317,22 +340,77 @@ def _run_locked(spec, store_path, device, device_kind, workers, scheduler, progr
 
 
 def _start_local_cluster(n: int):
-    """A LocalCluster whose worker processes ignore SIGINT: Ctrl-C in a terminal reaches the
-    whole process group, and only this process should handle it (it cancels the batches in
-    flight and closes the cluster); otherwise every worker prints a KeyboardInterrupt
-    traceback. Workers are spawned while SIGINT is ignored here and inherit that."""
+    """A LocalCluster whose worker processes never see SIGINT, started so that a Ctrl-C (or
+    SIGTERM) meanwhile is not lost: it is deferred, and acted on once the workers are up (the
+    cluster is closed again and KeyboardInterrupt raised, as for a Ctrl-C during the batches).
+
+    Ctrl-C in a terminal reaches the whole process group, and only this process should
+    handle it (it cancels the batches in flight and closes the cluster); otherwise every
+    worker prints a KeyboardInterrupt traceback. SIGINT is blocked in this thread while the
+    cluster starts: the threads that spawn the worker processes inherit the mask, and the
+    workers with it (a signal mask survives exec), so they never receive SIGINT; a SIGINT
+    meant for this process waits for the unblock or reaches the deferring handler through
+    another thread."""
     from distributed import LocalCluster
 
-    main_thread = signal.getsignal(signal.SIGINT) is not None and _is_main_thread()
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main_thread else None
-    try:
+    dashboard = os.environ.get("SLUMPWARP_DASHBOARD") or None
+    with _deferred_interrupts() as deferred:
+        log.info("starting a local dask cluster of %d worker%s", n, "s" if n != 1 else "")
         # workers log only critical problems: a task's error comes back with its future, and
-        # their comm errors while a cluster closes are noise
-        return LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                            dashboard_address=os.environ.get("SLUMPWARP_DASHBOARD") or None, silence_logs=logging.CRITICAL)
+        # their comm errors while a cluster closes are noise. The scheduler's HTTP server
+        # (health, metrics) runs even without a dashboard, on dask's dashboard port unless
+        # told otherwise: any free port then, so no "Port 8787 is already in use" warning;
+        # with a dashboard, the link printed names the port it got.
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message=r"Port \d+ is already in use", category=UserWarning)
+            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                   dashboard_address=dashboard, silence_logs=logging.CRITICAL,
+                                   scheduler_kwargs=None if dashboard else {"dashboard_address": ":0"})
+    try:
+        for signum, handler in deferred:  # now that the cluster is up: as the signal would have
+            handler(signum, None)          # (default_int_handler, the CLI's SIGTERM: KeyboardInterrupt)
+    except BaseException:
+        log.warning("%s arrived while the cluster started: stopping now that its workers are up",
+                    "Ctrl-C" if deferred[0][0] == signal.SIGINT else signal.Signals(deferred[0][0]).name)
+        _quiet_distributed()
+        cluster.close()
+        raise
+    return cluster
+
+
+@contextmanager
+def _deferred_interrupts():
+    """Within: SIGINT and SIGTERM, where Python handlers are set, are recorded instead of
+    handled (the yielded list of (signal, its handler), for the caller to call once it can
+    stop cleanly), and SIGINT is blocked in this thread (and so in the threads and
+    processes it starts). On the main thread only; elsewhere nothing changes."""
+    deferred: list[tuple] = []
+    if not _is_main_thread():
+        yield deferred
+        return
+    handled = [s for s in (signal.SIGINT, signal.SIGTERM) if callable(signal.getsignal(s))]
+    previous = {}
+
+    def record(signum, frame):
+        deferred.append((signum, previous[signum]))
+    previous.update({s: signal.signal(s, record) for s in handled})
+    can_block = hasattr(signal, "pthread_sigmask")
+    if can_block:
+        # multiprocessing's resource tracker, started by the first process a thread spawns,
+        # unblocks SIGINT in that thread afterwards (dask's IO loop thread, whose mask its
+        # worker-spawning threads inherit): start it here first, so that it leaves them be
+        from multiprocessing import resource_tracker
+        resource_tracker.ensure_running()
+        mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    elif signal.SIGINT in handled:  # no signal masks (Windows): workers inherit the ignore instead
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield deferred
     finally:
-        if main_thread:
-            signal.signal(signal.SIGINT, previous)
+        if can_block:  # a SIGINT pending meanwhile is delivered here, to ``record``
+            signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+        for s, handler in previous.items():
+            signal.signal(s, handler)
 
 
 def _quiet_distributed() -> None:

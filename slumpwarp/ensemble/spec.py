@@ -364,3 +364,36 @@ def _parse_case(index: int, table) -> CaseSpec:
         table_distribution(mat.delta_deg, mat.delta_uncertainty_deg),
         phi_deg=dist("phi_deg") if "phi_deg" in table else
         table_distribution(mat.phi_deg, mat.phi_uncertainty_deg))
+
+
+def spec_differences(old: EnsembleSpec, new: EnsembleSpec) -> list[str]:
+    """What makes two ensemble specs different ensembles: ``[]`` when they parse to the same
+    spec (an edit of comments, spacing, key order, or a value written another way), else the
+    dotted keys of the files whose values differ (``seed``, ``case[1].slope_deg.std``; a
+    difference only in the parsed spec, such as a default made explicit elsewhere, is named
+    by its spec field). ``batch_size = "auto"`` is compared as written."""
+    from dataclasses import fields, replace
+
+    if replace(old, text="") == replace(new, text=""):
+        return []
+    keys = _toml_differences(tomllib.loads(old.text), tomllib.loads(new.text), "")
+    if keys:
+        return keys
+    return [f.name for f in fields(EnsembleSpec)
+            if f.name != "text" and getattr(old, f.name) != getattr(new, f.name)]
+
+
+def _toml_differences(a, b, where: str) -> list[str]:
+    if isinstance(a, dict) and isinstance(b, dict):
+        out = []
+        for key in list(a) + [k for k in b if k not in a]:
+            sub = f"{where}.{key}" if where else key
+            if key not in a or key not in b:
+                out.append(sub)
+            else:
+                out += _toml_differences(a[key], b[key], sub)
+        return out
+    if isinstance(a, list) and isinstance(b, list) and a and all(isinstance(t, dict) for t in a + b):
+        out = [f"{where}[{i}]" for i in range(min(len(a), len(b)), max(len(a), len(b)))]
+        return [d for i in range(min(len(a), len(b))) for d in _toml_differences(a[i], b[i], f"{where}[{i}]")] + out
+    return [] if a == b else [where]

@@ -44,7 +44,7 @@ from ..core.solver import Reason, SolveResult, Status
 from .bed_spec import BED_INPUTS
 from .closure_spec import CLOSURE_INPUTS
 from .sampling import Samples
-from .spec import EnsembleSpec, parse_spec
+from .spec import EnsembleSpec, parse_spec, spec_differences
 
 log = logging.getLogger(__name__)
 
@@ -256,8 +256,10 @@ def provenance(spec: EnsembleSpec, device: str) -> dict:
 
 def create_template(path: str | Path, spec: EnsembleSpec, samples: Samples, grid: Grid,
                     device: str, warnings: list[str] = ()) -> zarr.Group:
-    """Metadata-only store: every array, no data. Then :func:`write_inputs` fills the inputs."""
-    root = zarr.open_group(str(path), mode="w", zarr_format=3)
+    """Metadata-only store: every array, no data. Then :func:`write_inputs` fills the inputs.
+    ``path``: a directory, or a zarr Store (:func:`schema_arrays` builds one in memory)."""
+    target = path if isinstance(path, zarr.abc.store.Store) else str(path)
+    root = zarr.open_group(target, mode="w", zarr_format=3)
     attrs = provenance(spec, device)
     attrs["sampling_warnings"] = list(warnings)
     root.attrs.update(attrs)
@@ -342,47 +344,149 @@ def create_template(path: str | Path, spec: EnsembleSpec, samples: Samples, grid
     return root
 
 
-def write_inputs(root: zarr.Group, spec: EnsembleSpec, samples: Samples, grid: Grid) -> None:
-    root["member"][:] = samples.member
-    root["x"][:] = grid.x
+def coordinate_values(spec: EnsembleSpec, grid: Grid) -> dict[str, np.ndarray]:
+    """The arrays of the store that do not depend on the sample: the ``member`` and ``x``
+    coordinates, the case and variant tables and the snapshot times, name -> values."""
     offsets = spec.case_offsets
-    root["case"][:] = np.arange(len(spec.cases), dtype=np.int32)
-    root["case_name"][:] = np.array([c.name for c in spec.cases])
-    root["case_material"][:] = np.array([c.material for c in spec.cases])
-    root["case_slope_deg"][:] = np.array([c.slope_deg.nominal for c in spec.cases])
-    root["case_aspect_ratio"][:] = np.array([c.nominal_aspect_ratio for c in spec.cases])
-    root["case_members"][:] = np.diff(offsets)
-    root["case_first_member"][:] = offsets[:-1]
-    for name in INPUTS:
-        root[name][:] = getattr(samples, name)
-    _write_closure_inputs(root, spec, samples, slice(None))
+    out = {"member": np.arange(spec.n_members, dtype=np.int64), "x": grid.x,
+           "case": np.arange(len(spec.cases), dtype=np.int32),
+           "case_name": np.array([c.name for c in spec.cases]),
+           "case_material": np.array([c.material for c in spec.cases]),
+           "case_slope_deg": np.array([c.slope_deg.nominal for c in spec.cases]),
+           "case_aspect_ratio": np.array([c.nominal_aspect_ratio for c in spec.cases]),
+           "case_members": np.diff(offsets), "case_first_member": offsets[:-1]}
     if spec.has_variants:
         variants = spec.variants
-        root["variant_name"][:] = np.array([v.name for v in variants])
-        root["variant_law"][:] = np.array([v.rheology.law for v in variants])
-        root["variant_shape_factor"][:] = np.array([v.rheology.shape_factor for v in variants])
-        root["variant_refailure_min_rest"][:] = np.array([v.rheology.refailure_min_rest for v in variants])
-        root["variant_t_max_factor"][:] = np.array([v.t_max_factor for v in variants])
+        out["variant_name"] = np.array([v.name for v in variants])
+        out["variant_law"] = np.array([v.rheology.law for v in variants])
+        out["variant_shape_factor"] = np.array([v.rheology.shape_factor for v in variants])
+        out["variant_refailure_min_rest"] = np.array([v.rheology.refailure_min_rest for v in variants])
+        out["variant_t_max_factor"] = np.array([v.t_max_factor for v in variants])
     if spec.snapshots is not None:
-        root["time"][:] = np.asarray(spec.snapshots.times)
-        root["has_snapshots"][:] = spec.snapshot_mask(samples.member).astype(np.uint8)
+        out["time"] = np.asarray(spec.snapshots.times, dtype=np.float64)
+    return out
+
+
+def input_values(spec: EnsembleSpec, samples: Samples) -> dict[str, np.ndarray]:
+    """The (member,) input arrays of ``samples`` as the store holds them, name -> values."""
+    out = {name: getattr(samples, name) for name in INPUTS}
+    out.update({name: samples.closure[name] for name in spec.closure_inputs})
+    if spec.has_variants:
+        out["variant"] = samples.variant
+    if spec.snapshots is not None:
+        out["has_snapshots"] = spec.snapshot_mask(samples.member).astype(np.uint8)
+    return out
+
+
+def write_inputs(root: zarr.Group, spec: EnsembleSpec, samples: Samples, grid: Grid) -> None:
+    write_coordinates(root, spec, grid)
+    for name, values in input_values(spec, samples).items():
+        root[name][:] = values
     root.attrs["inputs_complete"] = True
+
+
+def write_coordinates(root: zarr.Group, spec: EnsembleSpec, grid: Grid, names=None) -> None:
+    """Write the coordinate and table arrays (all, or only ``names``)."""
+    for name, values in coordinate_values(spec, grid).items():
+        if names is None or name in names:
+            root[name][:] = values
 
 
 def rewrite_inputs(root: zarr.Group, spec: EnsembleSpec, samples: Samples, rows: slice) -> None:
     """Write the seeded inputs of ``rows`` again (repair of damaged input chunks)."""
-    for name in INPUTS:
-        root[name][rows] = getattr(samples, name)
-    _write_closure_inputs(root, spec, samples, rows)
-    if spec.snapshots is not None:
-        root["has_snapshots"][rows] = spec.snapshot_mask(samples.member).astype(np.uint8)
+    for name, values in input_values(spec, samples).items():
+        root[name][rows] = values
 
 
-def _write_closure_inputs(root: zarr.Group, spec: EnsembleSpec, samples: Samples, rows: slice) -> None:
-    for name in spec.closure_inputs:
-        root[name][rows] = samples.closure[name]
-    if spec.has_variants:
-        root["variant"][rows] = samples.variant
+# --------------------------------------------------------------------------- the schema's arrays
+
+# arrays that stores of older schema versions never had: name -> the version that added it
+# (version 3: refailure results, closure inputs and variants; 4: surge_count)
+ADDED_IN = {**{name: 3 for name in list(RESULTS)[list(RESULTS).index("refailure_count"):]},
+            **{name: 3 for name in list(CLOSURE_INPUT_ATTRS) + ["variant", *VARIANT_ARRAYS]},
+            "surge_count": 4}
+
+
+def store_grid(root: zarr.Group, spec: EnsembleSpec) -> Grid:
+    """The store's deposit grid: from its ``x`` array, else from an array along ``x``, else
+    recomputed from its inputs (or, lacking those too, the seeded sample)."""
+    cpl = spec.numerics.numerics.cells_per_lock
+    for name, axis in (("x", 0), ("deposit", 1), ("snapshot_h", 2)):
+        try:
+            return Grid(cpl, int(root[name].shape[axis]))
+        except Exception:  # noqa: BLE001 - missing or unreadable metadata: try the next
+            continue
+    try:
+        from types import SimpleNamespace
+        return Grid.of(spec, SimpleNamespace(chute_length=root["chute_length"][:],
+                                             lock_length=root["lock_length"][:]))
+    except Exception:  # noqa: BLE001
+        from .sampling import sample_members
+        return Grid.of(spec, sample_members(spec))
+
+
+def schema_arrays(root: zarr.Group) -> dict[str, "zarr.Array"]:
+    """Every array the store's schema requires, name -> its metadata-only template array
+    (built in memory by :func:`create_template` from the store's ensemble text, batch size
+    and grid): what :func:`check_arrays` compares and :func:`recreate_arrays` writes back."""
+    from dataclasses import replace
+    spec = replace(spec_of(root), batch_size=int(root.attrs["batch_size"]))
+    grid = store_grid(root, spec)
+    template = create_template(zarr.storage.MemoryStore(), spec, None, grid, str(root.attrs.get("device")))
+    version = int(root.attrs.get("schema_version", SCHEMA_VERSION))
+    return {name: arr for name, arr in sorted(template.arrays())
+            if ADDED_IN.get(name, 0) <= version}
+
+
+def check_arrays(root: zarr.Group, required: dict | None = None) -> dict[str, str]:
+    """The arrays the schema requires that the store lacks or holds with another shape,
+    chunking or dtype (name -> problem); metadata only, no chunk is read."""
+    required = schema_arrays(root) if required is None else required
+    problems = {}
+    for name, want in required.items():
+        try:
+            have = root[name]
+        except KeyError:
+            problems[name] = "missing (its metadata, zarr.json, is lost)"
+            continue
+        except Exception as err:  # noqa: BLE001 - metadata that does not parse
+            problems[name] = f"its metadata is unreadable ({type(err).__name__})"
+            continue
+        if not isinstance(have, zarr.Array):
+            problems[name] = "is a group, not an array"
+        elif (have.shape, have.chunks, have.dtype) != (want.shape, want.chunks, want.dtype):
+            problems[name] = (f"shape {have.shape}, chunks {have.chunks}, dtype {have.dtype} differ from "
+                              f"the schema's {want.shape}, {want.chunks}, {want.dtype}")
+    return problems
+
+
+def recreate_arrays(root: zarr.Group, names, required: dict | None = None) -> list[str]:
+    """Write the schema's metadata of ``names`` back into the store (their chunks, where
+    they survive, are kept: a run's digests then tell which batches still hold), and the
+    values of those that are coordinates or tables. Returns the names written."""
+    from zarr.core.buffer import default_buffer_prototype
+    required = schema_arrays(root) if required is None else required
+    names = [n for n in names if n in required]
+    base = getattr(root.store, "root", None)
+    for name in names:
+        meta = required[name].metadata.to_buffer_dict(default_buffer_prototype())["zarr.json"].to_bytes()
+        if base is not None:  # a local store: the metadata file only, chunks untouched
+            where = Path(base) / root.path / name
+            if where.exists() and not where.is_dir():
+                where.unlink()
+            where.mkdir(parents=True, exist_ok=True)
+            (where / "zarr.json").write_bytes(meta)
+        else:
+            want = required[name]
+            root.create_array(name, shape=want.shape, chunks=want.chunks, dtype=want.dtype,
+                              fill_value=want.fill_value, dimension_names=want.metadata.dimension_names,
+                              attributes=dict(want.attrs), overwrite=True)
+        log.warning("array %s recreated from the store's schema", name)
+    root = zarr.open_group(root.store, path=root.path, mode="r+", zarr_format=3)
+    from dataclasses import replace
+    spec = replace(spec_of(root), batch_size=int(root.attrs["batch_size"]))
+    write_coordinates(root, spec, store_grid(root, spec), names)
+    return names
 
 
 def existing_batch_size(path: str | Path, spec: EnsembleSpec) -> int | None:
@@ -391,15 +495,28 @@ def existing_batch_size(path: str | Path, spec: EnsembleSpec) -> int | None:
     if not path.exists():
         return None
     root = _existing_store(path)
-    if root is None or root.attrs.get("ensemble_sha256") != spec.fingerprint:
+    if root is None or root.attrs.get("schema") != SCHEMA or ensemble_differences(root, spec):
         return None
     return int(root.attrs["batch_size"])
+
+
+def ensemble_differences(root: zarr.Group, spec: EnsembleSpec) -> list[str]:
+    """``[]`` when the store holds the ensemble of ``spec`` (the same text, or a text that
+    parses to the same spec: comments, spacing, key order), else the keys that differ
+    (spec.spec_differences). ``spec``'s batch size is compared as its text writes it."""
+    if root.attrs.get("ensemble_sha256") == spec.fingerprint:
+        return []
+    try:
+        stored = spec_of(root)
+    except ParameterError as err:
+        return [f"the stored ensemble text ({err})"]
+    return spec_differences(stored, parse_spec(spec.text, source="the ensemble file"))
 
 
 def open_store(path: str | Path, spec: EnsembleSpec, samples_factory, device: str,
                overwrite: bool = False) -> zarr.Group:
     """The store for ``spec`` at ``path``: reopened for resume when it holds the same ensemble
-    text, created otherwise. ``samples_factory()`` -> (Samples, warnings) is called only when
+    spec (spec.spec_differences), created otherwise. ``samples_factory()`` -> (Samples, warnings) is called only when
     the inputs must be written. Refuses a path holding anything else unless ``overwrite``.
 
     A new store is built (template and inputs) in ``PATH.partial`` and renamed to ``path``
@@ -410,7 +527,11 @@ def open_store(path: str | Path, spec: EnsembleSpec, samples_factory, device: st
     if path.exists():
         root = _existing_store(path)
         ours = root is not None and root.attrs.get("schema") == SCHEMA
-        same = ours and root.attrs.get("ensemble_sha256") == spec.fingerprint
+        differences = ensemble_differences(root, spec) if ours else None
+        same = differences == []
+        if same and root.attrs.get("ensemble_sha256") != spec.fingerprint and not overwrite:
+            log.info("the ensemble file differs from the text stored in %s only in its writing "
+                     "(comments, spacing, order): the same ensemble, resumed", path)
         if root is None and path.is_dir() and any(path.iterdir()):
             raise StoreError(f"output {str(path)!r} is a non-empty directory that is not a slumpwarp "
                              "store; --overwrite will not delete it: choose another --out")
@@ -427,8 +548,9 @@ def open_store(path: str | Path, spec: EnsembleSpec, samples_factory, device: st
         if not same and not overwrite and not empty_dir:
             what = (f"ensemble {root.attrs.get('ensemble_name')!r} from another ensemble text "
                     f"(seed {root.attrs.get('seed')})" if ours
-                    else "something other than a slumpwarp ensemble store")
-            raise StoreError(f"output {str(path)!r} holds {what}; pass --overwrite to replace it")
+                    else _other_kind(path) or "something other than a slumpwarp ensemble store")
+            why = f" (the ensembles differ in: {_listed(differences)})" if differences else ""
+            raise StoreError(f"output {str(path)!r} holds {what}; pass --overwrite to replace it{why}")
     partial = path.with_name(path.name + ".partial")
     try:
         if partial.exists():
@@ -445,6 +567,45 @@ def open_store(path: str | Path, spec: EnsembleSpec, samples_factory, device: st
     except OSError as err:
         raise write_error(err, path) or err from None
     return zarr.open_group(str(path), mode="r+", zarr_format=3)
+
+
+def _listed(keys, most: int = 6) -> str:
+    return ", ".join(keys[:most]) + (f" and {len(keys) - most} more" if len(keys) > most else "")
+
+
+POSTERIOR_KIND = "slumpwarp-posterior"  # calibration.store.KIND: the root attr "kind" of a posterior store
+
+
+def posterior_info(path) -> dict | None:
+    """What a posterior store (written by ``slumpwarp calibrate``) holds, or None for a path
+    that is not one: samples, experiments, ESS."""
+    root = _existing_store(Path(path), mode="r")
+    if root is None or root.attrs.get("kind") != POSTERIOR_KIND:
+        return None
+    try:
+        samples = int(root["weight"].shape[0])
+    except Exception:  # noqa: BLE001
+        samples = None
+    return {"store": str(path), "kind": POSTERIOR_KIND, "samples": samples,
+            "experiments": list(root.attrs.get("experiments", [])), "ess": root.attrs.get("ess")}
+
+
+def _other_kind(path) -> str | None:
+    info = posterior_info(path)
+    if info is None:
+        return None
+    return f"a posterior store written by `slumpwarp calibrate` ({info['samples']} weighted samples)"
+
+
+def not_an_ensemble_store(path, what: str = "") -> StoreError:
+    """The one-line StoreError for a path that is no ensemble store, saying what it is when
+    it is a posterior store; ``what``: the command's view of it (", which verify checks")."""
+    info = posterior_info(path)
+    if info is None:
+        return StoreError(f"store {str(path)!r} is not a slumpwarp ensemble store")
+    return StoreError(f"store {str(path)!r} is a posterior store written by `slumpwarp calibrate` "
+                      f"({info['samples']} weighted samples, experiments {', '.join(info['experiments'])}), "
+                      f"not an ensemble store{what}; `slumpwarp summarize` and `slumpwarp figures` read it")
 
 
 def _note_device(root: zarr.Group, device: str) -> None:
@@ -550,16 +711,59 @@ def write_batch(root: zarr.Group, batch: int, result: SolveResult, inputs: dict[
     root["batch_done"][batch] = 1
 
 
-def open_results(path: str | Path):
+def open_results(path: str | Path, exclude_batches=()):
     """The store as an xarray Dataset (lazy dask arrays; ``consolidated=False``) in the data
     contract's layout (docs/data.md), for stores of every schema version: dims ``member``,
     ``x`` and ``t`` (the zarr arrays' ``time``) with index coordinates; ``units`` attrs that
     pint and CF parse, with ``scale`` naming the per-member SI variable that converts a
     dimensionless result (one multiplication); ``time_scale`` [s] and ``velocity_scale``
-    [m/s] added (lazily, from lock_length, lock_height, K and slope_deg)."""
+    [m/s] added (lazily, from lock_length, lock_height, K and slope_deg).
+
+    ``exclude_batches``: finished batches to leave out, damaged ones (verify.damaged_batches):
+    their members read as not run (status -1, results NaN or -1) and their inputs as the
+    seeded sample gives them, and none of their chunks is read (a chunk that does not decode
+    never reaches the reader)."""
     import xarray as xr
-    ds = xr.open_zarr(str(path), consolidated=False)
-    return contract_layout(ds)
+    if not len(exclude_batches):
+        return contract_layout(xr.open_zarr(str(path), consolidated=False))
+    # dask chunks = zarr chunks: every block along member is exactly one batch
+    ds = xr.open_zarr(str(path), consolidated=False, chunks={})
+    return contract_layout(_without_batches(ds, path, sorted(int(b) for b in exclude_batches)))
+
+
+def _without_batches(ds, path, batches):
+    """``ds`` (opened with its zarr chunks) with the blocks of ``batches`` replaced, along
+    ``member``, by not-run results and the seeded inputs; the replaced blocks are never read."""
+    import dask.array as da
+    from dataclasses import replace
+    from .sampling import sample_members
+    root = zarr.open_group(str(path), mode="r", zarr_format=3)
+    b = int(root.attrs["batch_size"])
+    spec = replace(spec_of(root), batch_size=b)
+    samples = {k: input_values(spec, sample_members(spec, np.arange(spec.batch_range(k).start,
+                                                                      spec.batch_range(k).stop)))
+               for k in batches}
+    out = ds.copy()
+    for name, var in ds.variables.items():
+        if "member" not in var.dims or name == "member" or var.attrs.get("role") not in ("input", "result"):
+            continue
+        axis = var.dims.index("member")
+        data = var.data if isinstance(var.data, da.Array) else da.from_array(np.asarray(var.data))
+        data = data.rechunk({axis: b}) if data.chunks[axis][:-1] != (b,) * (len(data.chunks[axis]) - 1) else data
+        blocks = []
+        for k in range(data.numblocks[axis]):
+            index = tuple(k if i == axis else slice(None) for i in range(data.ndim))
+            block = data.blocks[index]
+            if k in samples:
+                if var.attrs.get("role") == "input" and name in samples[k]:
+                    values = np.asarray(samples[k][name], dtype=data.dtype)
+                    block = da.from_array(values.reshape(block.shape), chunks=block.chunks)
+                else:
+                    fill = np.nan if np.issubdtype(data.dtype, np.floating) else -1
+                    block = da.full(block.shape, fill, dtype=data.dtype, chunks=block.chunks)
+            blocks.append(block)
+        out[name] = var.copy(data=da.concatenate(blocks, axis=axis))
+    return out
 
 
 def contract_layout(ds):
@@ -590,11 +794,16 @@ def store_summary(path: str | Path) -> dict:
         raise StoreError(f"store {str(path)!r} does not exist")
     root = _existing_store(path, mode="r")
     if root is None or root.attrs.get("schema") != SCHEMA:
-        raise StoreError(f"store {str(path)!r} is not a slumpwarp ensemble store")
-    done = done_batches(root)
+        raise not_an_ensemble_store(path)
+    try:
+        done = done_batches(root)
+        status = root["status"][:]
+    except Exception as err:  # noqa: BLE001 - lost metadata or a chunk that does not decode
+        raise StoreError(f"store {str(path)!r}: its batch flags or statuses are unreadable "
+                         f"({type(err).__name__}: {err}); run `slumpwarp verify {path}`") from None
     b, n = int(root.attrs["batch_size"]), int(root.attrs["n_members"])
     member_done = np.repeat(done, b)[:n]
-    status = root["status"][:][member_done]
+    status = status[member_done]
     counts = {s.name.lower(): int(np.count_nonzero(status == s)) for s in Status}
     return {"store": str(path), "ensemble_name": root.attrs["ensemble_name"], "seed": root.attrs["seed"],
             "members_done": int(member_done.sum()), "members_total": n,

@@ -84,6 +84,16 @@ def describe(info: dict | None) -> str:
     return f"pid {info['pid']} on {info['host']}, started {info.get('started_utc', info['started'])}"
 
 
+def holder(store) -> dict | None:
+    """The owner record of the live run that holds the store's lock, or None (no lock, or a
+    stale one). Read-only: a stale lock is left for the next run to take over."""
+    path = lock_path(store)
+    if not path.exists():
+        return None
+    info = _read(path)
+    return None if is_stale(info) else info
+
+
 def acquire(store) -> dict:
     """Take the store's lock or raise StoreError; returns the owner record written."""
     path = lock_path(store)

@@ -4,7 +4,10 @@
     report.ok, report.missing, report.damaged
     repair(root, report)                     # clear damaged batches' flags (run resumes them)
 
-Every batch marked done must be readable (every chunk decodes), must hash to
+Every array the store's schema requires must be there, with the schema's shape, chunks
+and dtype (a lost ``zarr.json`` hides an array from zarr; ``repair`` writes the metadata
+back and a run refills what its digests then find lost), and the coordinate and case
+tables must hold the ensemble's values. Every batch marked done must be readable (every chunk decodes), must hash to
 the digest it wrote (any changed, deleted or truncated chunk fails), must hold
 a status and a step count (and a refailure count) for each member, and its stored
 ``eps3`` must be the F - G recomputed from the stored inputs (with the friction law's base
@@ -39,17 +42,18 @@ class VerifyReport:
     missing: list[int] = field(default_factory=list)  # not marked done
     damaged: dict[int, str] = field(default_factory=dict)  # batch -> first problem found
     damaged_inputs: list[int] = field(default_factory=list)  # batches whose stored inputs are wrong
+    damaged_arrays: dict[str, str] = field(default_factory=dict)  # array -> problem (missing, ...)
 
     @property
     def ok(self) -> bool:
-        """Every batch done and intact."""
-        return not self.missing and not self.damaged and not self.damaged_inputs
+        """Every array there, every batch done and intact."""
+        return not self.missing and not self.damaged and not self.damaged_inputs and not self.damaged_arrays
 
     def as_dict(self) -> dict:
         return {"store": self.store, "ok": self.ok, "batches_total": self.batches_total,
                 "batches_done": self.batches_done, "missing": self.missing,
                 "damaged": {str(b): why for b, why in self.damaged.items()},
-                "damaged_inputs": self.damaged_inputs}
+                "damaged_inputs": self.damaged_inputs, "damaged_arrays": self.damaged_arrays}
 
 
 def open_for_verify(path) -> zarr.Group:
@@ -61,7 +65,7 @@ def open_for_verify(path) -> zarr.Group:
     except Exception as err:  # noqa: BLE001 - any unreadable root is reported in one line
         raise storage.StoreError(f"store {str(path)!r}: root metadata is unreadable ({type(err).__name__})") from None
     if root.attrs.get("schema") != storage.SCHEMA:
-        raise storage.StoreError(f"store {str(path)!r} is not a slumpwarp ensemble store")
+        raise storage.not_an_ensemble_store(path, ", which verify checks")
     if not root.attrs.get("inputs_complete", False):
         raise storage.StoreError(f"store {str(path)!r}: its inputs were never completed; run again")
     return root
@@ -123,29 +127,44 @@ def _batch_problem(root, spec, batch: int, values: dict) -> str | None:
     return None
 
 
-def verify_store(path_or_root, *, resample: bool = True) -> VerifyReport:
-    """Check the store batch by batch (memory: one batch); read-only."""
+def array_problems(root: zarr.Group, required: dict | None = None) -> dict[str, str]:
+    """The arrays the schema requires that are lost or altered (storage.check_arrays) and
+    the coordinate and table arrays whose values are not the ensemble's: name -> problem."""
+    required = storage.schema_arrays(root) if required is None else required
+    return storage.check_arrays(root, required) | _coordinate_problems(root, storage.spec_of(root), required)
+
+
+def verify_store(path_or_root, *, resample: bool = True, arrays: tuple[dict, dict] | None = None) -> VerifyReport:
+    """Check the store batch by batch (memory: one batch); read-only. ``arrays``: (the
+    schema's arrays, their problems) when the caller has them already (the runner)."""
     root = open_for_verify(path_or_root) if not isinstance(path_or_root, zarr.Group) else path_or_root
     spec = storage.spec_of(root)
     if spec.fingerprint != root.attrs.get("ensemble_sha256"):
         raise storage.StoreError("store attrs: ensemble_text does not match ensemble_sha256")
-    try:
-        done = storage.done_batches(root)
-    except Exception as err:  # noqa: BLE001
-        raise storage.StoreError(f"store: batch_done is unreadable ({type(err).__name__}: {err})") from None
-    report = VerifyReport(store=str(getattr(root.store, "root", root.store)), batches_total=int(done.size), batches_done=int(done.sum()))
+    if arrays is None:
+        required = storage.schema_arrays(root)
+        arrays = required, array_problems(root, required)
+    required, lost = arrays
+    done = _done_flags(root, lost)
+    report = VerifyReport(store=str(getattr(root.store, "root", root.store)), batches_total=int(done.size),
+                          batches_done=int(done.sum()), damaged_arrays=lost)
+    schema = _Schema(required)  # the names the schema requires, whether the store has them or not
+    input_names = storage.input_names(schema)
     for batch in range(done.size):
         rows = storage.batch_slice(root, batch)
-        names = storage.input_names(root) + (storage.result_names(root) if done[batch] else [])
+        names = input_names + (storage.result_names(schema) if done[batch] else [])
         values = {}
         for name in names:
             try:
+                if name in lost:
+                    raise LookupError(lost[name])
                 values[name] = root[name][rows]
             except Exception as err:  # noqa: BLE001 - a chunk that does not decode, whatever the codec says
-                if name in storage.input_names(root):
+                if name in input_names:
                     report.damaged_inputs.append(batch)
                 if done[batch]:
-                    report.damaged[batch] = f"{name}: unreadable ({type(err).__name__})"
+                    why = lost[name] if name in lost else f"unreadable ({type(err).__name__})"
+                    report.damaged[batch] = f"{name}: {why}"
                 break
         else:
             expected = sample_members(spec, np.arange(rows.start, rows.stop)) if resample else None
@@ -163,9 +182,67 @@ def verify_store(path_or_root, *, resample: bool = True) -> VerifyReport:
     return report
 
 
+class _Schema(dict):
+    """The schema's arrays as a mapping that storage.input_names / result_names accept in
+    place of a store group (``name in schema``)."""
+
+
+def _done_flags(root, lost: dict) -> np.ndarray:
+    """batch_done, all zero when the schema's batch_done array is lost (every batch redone)."""
+    if "batch_done" in lost:
+        return np.zeros(-(-int(root.attrs["n_members"]) // int(root.attrs["batch_size"])), dtype=bool)
+    try:
+        return storage.done_batches(root)
+    except Exception as err:  # noqa: BLE001
+        raise storage.StoreError(f"store: batch_done is unreadable ({type(err).__name__}: {err})") from None
+
+
+def _coordinate_problems(root, spec, required: dict) -> dict[str, str]:
+    """The coordinate and table arrays (member, x, case_*, variant_*, time) whose values are
+    unreadable or not the ensemble's."""
+    from dataclasses import replace
+    spec = replace(spec, batch_size=int(root.attrs["batch_size"]))
+    out = {}
+    for name, want in storage.coordinate_values(spec, storage.store_grid(root, spec)).items():
+        if name not in required:
+            continue
+        try:
+            have = root[name][...]
+        except KeyError:
+            continue  # check_arrays reports it
+        except Exception as err:  # noqa: BLE001
+            out[name] = f"unreadable ({type(err).__name__})"
+            continue
+        if want.dtype.kind == "U":  # zarr's strings come back as StringDType or objects
+            same = [str(v) for v in np.asarray(have).tolist()] == want.tolist()
+        else:
+            same = np.array_equal(have, want, equal_nan=want.dtype.kind == "f")
+        if not same:
+            out[name] = "values differ from the ensemble's"
+    return out
+
+
+def repair_arrays(root: zarr.Group, lost: dict | None = None, required: dict | None = None) -> list[str]:
+    """Write back the metadata (and, for coordinates and tables, the values) of every array
+    the schema requires that is lost or not as the schema has it (``lost``: array_problems,
+    found here when not given). Returns their names. Hold the store's lock."""
+    required = storage.schema_arrays(root) if required is None else required
+    lost = array_problems(root, required) if lost is None else lost
+    if not lost:
+        return []
+    return storage.recreate_arrays(root, sorted(lost), required)
+
+
 def repair(root: zarr.Group, report: VerifyReport) -> int:
-    """Rewrite damaged inputs from the seed and clear the flags of damaged batches (a run then
-    redoes them). Returns the number of batches cleared. Hold the store's lock."""
+    """Write back lost arrays, rewrite damaged inputs from the seed and clear the flags of
+    damaged batches (a run then redoes them). Returns the number of batches cleared. Hold
+    the store's lock."""
+    if report.damaged_arrays:
+        required = storage.schema_arrays(root)
+        repair_arrays(root, report.damaged_arrays, required)
+        root = zarr.open_group(root.store, path=root.path, mode="r+", zarr_format=3)
+        # with the metadata back, intact chunks hash to their digests again
+        report = verify_store(root, arrays=(required, {}))
     spec = storage.spec_of(root)
     for batch in report.damaged_inputs:
         rows = storage.batch_slice(root, batch)
@@ -194,6 +271,14 @@ def damaged_batches(path_or_root) -> dict[int, str]:
     (batch -> problem): the cheap part of :func:`verify_store` that readers (``summarize``,
     ``figures``) run before answering. Read-only; memory: one batch."""
     root = open_for_verify(path_or_root) if not isinstance(path_or_root, zarr.Group) else path_or_root
+    lost = storage.check_arrays(root)
+    if lost:
+        name = min(lost)
+        where = getattr(root.store, "root", root.store)
+        raise storage.StoreError(
+            f"store {str(where)!r}: {len(lost)} array(s) the schema requires are lost or altered "
+            f"({', '.join(sorted(lost))}; {name}: {lost[name]}); run `slumpwarp verify --repair "
+            f"{where}` and `slumpwarp run` again")
     try:
         done = storage.done_batches(root)
     except Exception as err:  # noqa: BLE001

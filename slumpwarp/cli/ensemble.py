@@ -153,9 +153,12 @@ def verify_command(args) -> int:
     if report.ok:
         print("  ok: complete, every batch intact and consistent")
     elif cleared or (args.repair and (bad_inputs or report.damaged_arrays)):
-        arrays = f"{len(report.damaged_arrays)} arrays written back, " if report.damaged_arrays else ""
-        print(f"  repaired: {arrays}{cleared} damaged batches unmarked; run the same `slumpwarp run` "
-              "command to redo them")
+        arrays = f"{len(report.damaged_arrays)} array(s) written back, " if report.damaged_arrays else ""
+        if cleared or bad_inputs or report.missing:
+            print(f"  repaired: {arrays}{cleared} damaged batches unmarked; run the same `slumpwarp run` "
+                  "command to redo them")
+        else:  # the lost metadata is back and every finished batch hashes to its digest again
+            print(f"  repaired: {arrays}no batch needs to be redone (their chunks are intact)")
     elif running:
         print(f"  in progress: {running}; verify again once it has finished")
     elif report.damaged or report.damaged_inputs or report.damaged_arrays:

@@ -83,14 +83,14 @@ def _fake_run(monkeypatch):
     return calls
 
 
-def test_more_workers_than_cores_warns_and_runs(monkeypatch, tmp_path, caplog):
+def test_more_workers_than_cores_is_refused(monkeypatch, tmp_path, capsys):
+    # issue 27 item 12: refused with the allowed range (was: a warning, and a run 15x slower)
     calls = _fake_run(monkeypatch)
-    n = (os.cpu_count() or 1) + 3
-    with caplog.at_level(logging.WARNING):
-        rc = cli_main.main(["run", "x.toml", "--out", str(tmp_path / "s.zarr"), "--workers", str(n),
-                            "--no-dashboard"])
-    assert rc == 0 and calls["workers"] == n
-    assert any(f"--workers {n} exceeds" in r.getMessage() for r in caplog.records)
+    n = runner.default_workers("cpu") + 3
+    rc = cli_main.main(["run", "x.toml", "--out", str(tmp_path / "s.zarr"), "--workers", str(n),
+                        "--device", "cpu", "--no-dashboard"])
+    assert rc == 2 and not calls
+    assert f"--workers = {n} is outside the allowed range [0, {n - 3}]" in capsys.readouterr().err
 
 
 def test_dashboard_on_by_default_and_its_address_printed(monkeypatch, tmp_path, capsys):
@@ -113,8 +113,11 @@ def test_dashboard_without_bokeh_is_said(monkeypatch, tmp_path, caplog):
     real = cli_ensemble.importlib.util.find_spec
     monkeypatch.setattr(cli_ensemble.importlib.util, "find_spec",
                         lambda name, *a: None if name == "bokeh" else real(name, *a))
+    monkeypatch.setattr(runner, "_start_local_cluster", lambda n: types.SimpleNamespace(dashboard_link=None))
     with caplog.at_level(logging.WARNING):
         assert cli_main.main(["run", "x.toml", "--out", str(tmp_path / "s.zarr"), "--workers", "1"]) == 0
+        assert not any("needs bokeh" in r.getMessage() for r in caplog.records)  # not before a cluster
+        runner._start_local_cluster(1)  # what the runner calls, once the file and store are checked
     assert os.environ["SLUMPWARP_DASHBOARD"] == ""
     assert any("needs bokeh" in r.getMessage() for r in caplog.records)
 

@@ -35,7 +35,7 @@ import numpy as np
 from ..core import memory
 from ..core.parameters import MemberParameters, ParameterError  # ParameterError: re-exported for the CLI
 from ..core.solver import Reason, SolveResult, Status, resolve_device, solve
-from . import storage, store_lock, verify
+from . import cost, storage, store_lock, verify
 from .sampling import friction_warnings, sample_members, solve_group_keys, solve_inputs
 from .spec import AUTO_BATCH, EnsembleSpec, load_spec, parse_spec
 
@@ -317,7 +317,7 @@ def _run_locked(spec, store_path, device, device_kind, workers, scheduler, progr
                      spec.n_batches)
         warm_kernel_cache(spec, device)
         members_done = int(sum(len(spec.batch_range(b)) for b in np.flatnonzero(done)))
-        tracker = _Tracker(spec, members_done, progress)
+        tracker = _Tracker(spec, members_done, progress, _batch_costs(root, spec), done)
         try:
             if workers == 0 and scheduler is None:
                 for b in todo:
@@ -557,35 +557,76 @@ def _run_distributed(spec, store_path, todo, device_kind, workers, scheduler, tr
                                f"{type(err).__name__}: {err}); the others are saved, run again to retry")
 
 
-class _Tracker:
-    """Progress: a tqdm bar (members done, rate, time left) or a log line per batch."""
+def _batch_costs(root, spec: EnsembleSpec) -> np.ndarray:
+    """Each batch's expected cost (:mod:`.cost`), for the ETA; its member count where the
+    store's inputs cannot give it."""
+    try:
+        costs = cost.store_batch_costs(root, spec)
+        if costs.size == spec.n_batches and np.all(np.isfinite(costs)) and costs.sum() > 0:
+            return costs
+    except (KeyError, ValueError, OSError) as err:
+        log.debug("expected batch costs unavailable (%s): the ETA counts members", err)
+    return np.array([len(spec.batch_range(b)) for b in range(spec.n_batches)], dtype=float)
 
-    def __init__(self, spec: EnsembleSpec, members_done: int, mode: Progress):
+
+class _Tracker:
+    """Progress: a tqdm bar or a log line per batch. The bar fills, and the time left is
+    estimated, by each batch's expected cost (``costs``, :mod:`.cost`), not by the count of
+    members: a run whose batches differ in cost (eps, chute length) would otherwise show a
+    time left several times too low while its cheap batches finish first."""
+
+    BAR_FORMAT = "{desc}: {percentage:3.0f}%|{bar}| {postfix}"
+
+    def __init__(self, spec: EnsembleSpec, members_done: int, mode: Progress, costs=None, done=None):
         self.spec, self.mode = spec, mode
         self.done = members_done
         self.start_done = members_done
+        self.costs = (np.array([len(spec.batch_range(b)) for b in range(spec.n_batches)], dtype=float)
+                      if costs is None else np.asarray(costs, dtype=float))
+        self.total_cost = float(self.costs.sum())
+        if done is not None and np.size(done) == self.costs.size:
+            self.cost_done = float(self.costs[np.asarray(done, bool)].sum())
+        else:  # no flags that match the batches: the members' share
+            self.cost_done = self.total_cost * members_done / max(spec.n_members, 1)
+        self.start_cost = self.cost_done
         self.t0 = time.perf_counter()
         self.bar = None
         if mode == "bar":
             from tqdm import tqdm
-            self.bar = tqdm(total=spec.n_members, initial=members_done, unit="member", desc=spec.name,
-                            dynamic_ncols=True, smoothing=0.1)
+            self.bar = tqdm(total=self.total_cost, initial=self.cost_done, desc=spec.name, dynamic_ncols=True,
+                            bar_format=self.BAR_FORMAT)
+            self.bar.set_postfix_str(self.postfix(0.0), refresh=True)
+
+    def eta(self, elapsed: float) -> float:
+        """Seconds left, from the expected cost done in this run so far and the cost left."""
+        total = self.total_cost or 1.0
+        return cost.eta_seconds(elapsed, (self.cost_done - self.start_cost) / total,
+                                (self.total_cost - self.cost_done) / total)
+
+    def postfix(self, elapsed: float) -> str:
+        from tqdm import tqdm
+        eta = self.eta(elapsed)
+        left = tqdm.format_interval(eta) if np.isfinite(eta) else "?"
+        return (f"{self.done}/{self.spec.n_members} members [{tqdm.format_interval(elapsed)}<{left}, "
+                f"time left weighted by expected cost]")
 
     def update(self, info: dict, summary: RunSummary) -> None:
         summary.batches_run += 1
         summary.workers.add(info["worker"])
         self.done += info["members"]
+        self.cost_done += float(self.costs[info["batch"]])
         for member, reason in info.get("failed", []):
             log.warning("member %d failed (%s); stored with status failed", member, reason)
+        elapsed = time.perf_counter() - self.t0
         if self.bar is not None:
-            self.bar.update(info["members"])
+            self.bar.set_postfix_str(self.postfix(elapsed), refresh=False)
+            self.bar.update(float(self.costs[info["batch"]]))
         elif self.mode == "log":
-            elapsed = time.perf_counter() - self.t0
             rate = (self.done - self.start_done) / elapsed if elapsed > 0 else float("nan")
-            left = (self.spec.n_members - self.done) / rate if rate > 0 else float("nan")
-            log.info("batch %d done (%d members, %.2f s on %s): %d/%d members, %.1f members/s, "
-                     "%.0f s left", info["batch"], info["members"], info["seconds"], info["worker"],
-                     self.done, self.spec.n_members, rate, left)
+            log.info("batch %d done (%d members, %.2f s on %s): %d/%d members (%.0f%% of the expected "
+                     "cost), %.1f members/s, %.0f s left", info["batch"], info["members"], info["seconds"],
+                     info["worker"], self.done, self.spec.n_members,
+                     100 * self.cost_done / (self.total_cost or 1.0), rate, self.eta(elapsed))
 
     def close(self) -> None:
         if self.bar is not None:

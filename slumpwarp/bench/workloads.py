@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 import warp as wp
 
-from ..core.parameters import MemberParameters, Numerics
+from ..core.parameters import MemberParameters, Numerics, ParameterError
 from ..core.rheology import Rheology
 from ..core.solver import SlumpSolver, init_warp, resolve_device
 from . import jax_baseline, numba_baseline, numpy_baseline
@@ -242,13 +242,41 @@ def jax_measurement(device: str, precision: str, sizes, fastest: Measurement) ->
                               "warp_speedup_vs_jax": fastest.member_cell_updates_per_s / rate})
 
 
+#: the fig4 workload's ensemble: ensembles/fig4.toml of the package's repository, wherever
+#: the command runs from
+FIG4_ENSEMBLE = Path(__file__).resolve().parents[2] / "ensembles" / "fig4.toml"
+
+
+def fig4_ensemble(ensemble: str | os.PathLike | None = None) -> Path:
+    """The fig4 workload's ensemble file: ``ensemble`` (relative to the cwd) or FIG4_ENSEMBLE;
+    ParameterError (one line) if it is not a file."""
+    path = FIG4_ENSEMBLE if ensemble is None else Path(ensemble)
+    if not path.is_file():
+        given = "--ensemble" if ensemble is not None else "the fig4 workload's ensemble"
+        raise ParameterError(f"{given} {str(path)!r} is not a file"
+                             + ("" if ensemble is not None else
+                                " (a checkout of the repository has it; name another with --ensemble PATH)"))
+    return path
+
+
+def check_fig4_members(members) -> None:
+    """Refuse (ParameterError) a members count below 1 (None: the file's count)."""
+    if members is None:
+        return
+    if isinstance(members, bool) or not isinstance(members, (int, np.integer)) or members < 1:
+        raise ParameterError(f"--members {members} is outside the allowed range [1, inf)")
+
+
 def fig4_workload(device: str, precision: str = "float32", members: int | None = None,
-                  ensemble: str | os.PathLike = "ensembles/fig4.toml") -> Measurement:
-    """The Fig. 4 ensemble end to end (in-process, one device): sampling, solving, writing."""
+                  ensemble: str | os.PathLike | None = None) -> Measurement:
+    """The Fig. 4 ensemble end to end (in-process, one device): sampling, solving, writing.
+    ``ensemble``: its TOML file (default FIG4_ENSEMBLE); ``members``: about this many
+    members instead of the file's (>= 1)."""
     from ..ensemble import load_spec  # the ensemble machinery is optional for the steps workload
     from ..ensemble.runner import run_ensemble
 
-    spec = resized_spec(load_spec(ensemble), precision, members)
+    check_fig4_members(members)
+    spec = resized_spec(load_spec(fig4_ensemble(ensemble)), precision, members)
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         summary = run_ensemble(spec, Path(tmp) / "fig4.zarr", device=device, workers=0, progress="none")
@@ -278,14 +306,19 @@ def host_description(device: str) -> str:
 
 
 def run(device: str = "auto", workload: str = "steps", precisions=("float32", "float64"),
-        members: int | None = None) -> dict:
+        members: int | None = None, ensemble: str | os.PathLike | None = None) -> dict:
+    """The workloads' measurements and the memory report. The fig4 workload's arguments
+    (``members``, ``ensemble``) are checked before any workload runs."""
+    if workload in ("fig4", "all"):
+        check_fig4_members(members)
+        ensemble = fig4_ensemble(ensemble)
     device = resolve_device(device)
     results = []
     if workload in ("steps", "all"):
         results += steps_workload(device, precisions)
     if workload in ("fig4", "all"):
         for precision in precisions:
-            results.append(fig4_workload(device, precision, members))
+            results.append(fig4_workload(device, precision, members, ensemble))
     return {"device": device, "card_or_cpu": host_description(device),
             "warp": wp.config.version, "variants": [asdict(m) for m in results],
             "memory": memory_report(device)}

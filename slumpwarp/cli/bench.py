@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import sys
 
 from ..bench import workloads
@@ -15,16 +16,32 @@ def register(sub) -> None:
     p.add_argument("--workload", choices=("steps", "fig4", "all"), default="steps")
     p.add_argument("--precision", choices=("float32", "float64", "both"), default="both")
     p.add_argument("--members", type=int, default=None,
-                   help="fig4 workload: about this many members instead of the file's (CPU-sized runs)")
+                   help="fig4 workload: about this many members (>= 1) instead of the file's (CPU-sized runs)")
+    p.add_argument("--ensemble", default=None, metavar="PATH",
+                   help="fig4 workload: its ensemble file (default: ensembles/fig4.toml of the package's "
+                        "repository, wherever the command runs)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run_bench)
 
 
+def json_safe(value):
+    """``value`` with every non-finite float (NaN: not measured) as None, which JSON writes
+    as null (NaN and Infinity are not JSON)."""
+    if isinstance(value, dict):
+        return {k: json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_safe(v) for v in value]
+    if isinstance(value, float) or type(value).__module__ == "numpy" and hasattr(value, "dtype") \
+            and value.dtype.kind == "f":
+        return float(value) if math.isfinite(value) else None
+    return value
+
+
 def run_bench(args) -> int:
     precisions = ("float32", "float64") if args.precision == "both" else (args.precision,)
-    report = workloads.run(args.device, args.workload, precisions, args.members)
+    report = workloads.run(args.device, args.workload, precisions, args.members, args.ensemble)
     if args.json:
-        json.dump(report, sys.stdout, indent=1, default=float)
+        json.dump(json_safe(report), sys.stdout, indent=1, default=float, allow_nan=False)
         sys.stdout.write("\n")
         return 0
     print(f"# {report['card_or_cpu']} ({report['device']}), warp {report['warp']}")

@@ -64,7 +64,8 @@ def register(sub) -> None:
                                    "(and variant). Lazy dask reductions.")
     p.add_argument("store", metavar="STORE.zarr")
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.add_argument("--histograms", action="store_true", help="with --json: include the histograms")
+    p.add_argument("--histograms", action="store_true",
+                   help="include the histograms (with --json in the JSON object, else as text tables)")
     p.add_argument("--scheduler", metavar="ADDRESS", help="reduce on an existing dask cluster")
     _add_damage_argument(p)
     p.set_defaults(func=summarize_command)
@@ -189,7 +190,32 @@ def summarize_command(args) -> int:
         sys.stdout.write("\n")
         return 0
     sys.stdout.write(format_summary(summary))
+    if args.histograms:
+        sys.stdout.write(format_histograms(summary))
     return 0
+
+
+def format_histograms(summary, width: int = 40) -> str:
+    """Text histograms (``summarize --histograms`` without --json): per group (each case, then
+    all members) and quantity, one line per bin: its edges, its count and a bar of '#'
+    scaled to the group's largest bin."""
+    from ..analysis.statistics import QUANTITIES
+    lines = []
+    for group in list(summary.cases) + [summary.all]:
+        for name in TEXT_QUANTITIES:
+            h = group[name].histogram
+            if h is None or len(h.counts) == 0:
+                continue
+            units = QUANTITIES[name].units
+            lines.append(f"\nhistogram of {SI_NAMES.get(name, name)}{f' [{units}]' if units not in ('', '1') else ''}"
+                         f", {group.case}: {int(sum(h.counts))} members in {len(h.counts)} bins")
+            top = max(int(max(h.counts)), 1)
+            for lo, hi, n in zip(h.edges[:-1], h.edges[1:], h.counts):
+                lines.append(f"  {_fmt(float(lo)):>10} - {_fmt(float(hi)):<10} {int(n):>6} "
+                             f"{'#' * int(round(width * int(n) / top))}")
+    if not lines:
+        lines.append("\nhistograms: none (no quantity has a finite value)")
+    return "\n".join(lines) + "\n"
 
 
 def _fmt(v) -> str:

@@ -19,15 +19,14 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from .core.contract import (PAPER_UNIT_OF_KIND, RESULT_KINDS, RESULTS, SCALE_OF_KIND, SNAPSHOT_POSITIONS,
+                            SNAPSHOT_PROFILES, SOLVE_SI_FIELDS, unit_attrs)
 from .core.parameters import MemberParameters, Numerics, ParameterError, Scales, SlumpCase
 from .core.solver import Snapshots, SolveResult, solve
 from .core import memory
 
 #: Per-member result arrays carried into records and datasets.
-RESULT_FIELDS = ("h_inf", "runout", "runout_mass99", "t_wall_arrest", "t_stop", "mass_error",
-                 "mass_left")
-_KIND = {"h_inf": "depth", "runout": "length", "runout_mass99": "length", "t_wall_arrest": "time",
-         "t_stop": "time", "mass_error": None, "mass_left": None}
+RESULT_FIELDS = tuple(RESULT_KINDS)
 
 
 @dataclass
@@ -58,7 +57,7 @@ class SlumpRun:
 
     def __getattr__(self, name):
         if name in RESULT_FIELDS:
-            return getattr(self.result, name) * self._factor(_KIND[name])
+            return getattr(self.result, name) * self._factor(RESULT_KINDS[name])
         raise AttributeError(name)
 
     @property
@@ -140,13 +139,6 @@ def run_slump(eps=None, *, aspect_parameter=None, case: SlumpCase | None = None,
     return SlumpRun(result=result, scales=scales, aspect_parameter=A)
 
 
-#: SI variants of the results when the run has scales: store name -> (SI name, scale kind)
-SI_NAMES = {"h_inf": ("h_inf_m", "depth"), "runout": ("runout_m", "length"),
-            "runout_mass99": ("runout_mass99_m", "length"), "t_wall_arrest": ("t_wall_arrest_s", "time"),
-            "t_stop": ("t_stop_s", "time")}
-_SCALE_VARIABLE = {"depth": "lock_height", "length": "lock_length", "time": "time_scale",
-                   "velocity": "velocity_scale"}
-
 
 def to_dataset(result: SolveResult, scales=None, aspect_parameter=None):
     """xarray Dataset of a `SolveResult` in the data contract's layout (docs/data.md), the
@@ -166,13 +158,11 @@ def to_dataset(result: SolveResult, scales=None, aspect_parameter=None):
     import xarray as xr
 
     from .core.solver import Reason, Status
-    from .ensemble.storage import RESULTS, SNAPSHOT_POSITIONS, SNAPSHOT_PROFILES, unit_attrs
 
     n = result.n_members
     si = scales is not None
     radial = result.geometry == "axisymmetric"
-    paper = {"length": "x0", "depth": "h0", "time": "x0/sqrt(K g cos(theta) h0)",
-             "velocity": "sqrt(K g cos(theta) h0)"}
+    paper = PAPER_UNIT_OF_KIND
 
     def attrs(name, kind):
         a = {"long_name": RESULTS[name][3]} if name in RESULTS else {}
@@ -180,7 +170,7 @@ def to_dataset(result: SolveResult, scales=None, aspect_parameter=None):
 
     data = {}
     for name in RESULT_FIELDS:
-        data[name] = ("member", np.asarray(getattr(result, name), dtype=float), attrs(name, _KIND[name]))
+        data[name] = ("member", np.asarray(getattr(result, name), dtype=float), attrs(name, RESULT_KINDS[name]))
     for name, enum in (("status", Status), ("reason", Reason)):
         data[name] = ("member", np.asarray(getattr(result, name)).astype(np.int8),
                       {"long_name": RESULTS[name][3], "units": "1", "flag_values": [int(e) for e in enum],
@@ -207,10 +197,10 @@ def to_dataset(result: SolveResult, scales=None, aspect_parameter=None):
     if si:
         fac = {kind: np.array([float(getattr(sc, kind)) for sc in scales])
                for kind in ("length", "depth", "velocity", "time")}
-        for kind, var in _SCALE_VARIABLE.items():
+        for kind, var in SCALE_OF_KIND.items():
             data[var] = ("member", fac[kind], {"units": unit_attrs(paper[kind]).get("si_units", "m"),
                                                "role": "scale"})
-        for name, (si_name, kind) in SI_NAMES.items():
+        for name, (si_name, kind) in SOLVE_SI_FIELDS.items():
             data[si_name] = ("member", data[name][1] * fac[kind],
                              {"long_name": f"{name} in SI", "units": unit_attrs(paper[kind])["si_units"]})
         coords["x_m"] = (("member", "x"), result.x[None, :] * fac["length"][:, None], {"units": "m"})

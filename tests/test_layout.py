@@ -39,10 +39,7 @@ LAYERS = {
 
 # Known breaks of the table, each with the work that removes it. strict: once the break is
 # gone, the test fails until its entry here is removed.
-KNOWN_BREAKS = {
-    "api": "issue 25 item 3: api.py takes units and names from ensemble/storage.py until the "
-           "contract module exists",
-}
+KNOWN_BREAKS = {}  # none today (api -> ensemble.storage went with core/contract.py, issue 25 item 3)
 
 
 def test_builders_give_the_grid_and_the_lock():

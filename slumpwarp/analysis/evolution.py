@@ -25,6 +25,7 @@ from matplotlib.lines import Line2D
 from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
 from ..core.parameters import ParameterError
+from ..theory.constants import PAPER_H_INF_COEFFICIENT, PAPER_T_S
 from .figures import styled
 
 log = logging.getLogger(__name__)
@@ -242,11 +243,11 @@ def save_animation(anim: animation.FuncAnimation, path: str | Path, fps: int = 5
 
 @styled
 def h_inf_curve_figure(curve, h_inf_coefficient: float, t_s_coefficient: float,
-                       paper=(1.155, 1.278), others=(), thresholds=(0.01, 0.05, 0.10)) -> Figure:
+                       paper=(PAPER_H_INF_COEFFICIENT, PAPER_T_S), others=(), thresholds=(0.01, 0.05, 0.10)) -> Figure:
     """Three panels against eps: h_inf with c eps^2; t_wall_arrest with T_s/eps^2; and the two
     ratios to the asymptotes with the +-1/5/10% bands. ``curve``: a `theory_curves.HInfCurve`;
     ``others``: more curves (other resolutions), drawn thin; ``paper``: the printed
-    (1.155, 1.278), dashed."""
+    (1.155, 1.278) (theory/constants.py), dashed."""
     fig = _figure(13.0, 4.2)
     ax_h, ax_t, ax_r = fig.subplots(1, 3)
     e = np.geomspace(min(np.nanmin(c.eps) for c in (curve, *others)),

@@ -46,6 +46,7 @@ from matplotlib.transforms import Bbox
 from matplotlib.ticker import MaxNLocator
 
 from .profiles import DepositProfiles
+from ..theory.constants import PAPER_H_INF_COEFFICIENT
 from .reference import (FullModelCurve, RescaledSolution, h_inf_asymptote, runout_mass_conservation,
                         runout_model)
 from .statistics import (BOOTSTRAP_LEVEL, BOOTSTRAP_RESAMPLES, BOOTSTRAP_SEED, PROBABILITY_LEVEL, QUANTITIES,
@@ -285,7 +286,7 @@ def fig4_h_inf(summary: Summary, curve: FullModelCurve | None = None, intervals:
     ax = fig.add_subplot()
     e2_max = max([c["eps_arrested"].max ** 2 for c in summary.cases if c["eps_arrested"].count] + [0.0])
     e2 = np.linspace(0.0, max(1.1 * e2_max, 0.1), 100)
-    ax.plot(e2, h_inf_asymptote(np.sqrt(e2)), "k-", lw=1.2, label=r"$1.155\,\epsilon^2$ (2.20)")
+    ax.plot(e2, h_inf_asymptote(np.sqrt(e2)), "k-", lw=1.2, label=rf"${PAPER_H_INF_COEFFICIENT:g}\,\epsilon^2$ (2.20)")
     if curve is not None and curve.eps.size:
         ax.plot(curve.eps ** 2, curve.h_inf_over_h0, "k--", lw=1.2,
                 label=f"full model ({curve.label})")
@@ -305,7 +306,7 @@ def fig5_runout(summary: Summary, curve: FullModelCurve | None = None, intervals
     e_max = max([c["eps_arrested"].max for c in summary.cases if c["eps_arrested"].count] + [0.0])
     e = np.linspace(0.0, max(1.1 * e_max, 0.3), 100)
     ax.plot(e, runout_model(e), "k-", lw=1.2, label=r"model $2 + \epsilon^3$")
-    ax.plot(e, runout_mass_conservation(e), "k:", lw=1.2, label=r"mass conservation $2\epsilon/1.155$")
+    ax.plot(e, runout_mass_conservation(e), "k:", lw=1.2, label=rf"mass conservation $2\epsilon/{PAPER_H_INF_COEFFICIENT:g}$")
     if curve is not None and curve.eps.size:
         ax.plot(curve.eps, curve.runout_eps3, "k--", lw=1.0,
                 label=f"full model, depth threshold ({curve.label})")

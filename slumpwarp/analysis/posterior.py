@@ -30,11 +30,12 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
+from ..core.contract import POSTERIOR_KIND
 from ..core.parameters import earth_pressure_coefficient, eps_cubed
 from ..ensemble.distributions import weighted_quantile
 from .figures import _figure, _jsonable, save_figure, styled
 
-KIND = "slumpwarp-posterior"
+KIND = POSTERIOR_KIND  # core/contract.py
 QUANTILES = (0.05, 0.5, 0.95)
 PREDICTIVE_QUANTILES = (0.05, 0.25, 0.5, 0.75, 0.95)
 CREDIBLE = (0.5, 0.9)  # masses of the 2-D contours

@@ -20,19 +20,18 @@ import numpy as np
 from ..core.parameters import MemberParameters, Numerics
 from ..core.solver import Status, solve
 from ..theory import rescaled
+from ..theory.constants import PAPER_H_INF_COEFFICIENT
 from .statistics import Summary
 
 log = logging.getLogger(__name__)
 
-#: h_inf = H_INF_COEFFICIENT eps^2 for eps -> 0 (eq. 2.20).
-H_INF_COEFFICIENT = 1.155
 #: Below this eps the deterministic solve gets expensive (runout 1 + 2/eps^3 lock lengths).
 EPS_MIN_FULL_MODEL = 0.25
 
 
 def h_inf_asymptote(eps) -> np.ndarray:
-    """h_inf / h0 = 1.155 eps^2 (eq. 2.20)."""
-    return H_INF_COEFFICIENT * np.asarray(eps, dtype=float) ** 2
+    """h_inf / h0 = 1.155 eps^2 (eq. 2.20, the paper's printed coefficient: theory/constants.py)."""
+    return PAPER_H_INF_COEFFICIENT * np.asarray(eps, dtype=float) ** 2
 
 
 def runout_model(eps) -> np.ndarray:
@@ -43,7 +42,7 @@ def runout_model(eps) -> np.ndarray:
 def runout_mass_conservation(eps) -> np.ndarray:
     """runout eps^3 / x0 = 2 eps / 1.155: a linear deposit from h_inf to 0 holding the lock's
     mass, x_inf / x0 = 2 / (1.155 eps^2) (the paper's trend line in Fig. 5)."""
-    return 2.0 * np.asarray(eps, dtype=float) / H_INF_COEFFICIENT
+    return 2.0 * np.asarray(eps, dtype=float) / PAPER_H_INF_COEFFICIENT
 
 
 @dataclass(frozen=True)

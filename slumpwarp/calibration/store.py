@@ -22,11 +22,12 @@ from pathlib import Path
 import numpy as np
 import zarr
 
+from ..core.contract import POSTERIOR_KIND
 from ..core.parameters import ParameterError
 from ..ensemble import storage
 from .sampler import Posterior
 
-KIND = "slumpwarp-posterior"
+KIND = POSTERIOR_KIND  # core/contract.py
 
 
 def check_posterior_output(path, overwrite: bool = False) -> None:

@@ -10,6 +10,7 @@ import sys
 import time
 from pathlib import Path
 
+from ..core.contract import POSTERIOR_KIND, SUMMARY_SI_NAMES
 from ..core.parameters import ParameterError
 from ..ensemble import storage
 from .main import UsageError
@@ -20,8 +21,7 @@ TEXT_QUANTITIES = ("h_inf", "h_inf_over_h0", "runout", "runout_eps3", "t_stop", 
 
 #: summarize reports these quantities in SI: under distinct names (docs/data.md), since in the
 #: store and the API ``h_inf``, ``runout`` and ``t_stop`` are in the paper's units (h0, x0, T)
-SI_NAMES = {"h_inf": "h_inf_m", "runout": "runout_m", "t_stop": "t_stop_s",
-            "runout_extension": "runout_extension_m"}
+SI_NAMES = SUMMARY_SI_NAMES
 
 
 def contract_names(summary_dict: dict) -> dict:
@@ -165,7 +165,7 @@ def _posterior_store(path: str):
         attrs = json.loads((Path(path) / "zarr.json").read_text()).get("attributes", {})
     except (OSError, ValueError):
         return None
-    if attrs.get("kind") != "slumpwarp-posterior":
+    if attrs.get("kind") != POSTERIOR_KIND:
         return None
     from ..calibration import read_posterior
     return read_posterior(path)

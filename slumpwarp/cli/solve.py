@@ -22,6 +22,7 @@ import numpy as np
 from ..api import member_records
 from ..core.parameters import MATERIALS, MemberParameters, Numerics, ParameterError, SlumpCase
 from ..core import memory
+from ..core.contract import PAPER_UNIT_OF_KIND, SOLVE_SI_FIELDS, TIME_UNITS, VELOCITY_UNITS, unit_attrs
 from ..core.solver import SlumpSolver, Status
 
 log = logging.getLogger(__name__)
@@ -292,10 +293,9 @@ def run_solve(args) -> int:
 
 
 #: per-member fields of solve --json in the paper's units (docs/data.md) and their SI variants
-PAPER_FIELDS = {"h_inf": ("h0", "h_inf_m", "depth"), "runout": ("x0", "runout_m", "length"),
-                "runout_mass99": ("x0", "runout_mass99_m", "length"),
-                "t_wall_arrest": ("x0/sqrt(K g cos(theta) h0)", "t_wall_arrest_s", "time"),
-                "t_stop": ("x0/sqrt(K g cos(theta) h0)", "t_stop_s", "time")}
+#: (core/contract.py): name -> (paper's unit, SI name, scale kind)
+PAPER_FIELDS = {name: (PAPER_UNIT_OF_KIND[kind], si_name, kind)
+                for name, (si_name, kind) in SOLVE_SI_FIELDS.items()}
 
 
 RUNOUT_DEFINITIONS = {
@@ -327,7 +327,6 @@ def contract_records(result, scales, A, include_deposit: bool = True) -> list[di
 
 def json_units(si: bool) -> dict:
     """Per-field units (pint/CF strings) of solve --json; "scale" fields name the SI factor."""
-    from ..ensemble.storage import unit_attrs
     units = {name: unit_attrs(paper) for name, (paper, _, _) in PAPER_FIELDS.items()}
     units.update({n: {"units": "1"} for n in ("eps", "aspect_parameter", "mass_error", "mass_left", "K",
                                              "steps")})
@@ -342,8 +341,8 @@ def json_units(si: bool) -> dict:
                       "snapshots.tip": {"units": "m"}})
     else:
         units.update({"deposit.x": unit_attrs("x0"), "deposit.h": unit_attrs("h0"),
-                      "snapshots.t": unit_attrs("x0/sqrt(K g cos(theta) h0)"), "snapshots.x": unit_attrs("x0"),
-                      "snapshots.h": unit_attrs("h0"), "snapshots.u": unit_attrs("sqrt(K g cos(theta) h0)"),
+                      "snapshots.t": unit_attrs(TIME_UNITS), "snapshots.x": unit_attrs("x0"),
+                      "snapshots.h": unit_attrs("h0"), "snapshots.u": unit_attrs(VELOCITY_UNITS),
                       "snapshots.front": unit_attrs("x0"), "snapshots.tip": unit_attrs("x0")})
     return units
 

@@ -39,6 +39,9 @@ from pathlib import Path
 import numpy as np
 import zarr
 
+from ..core.contract import (CF_UNITS, ENSEMBLE_SCHEMA, INPUTS, PAPER_UNITS, POSTERIOR_KIND,  # noqa: F401
+                             RESULTS, SCALES, SNAPSHOT_POSITIONS, SNAPSHOT_PROFILES, TIME_UNITS,
+                             unit_attrs)
 from ..core.parameters import ParameterError
 from ..core.solver import Reason, SolveResult, Status
 from .bed_spec import BED_INPUTS
@@ -48,7 +51,7 @@ from .spec import EnsembleSpec, parse_spec, spec_differences
 
 log = logging.getLogger(__name__)
 
-SCHEMA = "slumpwarp-ensemble"
+SCHEMA = ENSEMBLE_SCHEMA
 SCHEMA_VERSION = 4  # 2: batch_digest, snapshots; 3: refailure results, closure inputs, variants;
 #                     4: bed fields as functions of position in metres (bed.smallest_scale),
 #                        refailure_count after the front's first arrest only, surge_count
@@ -108,47 +111,10 @@ def probe_writable(directory) -> bool:
         pass
     return True
 
-# name: (dtype, units, long name). All (member,), chunked by batch.
-INPUTS = {
-    "case_index": ("int32", "1", "index of the member's case along dimension case"),
-    "slope_deg": ("float64", "degree", "slope angle theta"),
-    "lock_length": ("float64", "m", "lock length x0"),
-    "lock_height": ("float64", "m", "lock height h0"),
-    "area": ("float64", "m2", "lock area per unit width x0 h0"),
-    "aspect_ratio": ("float64", "1", "lock aspect ratio a = h0/x0"),
-    "chute_length": ("float64", "m", "chute length from the back wall"),
-    "delta_deg": ("float64", "degree", "bed friction angle delta"),
-    "phi_deg": ("float64", "degree", "internal friction angle phi"),
-    "K": ("float64", "1", "Earth-pressure coefficient (eq. 2.11, delta capped at phi, or fixed)"),
-    "eps": ("float64", "1", "friction number eps, real cube root of eq. 2.10 (< 0 where delta < theta)"),
-}
 
-TIME_UNITS = "x0/sqrt(K g cos(theta) h0)"
-
-# The data contract (docs/data.md): every ``units`` attribute parses in pint and CF (udunits).
-# A quantity in the paper's units has ``units = "1"``, ``scale`` (the per-member variable in
-# SI whose product with it gives SI), ``si_units`` and ``dimensionless_units`` (the paper's
-# spelling). Stores written before this contract spelled those units "h0", "x0", ...: their
-# attrs are normalised when the store is opened (open_results).
-SCALES = {  # scale variable: (SI units, meaning)
-    "lock_height": ("m", "h0, depth scale"),
-    "lock_length": ("m", "x0, length scale"),
-    "time_scale": ("s", "x0 / sqrt(K g cos(theta) h0), time scale"),
-    "velocity_scale": ("m/s", "sqrt(K g cos(theta) h0), velocity scale"),
-}
-PAPER_UNITS = {"h0": "lock_height", "x0": "lock_length", TIME_UNITS: "time_scale",
-               "x0 / (K g cos(theta) h0)^(1/2)": "time_scale",
-               "sqrt(K g cos(theta) h0)": "velocity_scale", "(K g cos(theta) h0)^(1/2)": "velocity_scale"}
-CF_UNITS = {"m2": "m^2"}  # older spellings that pint does not parse
-
-
-def unit_attrs(units: str) -> dict:
-    """The attrs of a variable whose units were ``units`` in the paper's spelling ("h0", "x0",
-    TIME_UNITS, ...) or in SI: CF/pint-parseable ``units`` and, for the paper's units, the scale."""
-    if units in PAPER_UNITS:
-        scale = PAPER_UNITS[units]
-        return {"units": "1", "scale": scale, "si_units": SCALES[scale][0], "dimensionless_units": units}
-    return {"units": CF_UNITS.get(units, units)}
+# The inputs', results' and snapshots' names, units and long names (INPUTS, RESULTS,
+# SNAPSHOT_PROFILES, SNAPSHOT_POSITIONS), the unit contract (unit_attrs) and the store kinds
+# are core/contract.py's, imported above.
 
 # closure and bed inputs, stored only when the ensemble uses them (EnsembleSpec.closure_inputs):
 # name: (units, long name); float64 (member,), NaN where the member's law does not use it
@@ -156,46 +122,6 @@ CLOSURE_INPUT_ATTRS = {**{k: (ci.units, ci.long_name) for k, ci in CLOSURE_INPUT
                        **{name: (units, long_name) for name, units, long_name in BED_INPUTS.values()}}
 VARIANT_ARRAYS = ("variant_name", "variant_law", "variant_shape_factor", "variant_refailure_min_rest",
                   "variant_t_max_factor")
-
-# name: (dtype, fill value, units, long name). All (member,), chunked by batch; dimensionless units
-# of the paper: lengths / x0, depths / h0, times / (x0 / sqrt(K g cos(theta) h0)).
-RESULTS = {
-    "eps3": ("float64", np.nan, "1", "eps^3 as used by the solver (friction_term - gravity_term)"),
-    "h_inf": ("float64", np.nan, "h0", "deposit depth at the back wall x = 0"),
-    "runout": ("float64", np.nan, "x0", "far edge of the last cell deeper than runout_threshold"),
-    "runout_mass99": ("float64", np.nan, "x0", "position holding 99% of the mass in the chute"),
-    "t_wall_arrest": ("float64", np.nan, "x0/sqrt(K g cos(theta) h0)",
-                      "time the back-wall cell last came to rest (NaN: it never moved)"),
-    "t_stop": ("float64", np.nan, "x0/sqrt(K g cos(theta) h0)",
-               "time the whole layer came to rest (NaN: it did not)"),
-    "mass_error": ("float64", np.nan, "1", "(mass in chute + mass out - initial) / initial"),
-    "mass_left": ("float64", np.nan, "1", "fraction of the mass that passed the chute end"),
-    "steps": ("int64", -1, "1", "time steps taken (-1: not run)"),
-    "status": ("int8", -1, "1", "solver status (-1: not run)"),
-    "reason": ("int8", -1, "1", "why the member stopped (-1: not run)"),
-    # refailure detection and the front's first arrest (SolveResult.REFAILURE_FIELDS)
-    "refailure_count": ("int32", -1, "1", "times a deposited region started moving again after the "
-                        "front's first arrest (-1: not run)"),
-    "surge_count": ("int32", -1, "1", "times a deposited region started moving again before the "
-                    "front's first arrest, during the primary slump (-1: not run)"),
-    "t_refailure": ("float64", np.nan, TIME_UNITS, "start of the first refailure (NaN: none)"),
-    "x_refailure": ("float64", np.nan, "x0", "centre of the first remobilised cell (NaN: no refailure)"),
-    "refailure_x_min": ("float64", np.nan, "x0", "upslope edge reached by the first refailure's region"),
-    "refailure_x_max": ("float64", np.nan, "x0", "downslope edge reached by the first refailure's region"),
-    "t_refailure_end": ("float64", np.nan, TIME_UNITS, "time the first refailure's region came to rest"),
-    "runout_first_arrest": ("float64", np.nan, "x0", "threshold runout when the front first came to rest"),
-    "t_first_arrest": ("float64", np.nan, TIME_UNITS, "time the front first came to rest"),
-    "runout_extension": ("float64", np.nan, "x0", "final runout minus runout_first_arrest"),
-    "deposit_peak_x": ("float64", np.nan, "x0", "position of the deposit's highest interior maximum (NaN: none)"),
-    "deposit_peak_rise": ("float64", np.nan, "h0", "rise of that maximum above the deposit upslope of it"),
-}
-
-# name: (units, long name); (member, time, x) in the run precision, chunks (batch_size, 1, n_x)
-SNAPSHOT_PROFILES = {"snapshot_h": ("h0", "depth h/h0 at the snapshot times"),
-                     "snapshot_u": ("sqrt(K g cos(theta) h0)", "depth-averaged velocity u at the snapshot times")}
-# name: (units, long name); (member, time) float64, chunks (batch_size, n_time)
-SNAPSHOT_POSITIONS = {"snapshot_front": ("x0", "front: far edge of the last cell deeper than runout_threshold"),
-                      "snapshot_tip": ("x0", "tip: far edge of the wetted region (h > h_dry)")}
 
 CASE_ARRAYS = ("case_name", "case_material", "case_slope_deg", "case_aspect_ratio",
                "case_members", "case_first_member")
@@ -573,7 +499,6 @@ def _listed(keys, most: int = 6) -> str:
     return ", ".join(keys[:most]) + (f" and {len(keys) - most} more" if len(keys) > most else "")
 
 
-POSTERIOR_KIND = "slumpwarp-posterior"  # calibration.store.KIND: the root attr "kind" of a posterior store
 
 
 def posterior_info(path) -> dict | None:

@@ -29,20 +29,11 @@ from . import rescaled
 
 log = logging.getLogger(__name__)
 
-# Converged values of the rescaled problem (docs/theory.md sec. 1: Richardson over the
-# grid, dy = 0.02 .. 0.0025, and over the start time T0 -> 0), value and error bar.
-#: T_s = eps^2 t_s, the back wall's arrest time in the rescaled problem.
-T_S = 1.26521
-T_S_ERROR = 9.4e-6
-#: Hh(0, T_s), the rescaled wall depth at the arrest.
-H_HAT_WALL = 1.46070
-H_HAT_WALL_ERROR = 2.5e-5
-#: h_inf = H_INF_COEFFICIENT eps^2 (eq. 2.20); = H_HAT_WALL / T_S.
-H_INF_COEFFICIENT = 1.15452
-H_INF_COEFFICIENT_ERROR = 1.4e-5
-#: The paper's printed values (eq. 2.20), for comparison.
-PAPER_T_S = 1.278
-PAPER_H_INF_COEFFICIENT = 1.155
+# The converged values of the rescaled problem (T_S, H_HAT_WALL, H_INF_COEFFICIENT and their
+# errors) and the paper's printed ones (PAPER_*): theory/constants.py, with their sources.
+from .constants import (H_HAT_WALL, H_HAT_WALL_ERROR, H_INF_COEFFICIENT,  # noqa: F401,E402
+                        H_INF_COEFFICIENT_ERROR, PAPER_H_HAT_WALL, PAPER_H_INF_COEFFICIENT, PAPER_T_S,
+                        T_S, T_S_ERROR)
 
 #: Fast default resolution of `asymptotic_constants` (about a second on one core).
 FAST_CELL_WIDTH = 0.02

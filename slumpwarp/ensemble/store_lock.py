@@ -11,6 +11,26 @@ taken over with a warning, when its host is this host and its pid is not
 running, is a zombie, or is a process started after the lock (the pid was
 reused). A lock from another host cannot be checked: the message says how to
 remove it by hand.
+
+Why not the ``filelock`` library (issue 27 item 14; checked against filelock 4.6.1, the
+newest on PyPI, by tests/test_store_lock_choice.py): it serves only where its lock
+records an owner, ``MarkerSoftFileLock`` (pid, host and a process start token; same-host
+stale takeover; ``owner``), and there it falls short of what this lock promises:
+
+* An empty lock file (a lock cut short by a full disk, or a ``touch``) is never stale to
+  filelock: it reads it as the marker of a filelock before 3.22, which stays empty for the
+  whole hold, and refuses for ever; a malformed one is taken over only after a blocking
+  acquire has seen it unchanged for 2 s. Here such a file is stale at once (a lock is
+  linked into place complete, so a live owner never leaves one), and ``run`` goes on.
+* ``status``/``verify`` ask, read-only, whether a live run holds the store and which: the
+  owner record is public in filelock but its liveness test is private
+  (``filelock._identity``); the public way is to try to acquire, which takes a stale lock
+  over and, racing a run that starts, makes that run fail as "in use".
+* The record here also names the start time and the command, which the messages show;
+  filelock's start token is an opaque number.
+* ``FileLock``/``UnixFileLock`` (flock) frees the lock when its process dies, but records
+  no owner (``pid`` is unavailable unless flock is missing), so "which pid holds it" would
+  be lost, and flock is not reliable on network filesystems, where a shared store lives.
 """
 
 from __future__ import annotations

@@ -101,7 +101,7 @@ def test_tracker_bar_fills_by_cost_and_resumes(monkeypatch):
         assert tracker.bar.n == 3.0
         # 30 s did 2 units in this run (the resumed batch does not count), 7 are left
         assert tracker.eta(30.0) == pytest.approx(105.0)
-        assert "4/6 members [00:30<01:45, time left weighted by expected cost]" in tracker.bar.postfix
+        assert "4/6 members [00:30<01:45, time left weighted by expected cost]" in str(tracker.bar)
     finally:
         tracker.close()
 

@@ -28,7 +28,7 @@ import warnings
 from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Literal
+from typing import Callable, Literal
 
 import numpy as np
 
@@ -246,14 +246,18 @@ def auto_batch_size(spec, store_path, sample, device: str, workers: int | None, 
 
 def run_ensemble(spec_or_path, store_path, *, device: str | None = "auto", workers: int | None = None,
                  scheduler: str | None = None, progress: Progress | None = None,
-                 overwrite: bool = False) -> RunSummary:
+                 overwrite: bool = False, dashboard: str | None = None,
+                 on_cluster: Callable | None = None) -> RunSummary:
     """Run every batch of the ensemble that the store at ``store_path`` does not yet hold.
 
     ``spec_or_path``: an EnsembleSpec, a path to a TOML file, or TOML text. ``device``:
     auto, cpu or cuda. ``workers``: LocalCluster size (default one per core / GPU; 0: no
     dask, batches run here). ``scheduler``: address of an existing dask scheduler.
     ``progress``: "bar" (tqdm), "log" (a line per batch), "none"; default a bar on a
-    terminal, else log lines. Ctrl-C keeps every finished batch and raises KeyboardInterrupt.
+    terminal, else log lines. ``dashboard``: address of the dask dashboard on the LocalCluster
+    this starts (":8787"; None: none). ``on_cluster(cluster)``: called once that cluster is up
+    (after the file and the store are checked; not with ``workers = 0`` or a ``scheduler``).
+    Ctrl-C keeps every finished batch and raises KeyboardInterrupt.
     """
     t_start = time.perf_counter()
     spec = _as_spec(spec_or_path)
@@ -273,14 +277,15 @@ def run_ensemble(spec_or_path, store_path, *, device: str | None = "auto", worke
     with store_lock.store_lock(store_path):
         try:
             summary = _run_locked(spec, store_path, device, device_kind, workers, scheduler, progress,
-                                  overwrite)
+                                  overwrite, (dashboard, on_cluster))
         except OSError as err:
             raise storage.write_error(err, store_path) or err from None
     summary.wall_s = time.perf_counter() - t_start
     return summary
 
 
-def _run_locked(spec, store_path, device, device_kind, workers, scheduler, progress, overwrite) -> RunSummary:
+def _run_locked(spec, store_path, device, device_kind, workers, scheduler, progress, overwrite,
+                cluster=(None, None)) -> RunSummary:
     cached = []
 
     def sample():
@@ -327,7 +332,8 @@ def _run_locked(spec, store_path, device, device_kind, workers, scheduler, progr
                         raise storage.write_error(err, store_path) or err from None
                     tracker.update(info, summary)
             else:
-                _run_distributed(spec, store_path, todo, device_kind, workers, scheduler, tracker, summary)
+                _run_distributed(spec, store_path, todo, device_kind, workers, scheduler, tracker, summary,
+                                 cluster)
         except (KeyboardInterrupt, storage.StoreError):
             tracker.close()
             left = spec.n_batches - int(storage.done_batches(storage.reopen(store_path)).sum())
@@ -339,7 +345,7 @@ def _run_locked(spec, store_path, device, device_kind, workers, scheduler, progr
     return summary
 
 
-def _start_local_cluster(n: int):
+def _start_local_cluster(n: int, dashboard: str | None = None):
     """A LocalCluster whose worker processes never see SIGINT, started so that a Ctrl-C (or
     SIGTERM) meanwhile is not lost: it is deferred, and acted on once the workers are up (the
     cluster is closed again and KeyboardInterrupt raised, as for a Ctrl-C during the batches).
@@ -353,7 +359,7 @@ def _start_local_cluster(n: int):
     another thread."""
     from distributed import LocalCluster
 
-    dashboard = os.environ.get("SLUMPWARP_DASHBOARD") or None
+    dashboard = dashboard or None
     with _deferred_interrupts() as deferred:
         log.info("starting a local dask cluster of %d worker%s", n, "s" if n != 1 else "")
         # workers log only critical problems: a task's error comes back with its future, and
@@ -511,7 +517,8 @@ def check_scheduler(address: str, timeout: float = SCHEDULER_CONNECT_TIMEOUT_S) 
         raise ParameterError(f"--scheduler {address}: no dask scheduler reachable there ({why})") from None
 
 
-def _run_distributed(spec, store_path, todo, device_kind, workers, scheduler, tracker, summary) -> None:
+def _run_distributed(spec, store_path, todo, device_kind, workers, scheduler, tracker, summary,
+                     cluster_options=(None, None)) -> None:
     from distributed import Client, as_completed
 
     cluster = None
@@ -519,7 +526,10 @@ def _run_distributed(spec, store_path, todo, device_kind, workers, scheduler, tr
         n = workers if workers is not None else default_workers(device_kind)
         if n < 1:
             raise ParameterError(f"workers = {n} is outside the allowed range [1, inf) (0: no dask)")
-        cluster = _start_local_cluster(n)
+        dashboard, on_cluster = cluster_options
+        cluster = _start_local_cluster(n, dashboard)
+        if on_cluster is not None:
+            on_cluster(cluster)
         client = Client(cluster)
     else:
         client = Client(scheduler, timeout=f"{4 * SCHEDULER_CONNECT_TIMEOUT_S:g}s")
@@ -575,7 +585,9 @@ class _Tracker:
     members: a run whose batches differ in cost (eps, chute length) would otherwise show a
     time left several times too low while its cheap batches finish first."""
 
-    BAR_FORMAT = "{desc}: {percentage:3.0f}%|{bar}| {postfix}"
+    # the members done and the time left go in tqdm's ``unit`` field: its postfix field
+    # comes with a leading ", "
+    BAR_FORMAT = "{desc}: {percentage:3.0f}%|{bar}| {unit}"
 
     def __init__(self, spec: EnsembleSpec, members_done: int, mode: Progress, costs=None, done=None):
         self.spec, self.mode = spec, mode
@@ -595,7 +607,8 @@ class _Tracker:
             from tqdm import tqdm
             self.bar = tqdm(total=self.total_cost, initial=self.cost_done, desc=spec.name, dynamic_ncols=True,
                             bar_format=self.BAR_FORMAT)
-            self.bar.set_postfix_str(self.postfix(0.0), refresh=True)
+            self.bar.unit = self.postfix(0.0)
+            self.bar.refresh()
 
     def eta(self, elapsed: float) -> float:
         """Seconds left, from the expected cost done in this run so far and the cost left."""
@@ -619,7 +632,7 @@ class _Tracker:
             log.warning("member %d failed (%s); stored with status failed", member, reason)
         elapsed = time.perf_counter() - self.t0
         if self.bar is not None:
-            self.bar.set_postfix_str(self.postfix(elapsed), refresh=False)
+            self.bar.unit = self.postfix(elapsed)
             self.bar.update(float(self.costs[info["batch"]]))
         elif self.mode == "log":
             rate = (self.done - self.start_done) / elapsed if elapsed > 0 else float("nan")

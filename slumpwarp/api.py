@@ -20,7 +20,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from .core.contract import (PAPER_UNIT_OF_KIND, RESULT_KINDS, RESULTS, SCALE_OF_KIND, SNAPSHOT_POSITIONS,
-                            SNAPSHOT_PROFILES, SOLVE_SI_FIELDS, unit_attrs)
+                            SNAPSHOT_PROFILES, SOLVE_SI_FIELDS, TIME_UNITS, VELOCITY_UNITS, unit_attrs)
 from .core.parameters import MemberParameters, Numerics, ParameterError, Scales, SlumpCase
 from .core.solver import Snapshots, SolveResult, solve
 from .core import memory
@@ -211,3 +211,51 @@ def to_dataset(result: SolveResult, scales=None, aspect_parameter=None):
                              "device": result.device, "units": "dimensionless, SI variants *_m, *_s"
                              if si else "dimensionless", "unit_contract": "docs/data.md",
                              "runout_threshold": result.runout_threshold})
+
+
+#: per-member fields of solve --json in the paper's units (docs/data.md) and their SI variants
+#: (core/contract.py): name -> (paper's unit, SI name, scale kind)
+PAPER_FIELDS = {name: (PAPER_UNIT_OF_KIND[kind], si_name, kind)
+                for name, (si_name, kind) in SOLVE_SI_FIELDS.items()}
+
+
+def contract_records(result, scales, A, include_deposit: bool = True) -> list[dict]:
+    """The per-member records of solve --json: ``h_inf``, ``runout``, ... in the paper's units
+    (h0, x0, T) as in the store and the API dataset; with --material also ``h_inf_m``,
+    ``runout_m``, ``runout_mass99_m``, ``t_wall_arrest_s``, ``t_stop_s`` and the scales
+    ``lock_length``, ``lock_height`` [m], ``time_scale`` [s], ``velocity_scale`` [m/s]
+    (deposit and snapshots in SI then, as --plot draws them)."""
+    records = member_records(result, scales, A, include_deposit=include_deposit)
+    if not scales:
+        return records
+    for k, rec in enumerate(records):
+        s = scales[k]
+        for name, (_, si_name, kind) in PAPER_FIELDS.items():
+            v = getattr(result, name)[k]
+            rec[name] = None if not np.isfinite(v) else float(v)
+            rec[si_name] = None if not np.isfinite(v) else float(v) * float(getattr(s, kind))
+        rec.update(lock_length=float(s.length), lock_height=float(s.depth), time_scale=float(s.time),
+                   velocity_scale=float(s.velocity))
+    return records
+
+
+def json_units(si: bool) -> dict:
+    """Per-field units (pint/CF strings) of solve --json; "scale" fields name the SI factor."""
+    units = {name: unit_attrs(paper) for name, (paper, _, _) in PAPER_FIELDS.items()}
+    units.update({n: {"units": "1"} for n in ("eps", "aspect_parameter", "mass_error", "mass_left", "K",
+                                             "steps")})
+    if si:
+        units.update({si_name: {"units": unit_attrs(paper)["si_units"]}
+                      for paper, si_name, _ in PAPER_FIELDS.values()})
+        units.update(lock_length={"units": "m"}, lock_height={"units": "m"}, time_scale={"units": "s"},
+                     velocity_scale={"units": "m/s"})
+        units.update({"deposit.x": {"units": "m"}, "deposit.h": {"units": "m"}, "snapshots.t": {"units": "s"},
+                      "snapshots.x": {"units": "m"}, "snapshots.h": {"units": "m"},
+                      "snapshots.u": {"units": "m/s"}, "snapshots.front": {"units": "m"},
+                      "snapshots.tip": {"units": "m"}})
+    else:
+        units.update({"deposit.x": unit_attrs("x0"), "deposit.h": unit_attrs("h0"),
+                      "snapshots.t": unit_attrs(TIME_UNITS), "snapshots.x": unit_attrs("x0"),
+                      "snapshots.h": unit_attrs("h0"), "snapshots.u": unit_attrs(VELOCITY_UNITS),
+                      "snapshots.front": unit_attrs("x0"), "snapshots.tip": unit_attrs("x0")})
+    return units

@@ -6,7 +6,6 @@ import argparse
 import io
 import json
 import logging
-import os
 import types
 
 import pytest
@@ -78,8 +77,6 @@ def _fake_run(monkeypatch):
         return types.SimpleNamespace(status_counts={"arrested": 1}, members_total=1, batches_total=1,
                                      batches_run=1, batches_skipped=0, wall_s=0.0)
     monkeypatch.setattr(runner, "run_ensemble", fake)
-    monkeypatch.setattr(runner, "_start_local_cluster", runner._start_local_cluster)
-    monkeypatch.delenv("SLUMPWARP_DASHBOARD", raising=False)
     return calls
 
 
@@ -94,35 +91,37 @@ def test_more_workers_than_cores_is_refused(monkeypatch, tmp_path, capsys):
 
 
 def test_dashboard_on_by_default_and_its_address_printed(monkeypatch, tmp_path, capsys):
-    _fake_run(monkeypatch)
+    calls = _fake_run(monkeypatch)
     real = cli_ensemble.importlib.util.find_spec
     monkeypatch.setattr(cli_ensemble.importlib.util, "find_spec",
                         lambda name, *a: object() if name == "bokeh" else real(name, *a))
-    monkeypatch.setattr(runner, "_start_local_cluster",
-                        lambda n: types.SimpleNamespace(dashboard_link="http://127.0.0.1:8787/status"))
     assert cli_main.main(["run", "x.toml", "--out", str(tmp_path / "s.zarr"), "--workers", "1"]) == 0
-    assert os.environ["SLUMPWARP_DASHBOARD"] == cli_ensemble.DASHBOARD_ADDRESS
-    runner._start_local_cluster(1)  # what the runner calls: the link is printed
+    assert calls["dashboard"] == cli_ensemble.DASHBOARD_ADDRESS
+    # what the runner calls once its cluster is up: the link is printed
+    calls["on_cluster"](types.SimpleNamespace(dashboard_link="http://127.0.0.1:8787/status"))
     assert "dask dashboard: http://127.0.0.1:8787/status" in capsys.readouterr().err
     assert cli_main.main(["run", "x.toml", "--out", str(tmp_path / "s.zarr"), "--no-dashboard"]) == 0
-    assert os.environ["SLUMPWARP_DASHBOARD"] == ""
+    assert calls["dashboard"] is None
+    capsys.readouterr()
+    calls["on_cluster"](types.SimpleNamespace(dashboard_link="http://127.0.0.1:8787/status"))
+    assert "dask dashboard" not in capsys.readouterr().err  # no dashboard: no link
 
 
 def test_dashboard_without_bokeh_is_said(monkeypatch, tmp_path, caplog):
-    _fake_run(monkeypatch)
     real = cli_ensemble.importlib.util.find_spec
     monkeypatch.setattr(cli_ensemble.importlib.util, "find_spec",
                         lambda name, *a: None if name == "bokeh" else real(name, *a))
-    monkeypatch.setattr(runner, "_start_local_cluster", lambda n: types.SimpleNamespace(dashboard_link=None))
+    calls = _fake_run(monkeypatch)
     with caplog.at_level(logging.WARNING):
         assert cli_main.main(["run", "x.toml", "--out", str(tmp_path / "s.zarr"), "--workers", "1"]) == 0
         assert not any("needs bokeh" in r.getMessage() for r in caplog.records)  # not before a cluster
-        runner._start_local_cluster(1)  # what the runner calls, once the file and store are checked
-    assert os.environ["SLUMPWARP_DASHBOARD"] == ""
+        # what the runner calls once its cluster is up (after the file and store are checked)
+        calls["on_cluster"](types.SimpleNamespace(dashboard_link=None))
+    assert calls["dashboard"] is None
     assert any("needs bokeh" in r.getMessage() for r in caplog.records)
 
 
-def test_runner_reads_the_dashboard_setting(monkeypatch):
+def test_runner_takes_the_dashboard_address(monkeypatch):
     seen = {}
 
     class FakeCluster:
@@ -130,11 +129,11 @@ def test_runner_reads_the_dashboard_setting(monkeypatch):
             seen.update(kw)
     import distributed
     monkeypatch.setattr(distributed, "LocalCluster", FakeCluster)
-    monkeypatch.setenv("SLUMPWARP_DASHBOARD", ":0")
-    runner._start_local_cluster(1)
+    runner._start_local_cluster(1, ":0")
     assert seen["dashboard_address"] == ":0"
-    monkeypatch.setenv("SLUMPWARP_DASHBOARD", "")
-    runner._start_local_cluster(1)
+    runner._start_local_cluster(1)  # the library's default: no dashboard
+    assert seen["dashboard_address"] is None
+    runner._start_local_cluster(1, "")
     assert seen["dashboard_address"] is None
 
 

@@ -256,7 +256,6 @@ def test_status_and_verify_of_a_posterior_store_say_what_it_is(tmp_path, capsys)
 def test_a_toml_error_comes_alone_without_the_dashboard_warning(tmp_path, monkeypatch, capsys, caplog):
     import importlib.util
     real = importlib.util.find_spec
-    monkeypatch.setattr(runner, "_start_local_cluster", runner._start_local_cluster)  # restored after
     monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "bokeh" else real(name, *a))
     bad = tmp_path / "bad.toml"
     bad.write_text(tiny_text(4) + "\n[[case\n")

@@ -14,6 +14,7 @@ from ..core.contract import POSTERIOR_KIND, SUMMARY_SI_NAMES
 from ..core.parameters import ParameterError
 from ..ensemble import storage
 from .main import UsageError
+from .options import add_device, add_json, add_output
 
 log = logging.getLogger(__name__)
 
@@ -63,7 +64,7 @@ def register(sub) -> None:
                                    "probability of refailure and the runout extension per case "
                                    "(and variant). Lazy dask reductions.")
     p.add_argument("store", metavar="STORE.zarr")
-    p.add_argument("--json", action="store_true", help="print one JSON object")
+    add_json(p)
     p.add_argument("--histograms", action="store_true",
                    help="include the histograms (with --json in the JSON object, else as text tables)")
     p.add_argument("--scheduler", metavar="ADDRESS", help="reduce on an existing dask cluster")
@@ -75,12 +76,11 @@ def register(sub) -> None:
                                    "deposit profiles per (material, slope) group (Figs. 3, 6), and "
                                    "the probability of refailure per case when the store has it.")
     f.add_argument("store", metavar="STORE.zarr")
-    f.add_argument("--outdir", required=True, metavar="DIR")
+    add_output(f, "--outdir", "DIR", "directory for the figures (created if missing)", required=True)
     f.add_argument("--no-full-model", action="store_true",
                    help="skip the full-model curve (deterministic solves at the store's resolution "
                         "and precision; seconds on a CPU)")
-    f.add_argument("--device", default="cpu", metavar="{cpu,cuda,auto}",
-                   help="where the full-model curve is solved (cpu, cuda or auto: CUDA if present)")
+    add_device(f, default="cpu", accepts=FIGURE_DEVICES, what="where the full-model curve is solved")
     f.add_argument("--theory", action="store_true", help="also Fig. 2 (the rescaled problem)")
     f.add_argument("--scheduler", metavar="ADDRESS", help="reduce on an existing dask cluster")
     _add_damage_argument(f)
@@ -125,28 +125,6 @@ def _open(path: str, exclude_damaged: bool = False, need_members: bool = False):
         print(f"slumpwarp: excluding {len(damaged)} damaged batch(es) ({verify.ranges(damaged)}; "
               f"{members} members, counted as not_run)", file=sys.stderr)
     return ds
-
-
-def exclude_batches(ds, batches, batch_size: int):
-    """``ds`` with the members of ``batches`` marked not run (status -1, results NaN)."""
-    import numpy as np
-    import xarray as xr
-    keep = np.ones(ds.sizes["member"], dtype=bool)
-    for b in batches:
-        keep[b * batch_size:(b + 1) * batch_size] = False
-    keep = xr.DataArray(keep, dims=["member"])
-    out = ds.copy()
-    for name, var in ds.data_vars.items():
-        if "member" not in var.dims or var.attrs.get("role") != "result":
-            continue
-        if name == "status":
-            out[name] = var.where(keep, -1).astype(var.dtype)
-        elif np.issubdtype(var.dtype, np.floating):
-            out[name] = var.where(keep)
-        else:
-            out[name] = var.where(keep, -1).astype(var.dtype)
-        out[name].attrs = var.attrs
-    return out
 
 
 def _client(address: str | None):

@@ -7,12 +7,13 @@ import math
 import sys
 
 from ..bench import workloads
+from .options import add_device, add_json
 
 
 def register(sub) -> None:
     p = sub.add_parser("bench", help="benchmark the solver (throughput, bandwidth fraction, NumPy ratio)",
                        description=workloads.__doc__)
-    p.add_argument("--device", default="auto", help="auto, cpu, cuda")
+    add_device(p, accepts=("auto", "cpu", "cuda"), what="where the workloads run")
     p.add_argument("--workload", choices=("steps", "fig4", "all"), default="steps")
     p.add_argument("--precision", choices=("float32", "float64", "both"), default="both")
     p.add_argument("--members", type=int, default=None,
@@ -20,7 +21,7 @@ def register(sub) -> None:
     p.add_argument("--ensemble", default=None, metavar="PATH",
                    help="fig4 workload: its ensemble file (default: ensembles/fig4.toml of the package's "
                         "repository, wherever the command runs)")
-    p.add_argument("--json", action="store_true", help="print one JSON object")
+    add_json(p)
     p.set_defaults(func=run_bench)
 
 

@@ -11,6 +11,7 @@ from ..calibration.observations import MAX_MEMBERS, MIN_MEMBERS
 from ..calibration.sampler import check_members
 from ..calibration.store import check_posterior_output
 from ..core.parameters import ParameterError
+from .options import add_device, add_json, add_output
 
 
 def register(sub) -> None:
@@ -19,17 +20,17 @@ def register(sub) -> None:
                                    "angles from an observations file; weighted posterior samples in a zarr "
                                    "store (docs/calibration.md).")
     p.add_argument("observations", help="observations TOML (format: docs/calibration.md)")
-    p.add_argument("--out", required=True, metavar="POSTERIOR.zarr", help="posterior store to write")
+    add_output(p, "--out", "POSTERIOR.zarr", "posterior store to write", required=True)
     p.add_argument("--overwrite", action="store_true",
                    help="replace an existing posterior store (an ensemble store is never replaced)")
-    p.add_argument("--device", default="cpu", help="cpu, cuda, cuda:N (default cpu)")
+    add_device(p, default="cpu", accepts=("cpu", "cuda", "cuda:N"))
     # parsed here, not by argparse, so that 1e8 is read as a count and refused in one line
     p.add_argument("--members", metavar="N",
                    help=f"members per round, {MIN_MEMBERS} to {MAX_MEMBERS:g} and what fits the memory "
                         "(overrides [sampler] members)")
     p.add_argument("--rounds", type=int, help="adaptive rounds (overrides [sampler] rounds)")
     p.add_argument("--seed", type=int, help="seed (overrides [sampler] seed)")
-    p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    add_json(p, "print the summary as one JSON object")
     p.set_defaults(func=run_calibrate)
 
 

@@ -6,11 +6,11 @@ from __future__ import annotations
 import importlib.util
 import json
 import logging
-import os
 import signal
 import sys
 
 from ..ensemble import runner, storage
+from .options import add_device, add_json, add_output
 
 log = logging.getLogger(__name__)
 
@@ -20,9 +20,8 @@ def register(sub) -> None:
                        description="Sample every member's inputs (written first), then solve the "
                                    "batches on a dask cluster; re-running resumes missing batches.")
     p.add_argument("ensemble", metavar="ENSEMBLE.toml", help="ensemble file (see docs/ensembles.md)")
-    p.add_argument("--out", required=True, metavar="STORE.zarr", help="output zarr v3 store")
-    p.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto",
-                   help="auto: CUDA if present, else CPU")
+    add_output(p, "--out", "STORE.zarr", "output zarr v3 store", required=True)
+    add_device(p, accepts=("auto", "cpu", "cuda"), checked=True, what="where the batches run")
     p.add_argument("--workers", type=int, help="local workers (default: one per core on CPU, one per "
                                                "GPU on CUDA; 0: no dask, run in this process)")
     p.add_argument("--scheduler", metavar="ADDRESS", help="use an existing dask scheduler")
@@ -34,7 +33,7 @@ def register(sub) -> None:
 
     s = sub.add_parser("status", help="members done and the count per status of an ensemble store")
     s.add_argument("store", metavar="STORE.zarr")
-    s.add_argument("--json", action="store_true", help="print one JSON object")
+    add_json(s)
     s.set_defaults(func=status_command)
 
     v = sub.add_parser("verify", help="check that every finished batch of a store is intact and consistent",
@@ -45,7 +44,7 @@ def register(sub) -> None:
     v.add_argument("store", metavar="STORE.zarr")
     v.add_argument("--repair", action="store_true",
                    help="rewrite damaged inputs and unmark damaged batches, so that `run` redoes them")
-    v.add_argument("--json", action="store_true", help="print one JSON object")
+    add_json(v)
     v.set_defaults(func=verify_command)
 
 
@@ -54,7 +53,7 @@ def run_command(args) -> int:
         kind = args.device if args.device != "auto" else (
             "cuda" if runner.resolve_device("auto").startswith("cuda") else "cpu")
         runner.check_workers(args.workers, kind, name="--workers")
-    _dashboard(args)
+    dashboard, on_cluster = _dashboard(args)
     # dask's scheduler and nannies log every start and stop at INFO: keep only its problems
     # (after importing distributed, which sets its loggers' levels on import)
     import distributed  # noqa: F401
@@ -69,7 +68,8 @@ def run_command(args) -> int:
     try:
         summary = runner.run_ensemble(args.ensemble, args.out, device=args.device, workers=args.workers,
                                       scheduler=args.scheduler, progress=progress,
-                                      overwrite=args.overwrite)
+                                      overwrite=args.overwrite, dashboard=dashboard,
+                                      on_cluster=on_cluster)
     except KeyboardInterrupt:
         from pathlib import Path
         if (Path(args.out) / "zarr.json").is_file():
@@ -97,28 +97,25 @@ def _interrupt(signum, frame):
 DASHBOARD_ADDRESS = ":8787"  # dask's usual port; a busy port gives a free one (the printed link)
 
 
-def _dashboard(args) -> None:
-    """dask's dashboard on the LocalCluster that `run` starts (the runner reads
-    SLUMPWARP_DASHBOARD: an address, or "" for none), and its link printed on stderr once the
-    cluster is up. Off with --no-dashboard, --workers 0, --scheduler (that cluster has its
-    own), or without bokeh (said once)."""
+def _dashboard(args):
+    """(address, on_cluster) for `runner.run_ensemble`: dask's dashboard on the LocalCluster
+    that `run` starts (address None: none), and a callback that prints its link on stderr once
+    the cluster is up. Off with --no-dashboard, --workers 0, --scheduler (that cluster has its
+    own), or without bokeh (said once, when a cluster starts: after the ensemble file and the
+    store are checked)."""
     on = not (args.no_dashboard or args.workers == 0 or args.scheduler is not None)
     without_bokeh = on and importlib.util.find_spec("bokeh") is None
-    os.environ["SLUMPWARP_DASHBOARD"] = DASHBOARD_ADDRESS if on and not without_bokeh else ""
-    start = getattr(runner._start_local_cluster, "__wrapped__", runner._start_local_cluster)
+    address = DASHBOARD_ADDRESS if on and not without_bokeh else None
 
-    def announced(n):
-        if without_bokeh:  # said when a cluster starts: after the ensemble and store are checked
+    def on_cluster(cluster) -> None:
+        if without_bokeh:
             log.warning("dask dashboard off: it needs bokeh (pip install 'bokeh>=3.1'); --no-dashboard "
                         "silences this")
-        cluster = start(n)
-        link = getattr(cluster, "dashboard_link", None) if os.environ.get("SLUMPWARP_DASHBOARD") else None
+        link = getattr(cluster, "dashboard_link", None) if address else None
         if link and not args.quiet:
             print(f"dask dashboard: {link}", file=sys.stderr, flush=True)
-        return cluster
 
-    announced.__wrapped__ = start
-    runner._start_local_cluster = announced
+    return address, on_cluster
 
 
 def _running(store) -> str | None:

@@ -14,6 +14,7 @@ import threading
 
 from .. import __version__
 from ..core.parameters import ParameterError
+from .options import add_verbosity
 
 COMMAND_MODULES = (
     "slumpwarp.cli.solve",
@@ -57,27 +58,13 @@ FALLBACK_HELP = {
 }
 
 
-def _add_verbosity(p: argparse.ArgumentParser, default) -> None:
-    """-v/--verbose and -q/--quiet; on a subcommand with default SUPPRESS, so that the
-    flags work before and after the subcommand alike."""
-    for opt in ("-v", "--verbose", "-q", "--quiet"):  # these replace a command's own (run --quiet)
-        old = p._option_string_actions.get(opt)
-        if old is not None:
-            p._handle_conflict_resolve(None, [(opt, old)])
-    group = p.add_mutually_exclusive_group()
-    group.add_argument("-v", "--verbose", action="store_true", default=default,
-                       help="log diagnostics (INFO) to stderr and list every repeated warning")
-    group.add_argument("-q", "--quiet", action="store_true", default=default,
-                       help="errors only: no warnings, progress or summary lines")
-
-
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="slumpwarp", formatter_class=HELP_FORMATTER,
         description="Granular slumps down slopes (Hogg's shallow-layer theory) on GPU and CPU.")
     parser.add_argument("--version", action="version", version=f"slumpwarp {__version__}",
                         help="print the version and exit")
-    _add_verbosity(parser, False)
+    add_verbosity(parser, False)
     sub = parser.add_subparsers(dest="command", required=True)
     for name in COMMAND_MODULES:
         importlib.import_module(name).register(sub)
@@ -86,7 +73,7 @@ def build_parser() -> argparse.ArgumentParser:
         for action in p._actions:
             if not action.help:
                 action.help = FALLBACK_HELP.get(action.dest)
-        _add_verbosity(p, argparse.SUPPRESS)
+        add_verbosity(p, argparse.SUPPRESS)
     return parser
 
 

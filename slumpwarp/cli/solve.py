@@ -19,11 +19,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ..api import member_records
+from ..api import PAPER_FIELDS, contract_records, json_units
 from ..core.parameters import MATERIALS, MemberParameters, Numerics, ParameterError, SlumpCase
 from ..core import memory
-from ..core.contract import PAPER_UNIT_OF_KIND, SOLVE_SI_FIELDS, TIME_UNITS, VELOCITY_UNITS, unit_attrs
 from ..core.solver import SlumpSolver, Status
+from .options import add_device, add_json, add_output
 
 log = logging.getLogger(__name__)
 
@@ -145,7 +145,7 @@ def add_numerics_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--cells-per-lock", type=int, default=100, help="grid cells per lock length")
     p.add_argument("--cfl", type=float, default=0.45, help="CFL number, in (0, 0.5]")
     p.add_argument("--precision", choices=("float32", "float64"), default="float64")
-    p.add_argument("--device", default="auto", help="auto (CUDA if present), cpu, cuda, cuda:N")
+    add_device(p)
 
 
 def numerics_from(args) -> Numerics:
@@ -177,11 +177,11 @@ def register(sub) -> None:
     add_numerics_arguments(p)
     p.add_argument("--snapshots", type=float, nargs="+", metavar="T",
                    help="record profiles at these times (dimensionless; seconds with --material)")
-    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    add_json(p)
     p.add_argument("--no-deposit", action="store_true", help="leave the deposit profile out of --json")
-    p.add_argument("--plot", metavar="FILE.png", help="draw the snapshot profiles (or the deposits)")
-    p.add_argument("--animate", metavar="FILE.gif", help="animate the snapshots of one member "
-                                                         "(.gif: pillow; .mp4: needs ffmpeg)")
+    add_output(p, "--plot", "FILE.png", "draw the snapshot profiles (or the deposits)")
+    add_output(p, "--animate", "FILE.gif", "animate the snapshots of one member "
+                                           "(.gif: pillow; .mp4: needs ffmpeg)")
     p.add_argument("--animate-member", type=int, default=0, help="member to animate (default 0)")
     p.set_defaults(func=run_solve)
 
@@ -292,59 +292,11 @@ def run_solve(args) -> int:
     return 0
 
 
-#: per-member fields of solve --json in the paper's units (docs/data.md) and their SI variants
-#: (core/contract.py): name -> (paper's unit, SI name, scale kind)
-PAPER_FIELDS = {name: (PAPER_UNIT_OF_KIND[kind], si_name, kind)
-                for name, (si_name, kind) in SOLVE_SI_FIELDS.items()}
-
-
 RUNOUT_DEFINITIONS = {
     "runout": "runout: far edge of the last cell deeper than the depth threshold",
     "runout_mass99": "runout_mass99: the radius (position) within which 99% of the mass lies "
                      "(mass weighted by r dr when axisymmetric)",
 }
-
-
-def contract_records(result, scales, A, include_deposit: bool = True) -> list[dict]:
-    """The per-member records of solve --json: ``h_inf``, ``runout``, ... in the paper's units
-    (h0, x0, T) as in the store and the API dataset; with --material also ``h_inf_m``,
-    ``runout_m``, ``runout_mass99_m``, ``t_wall_arrest_s``, ``t_stop_s`` and the scales
-    ``lock_length``, ``lock_height`` [m], ``time_scale`` [s], ``velocity_scale`` [m/s]
-    (deposit and snapshots in SI then, as --plot draws them)."""
-    records = member_records(result, scales, A, include_deposit=include_deposit)
-    if not scales:
-        return records
-    for k, rec in enumerate(records):
-        s = scales[k]
-        for name, (_, si_name, kind) in PAPER_FIELDS.items():
-            v = getattr(result, name)[k]
-            rec[name] = None if not np.isfinite(v) else float(v)
-            rec[si_name] = None if not np.isfinite(v) else float(v) * float(getattr(s, kind))
-        rec.update(lock_length=float(s.length), lock_height=float(s.depth), time_scale=float(s.time),
-                   velocity_scale=float(s.velocity))
-    return records
-
-
-def json_units(si: bool) -> dict:
-    """Per-field units (pint/CF strings) of solve --json; "scale" fields name the SI factor."""
-    units = {name: unit_attrs(paper) for name, (paper, _, _) in PAPER_FIELDS.items()}
-    units.update({n: {"units": "1"} for n in ("eps", "aspect_parameter", "mass_error", "mass_left", "K",
-                                             "steps")})
-    if si:
-        units.update({si_name: {"units": unit_attrs(paper)["si_units"]}
-                      for paper, si_name, _ in PAPER_FIELDS.values()})
-        units.update(lock_length={"units": "m"}, lock_height={"units": "m"}, time_scale={"units": "s"},
-                     velocity_scale={"units": "m/s"})
-        units.update({"deposit.x": {"units": "m"}, "deposit.h": {"units": "m"}, "snapshots.t": {"units": "s"},
-                      "snapshots.x": {"units": "m"}, "snapshots.h": {"units": "m"},
-                      "snapshots.u": {"units": "m/s"}, "snapshots.front": {"units": "m"},
-                      "snapshots.tip": {"units": "m"}})
-    else:
-        units.update({"deposit.x": unit_attrs("x0"), "deposit.h": unit_attrs("h0"),
-                      "snapshots.t": unit_attrs(TIME_UNITS), "snapshots.x": unit_attrs("x0"),
-                      "snapshots.h": unit_attrs("h0"), "snapshots.u": unit_attrs(VELOCITY_UNITS),
-                      "snapshots.front": unit_attrs("x0"), "snapshots.tip": unit_attrs("x0")})
-    return units
 
 
 def _print_results(args, result, records, scales, A) -> None:

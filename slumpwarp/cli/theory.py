@@ -12,6 +12,7 @@ import numpy as np
 from ..api import member_records
 from ..core.parameters import ParameterError
 from ..theory import theory_curves as tc
+from .options import add_json, add_output
 from .solve import _check_output_path, add_numerics_arguments, numerics_from
 
 
@@ -24,21 +25,22 @@ def register(sub) -> None:
     p.add_argument("--cell-width", type=float, default=tc.FAST_CELL_WIDTH,
                    help=f"dy of the rescaled grid (default {tc.FAST_CELL_WIDTH})")
     p.add_argument("--T0", type=float, default=tc.FAST_T0, help=f"start time (default {tc.FAST_T0})")
-    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
-    p.add_argument("--plot", metavar="FILE.png", help="draw Fig. 2 (Hh and V up to the arrest)")
+    add_json(p)
+    add_output(p, "--plot", "FILE.png", "draw Fig. 2 (Hh and V up to the arrest)")
     p.set_defaults(func=run_asymptotic)
 
     c = sub.add_parser("curve", help="full-model h_inf(eps) and t_wall_arrest(eps) (Fig. 4, dashed)",
                        description="One batched solve of the dimensionless problem, one member per eps "
-                                   "(geometric grid), with the asymptotes 1.1545 eps^2 and 1.2652/eps^2.")
+                                   f"(geometric grid), with the asymptotes {tc.H_INF_COEFFICIENT:.4f} eps^2 and "
+                                   f"{tc.T_S:.4f}/eps^2.")
     c.add_argument("--eps-min", type=float, default=0.2)
     c.add_argument("--eps-max", type=float, default=1.2)
     c.add_argument("--count", type=int, default=11, help="number of eps values (default 11)")
     add_numerics_arguments(c)
     c.set_defaults(cells_per_lock=20)
-    c.add_argument("--json", action="store_true", help="print the member records (as `solve --json`)")
+    add_json(c, "print the member records (as `solve --json`)")
     c.add_argument("--no-deposit", action="store_true", help="leave the deposit profiles out of --json")
-    c.add_argument("--plot", metavar="FILE.png", help="draw h_inf, t_wall_arrest and their ratios")
+    add_output(c, "--plot", "FILE.png", "draw h_inf, t_wall_arrest and their ratios")
     c.set_defaults(func=run_curve)
 
 

@@ -535,6 +535,7 @@ def _run_distributed(spec, store_path, todo, device_kind, workers, scheduler, tr
         client = Client(scheduler, timeout=f"{4 * SCHEDULER_CONNECT_TIMEOUT_S:g}s")
     failures = []
     futures = []
+    tracker.restart_clock()  # the rate is the batches': not the cluster's start
     try:
         # a batch on a worker that dies is retried on another (distributed.scheduler.allowed-failures)
         futures = [client.submit(run_batch, store_path, b, device_kind, pure=False, key=f"batch-{b}")
@@ -609,6 +610,10 @@ class _Tracker:
                             bar_format=self.BAR_FORMAT)
             self.bar.unit = self.postfix(0.0)
             self.bar.refresh()
+
+    def restart_clock(self) -> None:
+        """Measure the rate from now (once the workers are up)."""
+        self.t0 = time.perf_counter()
 
     def eta(self, elapsed: float) -> float:
         """Seconds left, from the expected cost done in this run so far and the cost left."""

@@ -16,7 +16,7 @@ from pathlib import Path
 
 from slumpwarp.bench.workloads import resized_spec
 from slumpwarp.ensemble import load_spec
-from slumpwarp.runner import run_ensemble
+from slumpwarp.ensemble.runner import run_ensemble
 
 
 def main():

@@ -22,8 +22,8 @@ import numpy as np
 from slumpwarp import SlumpCase
 from slumpwarp.analysis.evolution import ProfileSeries, evolution_animation, profiles_figure, save_animation
 from slumpwarp.api import run_slump
-from slumpwarp.runner import run_ensemble
-from slumpwarp.storage import open_results
+from slumpwarp.ensemble.runner import run_ensemble
+from slumpwarp.ensemble.storage import open_results
 
 
 def main() -> None:

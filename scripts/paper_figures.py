@@ -27,10 +27,10 @@ import sys
 import time
 from pathlib import Path
 
-from slumpwarp import storage
+from slumpwarp.ensemble import storage
 from slumpwarp.analysis import profiles, report, statistics
 from slumpwarp.ensemble import parse_spec
-from slumpwarp.runner import run_ensemble
+from slumpwarp.ensemble.runner import run_ensemble
 
 log = logging.getLogger("paper_figures")
 

@@ -1,6 +1,7 @@
-"""Compatibility alias: ``slumpwarp.runner`` is ``slumpwarp.ensemble.runner`` (the module moved in
-the layered layout; this name keeps old imports such as ``from slumpwarp.runner import ...``
-working). New code imports ``slumpwarp.ensemble.runner``."""
+"""Compatibility alias, kept for code written before the layered layout: ``slumpwarp.runner`` is
+the module ``slumpwarp.ensemble.runner`` itself (the same object, not a copy), so old imports such
+as ``from slumpwarp.runner import run_ensemble`` keep working. The public path, the one the
+README, docs/ and the tests use, is ``slumpwarp.ensemble.runner`` (docs/architecture.md)."""
 
 import sys
 

@@ -9,10 +9,11 @@ import numpy as np
 import pytest
 import zarr
 
-from slumpwarp import cli, storage
+from slumpwarp import cli
+from slumpwarp.ensemble import storage
 from slumpwarp.analysis import figures, profiles, reference, report, statistics
 from slumpwarp.core.parameters import GRAVITY
-from slumpwarp.runner import run_ensemble
+from slumpwarp.ensemble.runner import run_ensemble
 from slumpwarp.core.solver import Status
 
 TINY = """

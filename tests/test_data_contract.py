@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from slumpwarp import cli
-from slumpwarp.runner import run_ensemble
+from slumpwarp.ensemble.runner import run_ensemble
 
 from ensemble_fixtures import tiny_text
 

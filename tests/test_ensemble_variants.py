@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 import zarr
 
-from slumpwarp import storage
+from slumpwarp.ensemble import storage
 from slumpwarp.analysis import statistics
 from slumpwarp.cli.analysis import format_summary
 from slumpwarp.core.parameters import ParameterError
 from slumpwarp.core.solver import solve
 from slumpwarp.ensemble import Samples, parse_spec, sample_members, solve_group_keys, solve_inputs, verify
-from slumpwarp.runner import run_ensemble
+from slumpwarp.ensemble.runner import run_ensemble
 
 from ensemble_fixtures import tiny_text
 

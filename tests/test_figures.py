@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 import zarr
 
-from slumpwarp import storage
+from slumpwarp.ensemble import storage
 from slumpwarp.analysis import figures, report, statistics
 from slumpwarp.core.solver import Status
-from slumpwarp.runner import run_ensemble
+from slumpwarp.ensemble.runner import run_ensemble
 
 SPEC = """
 name = "figures-tiny"

@@ -18,9 +18,10 @@ import numpy as np
 import pytest
 import zarr
 
-from slumpwarp import cli, storage
+from slumpwarp import cli
+from slumpwarp.ensemble import storage
 from slumpwarp.analysis import evolution, figures, report, statistics
-from slumpwarp.runner import run_ensemble
+from slumpwarp.ensemble.runner import run_ensemble
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -169,3 +169,18 @@ def documented_layers(text: str) -> dict:
 
 def test_the_table_in_docs_architecture_is_this_table():
     assert documented_layers(ARCHITECTURE.read_text()) == LAYERS
+
+
+def test_compatibility_aliases_are_the_modules():
+    """slumpwarp.runner / slumpwarp.storage are the ensemble modules themselves (old imports keep
+    working, one object per name); the public path is slumpwarp.ensemble.* (docs/architecture.md)."""
+    import slumpwarp.ensemble.runner
+    import slumpwarp.ensemble.storage
+    import slumpwarp.runner
+    import slumpwarp.storage
+    from slumpwarp.runner import run_ensemble
+    from slumpwarp.storage import open_results
+    assert slumpwarp.runner is slumpwarp.ensemble.runner
+    assert slumpwarp.storage is slumpwarp.ensemble.storage
+    assert run_ensemble is slumpwarp.ensemble.runner.run_ensemble
+    assert open_results is slumpwarp.ensemble.storage.open_results

@@ -15,9 +15,10 @@ import numpy as np
 import pytest
 import zarr
 
-from slumpwarp import cli, runner, storage
+from slumpwarp import cli
+from slumpwarp.ensemble import runner, storage
 from slumpwarp.core.parameters import MemberParameters, Numerics, ParameterError
-from slumpwarp.runner import run_ensemble
+from slumpwarp.ensemble.runner import run_ensemble
 from slumpwarp.core.solver import Reason, Status, solve
 from slumpwarp.ensemble import store_lock, verify
 
@@ -157,7 +158,7 @@ class _DieMidBatch:
         self.batch, self.marker = batch, marker
 
     def setup(self, worker):
-        from slumpwarp import storage as st
+        from slumpwarp.ensemble import storage as st
         original = st.write_batch
         batch, marker = self.batch, self.marker
 

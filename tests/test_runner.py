@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 import zarr
 
-from slumpwarp import storage
+from slumpwarp.ensemble import storage
 from slumpwarp.ensemble import parse_spec
-from slumpwarp.runner import EnsembleRunError, run_ensemble
+from slumpwarp.ensemble.runner import EnsembleRunError, run_ensemble
 
 from ensemble_fixtures import tiny_text
 
@@ -131,8 +131,8 @@ def test_cli_run_status_and_bad_input(tmp_path, cluster, reference):
 def test_auto_batch_size_is_resolved_once_and_reused_on_resume(tmp_path):
     """batch_size = "auto": a size from the device's memory and the worker count, stored with
     the store, and the same size (and result) on a resume whatever the machine says then."""
-    from slumpwarp.runner import run_ensemble
-    from slumpwarp import storage
+    from slumpwarp.ensemble.runner import run_ensemble
+    from slumpwarp.ensemble import storage
 
     text = """
 name = "auto"

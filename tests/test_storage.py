@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 import zarr
 
-from slumpwarp import storage
+from slumpwarp.ensemble import storage
 from slumpwarp.ensemble import parse_spec, sample_members
 from slumpwarp.core.parameters import MemberParameters, ParameterError
-from slumpwarp.runner import run_ensemble
+from slumpwarp.ensemble.runner import run_ensemble
 from slumpwarp.core.solver import solve
 
 from ensemble_fixtures import tiny_text

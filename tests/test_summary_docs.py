@@ -11,7 +11,7 @@ import zarr
 
 from slumpwarp import cli
 from slumpwarp.core.solver import Status
-from slumpwarp.runner import run_ensemble
+from slumpwarp.ensemble.runner import run_ensemble
 
 ROOT = Path(__file__).resolve().parents[1]
 

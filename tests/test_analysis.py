@@ -139,6 +139,7 @@ def test_sensitivity_equals_numpy(store, summary):
     assert "aspect_ratio" in summary.all.sensitivity["h_inf"]
 
 
+@pytest.mark.slow
 def test_failed_and_unfinished_members_are_counted(store, tmp_path):
     broken = tmp_path / "broken.zarr"
     shutil.copytree(store, broken)
@@ -169,6 +170,7 @@ def test_failed_and_unfinished_members_are_counted(store, tmp_path):
     assert cli.main(["summarize", str(broken), "--json"]) == 0
 
 
+@pytest.mark.slow
 def test_every_figure_is_a_nonempty_image(store, summary, tmp_path):
     import matplotlib.image as mpimg
     ds = storage.open_results(store)
@@ -193,6 +195,7 @@ def test_every_figure_is_a_nonempty_image(store, summary, tmp_path):
     assert np.all(np.isfinite(curve.h_inf_over_h0))
 
 
+@pytest.mark.slow
 def test_summarize_cli_json_and_text(store, capsys):
     assert cli.main(["summarize", store, "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
@@ -234,6 +237,7 @@ def _same(a, b):
         assert a == b
 
 
+@pytest.mark.slow
 def test_summary_through_a_dask_cluster_equals_local(store, summary):
     from distributed import Client, LocalCluster
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0") as cluster, \

@@ -121,6 +121,7 @@ def test_summarize_text_names_every_parameter_and_experiment(store, capsys):
     assert f"{exp['delta_deg']['mean']:.5g}" in out
 
 
+@pytest.mark.slow
 def test_figures_sidecars_equal_the_summary_and_pngs_open(store, tmp_path, capsys):
     out = tmp_path / "fig"
     assert main(["figures", str(store), "--outdir", str(out)]) == 0
@@ -158,6 +159,7 @@ def test_figures_sidecars_equal_the_summary_and_pngs_open(store, tmp_path, capsy
             assert row["sigma_total"] >= row["sigma"]
 
 
+@pytest.mark.slow
 def test_end_to_end_calibrate_then_summarize_and_figures(tmp_path, capsys):
     """A real (tiny) calibration: 30 members, 1 round, 12 cells per lock."""
     f = tmp_path / "obs.toml"

@@ -52,6 +52,7 @@ def test_a_damaged_store_is_refused(store, tmp_path, capsys, command, damage):
     assert not (tmp_path / "figs").exists() or not any((tmp_path / "figs").iterdir())
 
 
+@pytest.mark.slow
 def test_damaged_batches_are_excluded_only_when_asked(store, tmp_path, capsys):
     assert cli.main(["summarize", str(store), "--json"]) == 0
     whole = json.loads(capsys.readouterr().out)
@@ -125,6 +126,7 @@ def test_figures_outdir_unwritable_is_one_line(store, tmp_path, capsys):
         assert expect in _one_line(capsys)
 
 
+@pytest.mark.slow
 def test_broken_pipe_is_quiet_and_full_disk_on_stdout_is_one_line(store, monkeypatch, capsys):
     class Closed:
         def write(self, s):
@@ -144,6 +146,7 @@ def test_broken_pipe_is_quiet_and_full_disk_on_stdout_is_one_line(store, monkeyp
     assert "the disk is full" in _assert_one_line(r)
 
 
+@pytest.mark.slow
 def test_unreachable_scheduler_fails_fast(store, tmp_path):
     import time
     toml = tmp_path / "t.toml"

@@ -196,6 +196,7 @@ def test_refailure_summary_equals_numpy(store):
     assert summary.to_dict()["refailure"]["all"]["members_run"] == 12
 
 
+@pytest.mark.slow
 def test_figures_include_refailure_probability(store, tmp_path):
     from slumpwarp.analysis import report
     rep = report.write_store_figures(storage.open_results(store), tmp_path, full_model=False)

@@ -84,6 +84,7 @@ def bootstrap_oracle(x, resamples=statistics.BOOTSTRAP_RESAMPLES, level=statisti
 
 @pytest.mark.parametrize("stem, y_of", [("fig4_h_inf", lambda a: a["h_inf"]),
                                         ("fig5_runout", lambda a: a["runout"] * a["eps"] ** 3)])
+@pytest.mark.slow
 def test_case_figure_sidecar_equals_statistics(made, stem, y_of):
     store, figs, summary, rep = made
     a, names = raw(store)
@@ -119,6 +120,7 @@ def test_case_figure_sidecar_equals_statistics(made, stem, y_of):
     assert img[..., :3].std() > 0.05  # not blank
 
 
+@pytest.mark.slow
 def test_title_names_the_cases_not_drawn(made):
     _, _, summary, _ = made
     fig = figures.fig4_h_inf(summary)
@@ -128,6 +130,7 @@ def test_title_names_the_cases_not_drawn(made):
     assert any("open" in t for t in labels) and any("5-95%" in t for t in labels)
 
 
+@pytest.mark.slow
 def test_histograms_counts_integer_ticks_and_chute_end(made):
     store, figs, summary, _ = made
     a, names = raw(store)
@@ -154,6 +157,7 @@ def test_histograms_counts_integer_ticks_and_chute_end(made):
         assert bb.x0 >= 0 and bb.x1 <= W and bb.y1 <= H
 
 
+@pytest.mark.slow
 def test_one_style_everywhere(made):
     _, _, summary, _ = made
     fig = figures.fig4_h_inf(summary)
@@ -177,6 +181,7 @@ def test_profiles_figure_defines_u_and_explains_the_fronts():
     assert any("front" in t.get_text() for t in ax_h.get_legend().texts)
 
 
+@pytest.mark.slow
 def test_curve_figure_drops_the_member_that_never_moved():
     from slumpwarp.analysis import evolution
     from slumpwarp.theory.theory_curves import HInfCurve
@@ -207,6 +212,7 @@ def test_fig2_labels_every_curve():
     assert len(texts) == 3 and all(f"T = {t:.3g}" in s for t, s in zip(T, texts))
 
 
+@pytest.mark.slow
 def test_figures_command_prints_the_captions(made, tmp_path, capsys):
     import importlib
     store = made[0]

@@ -76,6 +76,7 @@ def crowded(tmp_path_factory):
 # --------------------------------------------------------------------------- item 9
 
 
+@pytest.mark.slow
 def test_full_model_curve_uses_the_store_numerics_and_says_so(coarse, tmp_path):
     ds = storage.open_results(str(coarse))
     rep = report.write_store_figures(ds, tmp_path, device="cpu", profile_groups=[])
@@ -116,6 +117,7 @@ def _overlaps(boxes):
     return [(i, j) for (i, a), (j, b) in itertools.combinations(enumerate(boxes), 2) if a.overlaps(b)]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("plot", [figures.fig4_h_inf, figures.fig5_runout])
 def test_n_labels_never_overlap_with_32_cases(crowded, plot, tmp_path):
     _, ds, summary = crowded
@@ -144,6 +146,7 @@ def test_n_labels_never_overlap_with_32_cases(crowded, plot, tmp_path):
 # --------------------------------------------------------------------------- item 10: refailure
 
 
+@pytest.mark.slow
 def test_store_without_bed_field_has_no_refailure_table_or_figure(coarse, tmp_path, caplog):
     ds = storage.open_results(str(coarse))
     with caplog.at_level(logging.INFO, logger="slumpwarp.analysis.statistics"):

@@ -141,6 +141,7 @@ def _set(doc, path, value):
     doc[path[-1]] = value
 
 
+@pytest.mark.slow
 @INPUTS
 @given(leaf=st.sampled_from(LEAVES), value=BAD_VALUES)
 def test_any_corrupted_value_is_accepted_or_refused_in_one_line(leaf, value):

@@ -74,6 +74,7 @@ def reference_4(tmp_path_factory):
 # --------------------------------------------------------------------------- 1. interruption
 
 
+@pytest.mark.slow
 def test_sigkill_at_random_moments_then_the_same_command_gives_the_uninterrupted_store(tmp_path, reference_1):
     """SIGKILL `slumpwarp run` KILL_POINTS times at seeded random moments (each rerun resumes
     what the killed one left), then let the same command finish: bitwise the uninterrupted
@@ -111,6 +112,7 @@ def test_sigkill_at_random_moments_then_the_same_command_gives_the_uninterrupted
     assert verify.verify_store(out).ok
 
 
+@pytest.mark.slow
 def test_ctrl_c_saves_finished_batches_says_how_to_resume_and_a_second_run_is_refused(tmp_path):
     """Ctrl-C (SIGINT to the whole process group, as a terminal does) with 2 dask workers:
     exit 130, a message naming the command to resume, no traceback from the main process
@@ -171,6 +173,7 @@ class _DieMidBatch:
         st.write_batch = write_then_die
 
 
+@pytest.mark.slow
 def test_a_worker_dying_mid_batch_is_retried_elsewhere_and_the_run_completes(tmp_path, reference_4):
     import cloudpickle
     from distributed import Client, LocalCluster
@@ -190,6 +193,7 @@ def test_a_worker_dying_mid_batch_is_retried_elsewhere_and_the_run_completes(tmp
 # --------------------------------------------------------------------------- 2. store integrity
 
 
+@pytest.mark.slow
 def test_verify_finds_every_kind_of_damage_and_a_resume_reruns_only_those(tmp_path, reference_4):
     path = tmp_path / "v.zarr"
     shutil.copytree(reference_4, path)
@@ -215,6 +219,7 @@ def test_verify_finds_every_kind_of_damage_and_a_resume_reruns_only_those(tmp_pa
     assert ok.returncode == 0 and "ok: complete" in ok.stdout
 
 
+@pytest.mark.slow
 def test_verify_repair_unmarks_damaged_batches(tmp_path, reference_4):
     path = tmp_path / "r.zarr"
     shutil.copytree(reference_4, path)
@@ -225,6 +230,7 @@ def test_verify_repair_unmarks_damaged_batches(tmp_path, reference_4):
     _assert_same_store(reference_4, path)
 
 
+@pytest.mark.slow
 def test_a_different_ensemble_or_seed_is_refused_unless_overwrite(tmp_path, reference_4):
     path = tmp_path / "o.zarr"
     shutil.copytree(reference_4, path)
@@ -243,6 +249,7 @@ def _write_lock(store, **info):
     store_lock.lock_path(store).write_text(json.dumps(owner))
 
 
+@pytest.mark.slow
 def test_lock_refuses_a_live_run_and_takes_over_a_dead_or_reused_pid(tmp_path, caplog):
     out = tmp_path / "l.zarr"
     text = tiny_text(19)
@@ -296,6 +303,7 @@ def test_a_poisoned_member_is_marked_and_the_rest_of_its_batch_of_1000_is_unaffe
         np.testing.assert_array_equal(getattr(a, name)[rest], getattr(b, name)[rest], err_msg=name)
 
 
+@pytest.mark.slow
 def test_a_failed_member_is_stored_with_its_status_and_reason(tmp_path, monkeypatch):
     """Through the runner: the solver's flags land in the store and the batch is intact."""
     real = runner.solve
@@ -410,6 +418,7 @@ def test_a_full_disk_is_one_line_exit_2_and_keeps_finished_batches(tmp_path, cap
     assert not store_lock.lock_path(out).exists()
 
 
+@pytest.mark.slow
 def test_a_really_full_disk(tmp_path):
     """A 1 MiB tmpfs (needs root and mount; skipped elsewhere)."""
     mnt = tmp_path / "small"

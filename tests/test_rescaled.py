@@ -67,6 +67,7 @@ def test_the_two_arrest_criteria_agree_as_the_grid_is_refined(refinement):
     assert gaps[2] < 5e-3
 
 
+@pytest.mark.slow
 def test_result_does_not_depend_on_the_start_time():
     values = [rs.find_arrest(rs.RescaledNumerics(cell_width=0.04, T0=T0)) for T0 in (0.04, 0.02, 0.01)]
     T_s = [a.T_s for a in values]
@@ -77,6 +78,7 @@ def test_result_does_not_depend_on_the_start_time():
         assert second < 2e-4
 
 
+@pytest.mark.slow
 def test_small_time_behaviour_matches_the_matching_solution():
     """As T -> 0: Hh -> 2/pi, V -> -T/2 far from the wall, and Hh(0) - 2/pi ~ T^(3/2).
 
@@ -93,6 +95,7 @@ def test_small_time_behaviour_matches_the_matching_solution():
     assert np.max(np.abs(run.profiles.H_hat - rs.MATCHING_DEPTH)) < 0.02
 
 
+@pytest.mark.slow
 def test_profiles_at_arrest_satisfy_the_arrest_and_boundary_conditions():
     arrest, profiles = rs.arrest_profiles(rs.RescaledNumerics(cell_width=0.02, T0=0.04), times=(0.0, 0.6))
     assert profiles.T.tolist()[:2] == [0.0, 0.6] and profiles.T[-1] == pytest.approx(arrest.T_s)
@@ -112,6 +115,7 @@ def test_richardson_recovers_a_known_limit():
     assert estimate.error_bar < 1e-3
 
 
+@pytest.mark.slow
 def test_script_runs_quick(tmp_path):
     result = subprocess.run([sys.executable, str(REPO / "scripts" / "rescaled_problem.py"), "--quick",
                              "--output", str(tmp_path)], capture_output=True, text=True, cwd=REPO, timeout=120)

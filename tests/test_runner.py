@@ -46,6 +46,7 @@ def _assert_same(a, b, names=DATA, mass_error_atol=0.0):
             np.testing.assert_array_equal(ga[name][:], gb[name][:], err_msg=name)
 
 
+@pytest.mark.slow
 def test_two_workers_on_two_cores_match_a_serial_run(tmp_path, cluster, reference):
     info = cluster.scheduler_info["workers"]
     assert len(info) == 2 and all(w["nthreads"] == 1 for w in info.values())
@@ -57,12 +58,14 @@ def test_two_workers_on_two_cores_match_a_serial_run(tmp_path, cluster, referenc
     _assert_same(reference, path)
 
 
+@pytest.mark.slow
 def test_batch_size_does_not_change_results(tmp_path, cluster, reference):
     path = tmp_path / "b.zarr"
     run_ensemble(tiny_text(7), path, device="cpu", scheduler=cluster.scheduler_address, progress="none")
     _assert_same(reference, path, [n for n in DATA if n != "batch_done"], mass_error_atol=1e-15)
 
 
+@pytest.mark.slow
 def test_deleted_or_half_written_batches_are_rerun_alone(tmp_path, cluster, reference):
     path = tmp_path / "r.zarr"
     shutil.copytree(reference, path)
@@ -81,6 +84,7 @@ def test_deleted_or_half_written_batches_are_rerun_alone(tmp_path, cluster, refe
     _assert_same(reference, path)
 
 
+@pytest.mark.slow
 def test_a_task_raising_mid_run_keeps_the_rest_and_resumes(tmp_path, cluster, reference):
     path = tmp_path / "f.zarr"
     spec = parse_spec(tiny_text(4))
@@ -97,6 +101,7 @@ def test_a_task_raising_mid_run_keeps_the_rest_and_resumes(tmp_path, cluster, re
     _assert_same(reference, path)
 
 
+@pytest.mark.slow
 def test_cli_run_status_and_bad_input(tmp_path, cluster, reference):
     toml = tmp_path / "tiny.toml"
     toml.write_text(tiny_text(4))

@@ -89,6 +89,7 @@ def test_member_in_store_equals_solve_of_its_inputs(store, spec):
         assert np.all(np.isnan(ds.deposit.values[k, n:]))
 
 
+@pytest.mark.slow
 def test_member_in_store_equals_the_solve_command(store):
     ds = storage.open_results(store).load()
     k = 3

@@ -89,6 +89,7 @@ def test_ctrl_c_while_the_cluster_starts_is_deferred_then_stops_the_run(monkeypa
     assert signal.getsignal(signal.SIGINT) is before
 
 
+@pytest.mark.slow
 def test_ctrl_c_during_the_cluster_start_of_slumpwarp_run_exits_130(tmp_path):
     """SIGINT to the process group (as a terminal sends it) the moment the run logs that the
     cluster is starting: deferred, then the run stops as for any Ctrl-C (message, 130), with
@@ -265,6 +266,7 @@ def test_a_toml_error_comes_alone_without_the_dashboard_warning(tmp_path, monkey
     assert not [r for r in caplog.records if "dashboard" in r.getMessage()]  # logged, not only printed
 
 
+@pytest.mark.slow
 def test_quiet_run_without_dashboard_prints_nothing_when_port_8787_is_taken(tmp_path):
     """dask's HTTP server wants port 8787 even without a dashboard: with it taken (held here
     unless someone else already holds it), `run --no-dashboard -q` must stay silent."""
@@ -286,6 +288,7 @@ def test_quiet_run_without_dashboard_prints_nothing_when_port_8787_is_taken(tmp_
     assert verify.verify_store(tmp_path / "q.zarr").ok
 
 
+@pytest.mark.slow
 def test_a_broken_pipe_exits_quietly(reference, monkeypatch, capsys):
     class Closed:
         def write(self, s):

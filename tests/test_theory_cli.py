@@ -97,6 +97,7 @@ def test_fit_power_law_recovers_an_exponent_and_refuses_too_few_points():
         tc.fit_power_law(A, A**-1.0, A_min=500)
 
 
+@pytest.mark.slow
 def test_solve_axisymmetric_cli(tmp_path, capsys):
     png = tmp_path / "ax.png"
     assert main(["solve", "--geometry", "axisymmetric", "--aspect-parameter", "10", "--cells-per-lock", "8",

@@ -168,7 +168,7 @@ def main(argv=None) -> None:
         f"{args.cells} cells per lock length; {len(cs)} dimensional cases: the four Table I materials,"
         f" slopes δ − 12° … δ − 2° in 2° steps, a = 0.5, 1, 2, lock area {AREA} m² per unit width,"
         f" kept where {EPS_RANGE[0]} ≤ ε ≤ {EPS_RANGE[1]}; a chute long enough that nothing leaves it).",
-        "Runout: the threshold runout (far edge of the last cell deeper than 10⁻³ h0, see PAPER-NOTES);"
+        "Runout: the threshold runout (far edge of the last cell deeper than 10⁻³ h0, see docs/model-notes.md);"
         " h_inf: depth at the back wall.",
         "",
         "![variants](runout_variants.png)",

@@ -101,7 +101,7 @@ def main():
         "(tests/test_solver.py::test_threshold_runout_converges_to_exact_runout: within 1% of 3 "
         "for eps = 1 by Richardson extrapolation from 200-800 cells per lock).",
         "- eps = 1: the back-wall material never moves (h_inf = h0, t_wall_arrest undefined), as "
-        "PAPER-NOTES predicts for large eps.",
+        "docs/model-notes.md predicts for large eps.",
         ""]
     with open(args.out, "w") as f:
         f.write("\n".join(lines) + "\n")

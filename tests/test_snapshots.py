@@ -48,7 +48,7 @@ def test_front_follows_the_exact_trajectory_with_refinement():
                      snapshot_times=t).snapshots
         errors.append(np.max(np.abs(snap.front[0] - an.front_position(t, eps))))
     # the threshold front sits behind the zero-depth tip (h ~ (x_f - x)^2 there) and
-    # converges slowly, at order about 1/2 (PAPER-NOTES.md): 1.03, 0.88, 0.68 here
+    # converges slowly, at order about 1/2 (docs/model-notes.md): 1.03, 0.88, 0.68 here
     assert errors[2] < errors[1] < errors[0]
     assert errors[2] < 0.7 * errors[0]
 

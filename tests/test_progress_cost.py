@@ -119,3 +119,14 @@ def test_cost_tracks_the_solver_steps_times_cells():
     assert actual[0] / actual[1] > 5 and predicted[0] / predicted[1] > 5
     ratio = predicted / actual
     assert ratio[0] / ratio[1] == pytest.approx(1.0, rel=0.25)
+
+
+def test_the_clock_restarts_once_the_workers_are_up(monkeypatch):
+    """The cluster's start is not work: a run's rate counts from when its workers are up."""
+    clock = iter([0.0, 8.0, 10.0])  # made at 0, workers up at 8, a batch done at 10
+    monkeypatch.setattr(runner.time, "perf_counter", lambda: next(clock))
+    tracker = runner._Tracker(_spec([2, 2]), 0, "none", costs=[1.0, 3.0], done=np.zeros(2, bool))
+    tracker.restart_clock()
+    tracker.update({"batch": 0, "members": 2, "seconds": 1.0, "worker": "w"},
+                   runner.RunSummary("s", 4, 2, 0, 0, 0.0))
+    assert tracker.eta(10.0 - tracker.t0) == pytest.approx(6.0)  # 2 s for 1 unit, 3 left

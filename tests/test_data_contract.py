@@ -345,3 +345,28 @@ def test_axisymmetric_solve_leads_with_the_mass_based_runout(capsys):
     assert cli.main(argv + ["--json", "--no-deposit"]) == 0
     got = json.loads(capsys.readouterr().out)
     assert "runout_mass99" in got["definitions"]["runout_axisymmetric"]
+
+
+def test_store_api_cli_and_figures_read_one_contract_table():
+    """core/contract.py is the one table (issue 25 item 3): the store's tables are its objects,
+    the API's and the CLI's SI names and units come from it, the two store kinds are its."""
+    from slumpwarp import api
+    from slumpwarp.analysis import posterior
+    from slumpwarp.calibration import store as posterior_store
+    from slumpwarp.cli import analysis as cli_analysis
+    from slumpwarp.core import contract
+    from slumpwarp.ensemble import storage as st
+    for name in ("INPUTS", "RESULTS", "SNAPSHOT_PROFILES", "SNAPSHOT_POSITIONS", "SCALES", "PAPER_UNITS",
+                 "TIME_UNITS", "unit_attrs", "POSTERIOR_KIND"):
+        assert getattr(st, name) is getattr(contract, name), name
+    assert st.SCHEMA == contract.ENSEMBLE_SCHEMA == contract.STORE_KINDS["ensemble"][1]
+    assert posterior_store.KIND == posterior.KIND == contract.STORE_KINDS["posterior"][1]
+    assert {name: si for name, (_, si, _) in api.PAPER_FIELDS.items()} == {
+        "h_inf": "h_inf_m", "runout": "runout_m", "runout_mass99": "runout_mass99_m",
+        "t_wall_arrest": "t_wall_arrest_s", "t_stop": "t_stop_s"}
+    assert cli_analysis.SI_NAMES == {k: contract.SI_NAMES[k] for k in ("h_inf", "runout", "t_stop",
+                                                                      "runout_extension")}
+    # the units solve --json reports are the store's for the same quantity
+    units = api.json_units(si=False)
+    for name in ("h_inf", "runout", "t_stop"):
+        assert units[name] == contract.unit_attrs(contract.RESULTS[name][2])

@@ -111,7 +111,9 @@ def test_shaped_flux_against_oracle_and_core_flux(beta):
     (Rheology(law="static_dynamic"), ClosureParameters(static_increment=0.05, collapse_time=0.7)),
 ])
 def test_kernel_shapes_agree_exactly_for_every_closure(rheology, closure):
-    members = MemberParameters(0.0, np.array([0.125, 0.5]), 14.0, 80.0)
+    # t_max 300: a mu(I) deposit at 16 cells/lock creeps until t ~ 90 (its front and wall
+    # are final by t ~ 5; the creep is HLL's leak at resting/moving faces, issue 24 item 2)
+    members = MemberParameters(0.0, np.array([0.125, 0.5]), 14.0, 300.0)
     out = [solve(members, Numerics(cells_per_lock=16, kernel_shape=s), device="cpu",
                  rheology=rheology, closure=closure) for s in ("member", "cell", "cell_split")]
     for other in out[1:]:

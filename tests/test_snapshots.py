@@ -1,5 +1,5 @@
-"""Snapshots (issue 11): exact landing times, Ritter fan at eps = 0, exact front, and that
-taking snapshots barely changes the results; the API and the solve CLI around them."""
+"""Snapshots (issue 11): the requested times, Ritter fan at eps = 0, exact front, and that
+taking snapshots changes no result (interpolated inside a step); the API and the solve CLI."""
 
 import json
 
@@ -15,7 +15,7 @@ from slumpwarp.core.solver import solve
 TIMES = [0.0, 0.25, 0.5, 0.8, 1.3, 2.0]
 
 
-def test_snapshots_land_exactly_on_the_requested_times():
+def test_snapshots_at_the_requested_times():
     result = solve(MemberParameters.from_eps([0.4, 0.7]), Numerics(cells_per_lock=16), device="cpu",
                    snapshot_times=[2.0, 0.5, 0.123456789, 1.0])
     snap = result.snapshots
@@ -53,15 +53,37 @@ def test_front_follows_the_exact_trajectory_with_refinement():
     assert errors[2] < 0.7 * errors[0]
 
 
-def test_snapshots_change_results_much_less_than_refinement():
-    members = MemberParameters.from_eps([0.5])
-    plain = solve(members, Numerics(cells_per_lock=20), device="cpu")
-    snapped = solve(members, Numerics(cells_per_lock=20), device="cpu", snapshot_times=np.linspace(0.1, 12, 25))
-    fine = solve(members, Numerics(cells_per_lock=40), device="cpu")
-    for name in ("h_inf", "runout_mass99", "t_stop"):
-        d_snap = abs(getattr(snapped, name)[0] - getattr(plain, name)[0])
-        d_grid = abs(getattr(fine, name)[0] - getattr(plain, name)[0])
-        assert d_snap < 0.2 * d_grid, name
+@pytest.mark.parametrize("shape", ["member", "cell", "cell_split"])
+def test_snapshots_change_no_result(shape):
+    """Snapshots are interpolated inside the steps that pass them (no step is shortened to
+    land on a time), so recording changes no bit of any result (issue 27 item 8: landing
+    moved t_wall_arrest at eps = 0.8 by -3.8%). Times after the arrest hold the deposit."""
+    members = MemberParameters.from_eps([0.5, 0.8])
+    numerics = Numerics(cells_per_lock=20, kernel_shape=shape)
+    plain = solve(members, numerics, device="cpu")
+    times = np.concatenate([np.linspace(0.1, 12, 25), [2.0 + 1e-9, 500.0]])
+    snapped = solve(members, numerics, device="cpu", snapshot_times=times)
+    for name in ("h_inf", "runout", "runout_mass99", "t_wall_arrest", "t_stop", "status",
+                 "deposit", "mass_error"):
+        np.testing.assert_array_equal(getattr(snapped, name), getattr(plain, name), err_msg=name)
+    width = plain.deposit.shape[1]
+    np.testing.assert_array_equal(snapped.snapshots.h[:, -1, :width], plain.deposit)
+
+
+def test_snapshot_between_steps_is_interpolated_to_second_order():
+    """A snapshot inside a step is the linear interpolation of the step's two ends: compared
+    with a run stopped exactly at that time (its last step shortened to reach it), the
+    difference is far below the grid error and shrinks with dt."""
+    t_snap = 0.3
+    diffs = []
+    for cpl in (20, 40):
+        members = MemberParameters.from_eps([0.5], t_max=t_snap)
+        stopped = solve(members, Numerics(cells_per_lock=cpl), device="cpu")
+        snap = solve(MemberParameters.from_eps([0.5]), Numerics(cells_per_lock=cpl), device="cpu",
+                     snapshot_times=[t_snap]).snapshots
+        width = stopped.deposit.shape[1]
+        diffs.append(np.max(np.abs(snap.h[0, 0, :width] - stopped.deposit[0])))
+    assert diffs[1] < 0.6 * diffs[0] and diffs[1] < 0.02, diffs
 
 
 def test_api_arrays_and_dataset():

@@ -123,12 +123,13 @@ class SlumpSolver:
     def _launch_cell_step(self) -> None:
         n, n_max = self.h.shape
         ms, c, d = self.member_state, self.constants, self.device
+        self._launch_snapshot_copy(kernels.snapshot_start_kernel)
         if self.kernel_shape == "cell":
             stage = [self.h, self.q, self.h_stage, self.q_stage, self.drive_stage, ms, c]
             wp.launch(kernels.fused_stage_one_kernel, dim=(n, n_max), inputs=stage, device=d)
             wp.launch(kernels.fused_stage_two_kernel, dim=(n, n_max), inputs=stage, device=d)
             wp.launch(kernels.finish_step_kernel, dim=n, inputs=[ms, c], device=d)
-            self._launch_snapshot_copy()
+            self._launch_snapshot_copy(kernels.snapshot_kernel)
             return
         for h, q in ((self.h, self.q), (self.h_stage, self.q_stage)):
             wp.launch(kernels.interface_flux_kernel, dim=(n, n_max + 1),
@@ -141,13 +142,14 @@ class SlumpSolver:
                   inputs=[self.h, self.q, self.h_stage, self.q_stage, self.drive_stage, self.f_mass,
                           self.f_mom, ms, c], device=d)
         wp.launch(kernels.finish_step_kernel, dim=n, inputs=[ms, c], device=d)
-        self._launch_snapshot_copy()
+        self._launch_snapshot_copy(kernels.snapshot_kernel)
 
-    def _launch_snapshot_copy(self) -> None:
+    def _launch_snapshot_copy(self, kernel) -> None:
+        """snapshot_start_kernel before a step, snapshot_kernel after it (with snapshots)."""
         if self.constants.n_snapshots:
-            wp.launch(kernels.snapshot_kernel, dim=self.h.shape,
-                      inputs=[self.h, self.q, self.snapshot_h, self.snapshot_q, self.member_state],
-                      device=self.device)
+            wp.launch(kernel, dim=self.h.shape,
+                      inputs=[self.h, self.q, self.snapshot_h, self.snapshot_q, self.member_state,
+                              self.constants], device=self.device)
 
     def advance(self, n_steps: int) -> None:
         """Queue up to n_steps steps for every running member (no host synchronisation)."""

@@ -191,8 +191,8 @@ def refailure_fields(rheology: Rheology, initial_deposit: bool, h0: np.ndarray, 
 @dataclass
 class SnapshotBuffers:
     """Sorted snapshot times, the buffers h and q, shape (member, snapshot, cell) (NaN until
-    recorded), and the struct's part: each member's snapshot cursor and, where the first
-    step would pass the first snapshot, the first dt shortened to land on it."""
+    recorded), and the struct's part: each member's snapshot cursor and whether its first
+    step passes a snapshot time (snapshots are interpolated inside the steps that pass them)."""
 
     times: np.ndarray
     h: wp.array
@@ -221,11 +221,10 @@ def snapshot_fields(snapshot_times, state: InitialState, first_dt: np.ndarray, d
         snapshot_h = _device_array(start, dtype, device)
         start[:, :initial, :] = q0[:, None, :]
         snapshot_q = _device_array(start, dtype, device)
-    part = dict(next_snapshot=i32(np.full(n, initial)), landing=i32(np.zeros(n)),
-                snapshot_pending=i32(np.full(n, -1)))
-    if initial < n_snap:  # the first step may already have to land on a snapshot
-        land = first_dt >= times[initial]
-        part.update(dt=_f64(np.where(land, times[initial], first_dt), device), landing=i32(land))
+    part = dict(next_snapshot=i32(np.full(n, initial)), crossing=i32(np.zeros(n)),
+                snapshot_pending=i32(np.full(n, -1)), t_step_start=_f64(np.zeros(n), device))
+    if initial < n_snap:  # the first step may already pass a snapshot time
+        part.update(crossing=i32(first_dt >= times[initial]))
     return SnapshotBuffers(times, snapshot_h, snapshot_q, part)
 
 

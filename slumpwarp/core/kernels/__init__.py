@@ -42,12 +42,13 @@ from __future__ import annotations
 import warp as wp
 
 from . import cell, cell_split, member
-from .bookkeeping import (active_cells, advance_member_clock, copy_snapshot_cell,
+from .bookkeeping import (active_cells, advance_member_clock, blend_snapshot_cell,
                           fault_or_limit_status, finish_member_step, next_time_step,
                           record_cell_update, record_wall_arrest, reset_member_reductions,
-                          rest_status, wall_cell_changed)
+                          rest_status, save_snapshot_start_cell, wall_cell_changed)
 from .cell import (cell_fluxes, cell_is_idle, finish_step_kernel, fused_stage_one_kernel,
-                   fused_stage_two_kernel, snapshot_kernel, stage_one_cell, stage_two_cell)
+                   fused_stage_two_kernel, snapshot_kernel, snapshot_start_kernel,
+                   stage_one_cell, stage_two_cell)
 from .cell_split import interface_flux_kernel, stage_one_kernel, stage_two_kernel
 from .closures import (cell_at_rest, cell_friction_term, collapse_source, slip_drop,
                        stage_two_friction_term)

@@ -1,5 +1,5 @@
 """Per-member bookkeeping as Warp functions: the reductions of a cell update
-(record_cell_update, order-independent atomics), the cells a step can change, and after a
+(record_cell_update, order-independent atomics; reduce_cell, the same in one thread), the cells a step can change, and after a
 step (finish_member_step) the clock, the wall arrest, the rest, fault and limit status and
 the next time step; the snapshot copy."""
 
@@ -58,16 +58,21 @@ def finish_member_step(members: Members, m: int, c: StepConstants):
 
 @wp.func
 def advance_member_clock(members: Members, m: int, c: StepConstants):
-    """The time and step count at the end of the step (landing exactly on a snapshot time
-    where the step was shortened to reach it)."""
-    t = members.t[m] + members.dt[m]
+    """The time and step count at the end of the step. Where the step passed snapshot
+    times, snapshots [snapshot_pending, next_snapshot) are to be interpolated inside it
+    (blend_snapshot_cell): steps are never shortened to land on a snapshot time, so
+    recording changes no result."""
+    t_start = members.t[m]
+    t = t_start + members.dt[m]
     members.snapshot_pending[m] = -1
-    if members.landing[m] == 1:
+    if members.crossing[m] == 1:
         k = members.next_snapshot[m]
-        t = c.snapshot_times[k]
         members.snapshot_pending[m] = k
-        members.next_snapshot[m] = k + 1
-        members.landing[m] = 0
+        while k < c.n_snapshots and c.snapshot_times[k] <= t:
+            k = k + 1
+        members.next_snapshot[m] = k
+        members.t_step_start[m] = t_start
+        members.crossing[m] = 0
     members.t[m] = t
     step = members.step[m] + 1
     members.step[m] = step
@@ -144,8 +149,8 @@ def fault_or_limit_status(members: Members, m: int, c: StepConstants, t: wp.floa
 
 @wp.func
 def next_time_step(members: Members, m: int, c: StepConstants, t: wp.float64):
-    """The member's CFL step from this step's largest wave speed, shortened to land on the
-    next snapshot time (flagged in members.landing) and not past t_max."""
+    """The member's CFL step from this step's largest wave speed, not past t_max; a step
+    that will pass the next snapshot time is flagged in members.crossing."""
     dt_next = wp.min(c.cfl * c.dx / wp.max(members.speed_next[m], wp.float64(1.0e-30)),
                      members.t_max[m] - t)
     if t < members.collapse_time[m]:
@@ -155,8 +160,7 @@ def next_time_step(members: Members, m: int, c: StepConstants, t: wp.float64):
     k = members.next_snapshot[m]
     if k < c.n_snapshots:
         if t + dt_next >= c.snapshot_times[k]:
-            dt_next = c.snapshot_times[k] - t
-            members.landing[m] = 1
+            members.crossing[m] = 1
     return dt_next
 
 
@@ -171,6 +175,14 @@ def reset_member_reductions(members: Members, m: int):
 
 
 @wp.func
+def cell_wave_speed(h: Any, q: Any, h_dry: Any, beta: Any):
+    """The CFL speed of a cell (float64), for the step's largest wave speed."""
+    if beta == type(h)(1.0):
+        return wp.float64(wave_speed(h, q, h_dry))
+    return wp.float64(shaped_wave_speed(h, q, h_dry, beta))
+
+
+@wp.func
 def record_cell_update(members: Members, c: StepConstants, m: int, i: int, n: int, h_old: Any,
                        h_new: Any, q_new: Any, h_dry: Any, outflow_step: Any):
     """Per-member reductions of a stage-two cell update (order-independent atomics).
@@ -180,12 +192,7 @@ def record_cell_update(members: Members, c: StepConstants, m: int, i: int, n: in
     step the reductions only grow, so a stale read can cost an atomic but never lose one,
     and the thousands of cells of one member no longer queue on one address (on CUDA the
     stage-two kernel took 12x the time of stage one, ncu: docs/gpu)."""
-    beta = type(h_new)(c.shape_factor)
-    speed = wp.float64(0.0)
-    if beta == type(h_new)(1.0):
-        speed = wp.float64(wave_speed(h_new, q_new, h_dry))
-    else:
-        speed = wp.float64(shaped_wave_speed(h_new, q_new, h_dry, beta))
+    speed = cell_wave_speed(h_new, q_new, h_dry, type(h_new)(c.shape_factor))
     if speed > members.speed_next[m] or not wp.isfinite(speed):
         wp.atomic_max(members.speed_next, m, speed)
     q_abs = wp.float64(wp.abs(q_new))
@@ -206,10 +213,68 @@ def record_cell_update(members: Members, c: StepConstants, m: int, i: int, n: in
 
 
 @wp.func
-def copy_snapshot_cell(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
-                       snapshot_h: wp.array3d(dtype=Any), snapshot_q: wp.array3d(dtype=Any),
-                       members: Members, m: int, i: int):
+def reduce_cell(speed_max: wp.float64, q_abs_max: wp.float64, h_min: wp.float64, wet_last: int,
+                depth_changed: int, i: int, h_old: Any, h_new: Any, q_new: Any, h_dry: Any,
+                beta: Any):
+    """bookkeeping.record_cell_update's per-member reductions, kept in the member's thread:
+    the same comparisons and the same max/min (Warp's CPU atomic_max/min store max/min of
+    the old value and the new one), so the same values, NaN and inf included, without a
+    read-modify-write of the member arrays for every cell."""
+    speed = cell_wave_speed(h_new, q_new, h_dry, beta)
+    if speed > speed_max or not wp.isfinite(speed):
+        speed_max = wp.max(speed_max, speed)
+    q_abs = wp.float64(wp.abs(q_new))
+    if q_abs > q_abs_max or not wp.isfinite(q_abs):
+        q_abs_max = wp.max(q_abs_max, q_abs)
+    if h_new < type(h_new)(0.0) or not wp.isfinite(h_new):
+        h_min = wp.min(h_min, wp.float64(h_new))
+    if h_new > h_dry and i > wet_last:
+        wet_last = i
+    if h_new != h_old:
+        depth_changed = 1
+    return speed_max, q_abs_max, h_min, wet_last, depth_changed
+
+
+@wp.func
+def store_member_reductions(members: Members, m: int, speed_max: wp.float64,
+                            q_abs_max: wp.float64, h_min: wp.float64, wet_last: int,
+                            depth_changed: int):
+    members.speed_next[m] = speed_max
+    members.q_abs_max[m] = q_abs_max
+    members.h_min[m] = h_min
+    members.wet_next[m] = wet_last
+    members.depth_changed[m] = depth_changed
+
+
+@wp.func
+def save_snapshot_start_cell(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
+                             snapshot_h: wp.array3d(dtype=Any), snapshot_q: wp.array3d(dtype=Any),
+                             members: Members, c: StepConstants, m: int, i: int):
+    """Before a step that passes snapshot times: cell i's state at the step's start, into
+    every snapshot the step passes (blend_snapshot_cell completes them after the step)."""
+    if members.crossing[m] == 1 and i < members.n_cells[m]:
+        t_end = members.t[m] + members.dt[m]
+        k = members.next_snapshot[m]
+        while k < c.n_snapshots and c.snapshot_times[k] <= t_end:
+            snapshot_h[m, k, i] = h[m, i]
+            snapshot_q[m, k, i] = q[m, i]
+            k = k + 1
+
+
+@wp.func
+def blend_snapshot_cell(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
+                        snapshot_h: wp.array3d(dtype=Any), snapshot_q: wp.array3d(dtype=Any),
+                        members: Members, c: StepConstants, m: int, i: int):
+    """After a step that passed snapshot times t_k: the state at t_k, linear in time between
+    the step's start (saved in the snapshot) and its end (second order, as Heun's step)."""
     k = members.snapshot_pending[m]
     if k >= 0 and i < members.n_cells[m]:
-        snapshot_h[m, k, i] = h[m, i]
-        snapshot_q[m, k, i] = q[m, i]
+        t_start = members.t_step_start[m]
+        t_end = members.t[m]
+        while k < members.next_snapshot[m]:
+            w = type(h[m, i])((c.snapshot_times[k] - t_start) / (t_end - t_start))
+            h_start = snapshot_h[m, k, i]
+            q_start = snapshot_q[m, k, i]
+            snapshot_h[m, k, i] = h_start + w * (h[m, i] - h_start)
+            snapshot_q[m, k, i] = q_start + w * (q[m, i] - q_start)
+            k = k + 1

@@ -2,7 +2,7 @@
 fluxes (every interface is computed twice, by its two cells); three launches a step
 (``fused_stage_one_kernel``, ``fused_stage_two_kernel``, ``finish_step_kernel``), no host
 synchronisation, recordable in a CUDA graph. For CUDA. The cell updates and the per-member
-kernels (finish_step_kernel, snapshot_kernel) serve the "cell_split" shape too."""
+kernels (finish_step_kernel, snapshot_start_kernel, snapshot_kernel) serve the "cell_split" shape too."""
 
 from __future__ import annotations
 
@@ -10,7 +10,8 @@ from typing import Any
 
 import warp as wp
 
-from .bookkeeping import active_cells, copy_snapshot_cell, finish_member_step, record_cell_update
+from .bookkeeping import (active_cells, blend_snapshot_cell, finish_member_step, record_cell_update,
+                          save_snapshot_start_cell)
 from .closures import cell_at_rest, cell_friction_term, collapse_source, stage_two_friction_term
 from .codes import RUNNING
 from .scheme import interface_flux, outlet_area, stage_one_update, stage_two_update
@@ -133,9 +134,19 @@ def finish_step_kernel(members: Members, c: StepConstants):
 
 
 @wp.kernel(enable_backward=False)
+def snapshot_start_kernel(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
+                          snapshot_h: wp.array3d(dtype=Any), snapshot_q: wp.array3d(dtype=Any),
+                          members: Members, c: StepConstants):
+    """Before a step: the profiles of members whose step passes snapshot times."""
+    m, i = wp.tid()
+    if members.status[m] == RUNNING:
+        save_snapshot_start_cell(h, q, snapshot_h, snapshot_q, members, c, m, i)
+
+
+@wp.kernel(enable_backward=False)
 def snapshot_kernel(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
                     snapshot_h: wp.array3d(dtype=Any), snapshot_q: wp.array3d(dtype=Any),
-                    members: Members):
-    """Copy the profiles of members that have just landed on a snapshot time."""
+                    members: Members, c: StepConstants):
+    """After a step: the snapshots it passed, interpolated in time inside it."""
     m, i = wp.tid()
-    copy_snapshot_cell(h, q, snapshot_h, snapshot_q, members, m, i)
+    blend_snapshot_cell(h, q, snapshot_h, snapshot_q, members, c, m, i)

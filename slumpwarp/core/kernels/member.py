@@ -13,7 +13,10 @@ from typing import Any
 import warp as wp
 
 from ..physics import limited_slope, velocity
-from .bookkeeping import active_cells, copy_snapshot_cell, finish_member_step, record_cell_update
+from .bookkeeping import (active_cells, blend_snapshot_cell, finish_member_step, reduce_cell,
+                          save_snapshot_start_cell, store_member_reductions,
+                          wall_cell_changed)
+from .refailure import record_refailure_cell
 from .closures import cell_at_rest, cell_friction_term, collapse_source, stage_two_friction_term
 from .codes import LAW_COULOMB, RUNNING
 from .scheme import face_flux, load_cell, outlet_area, stage_one_update, stage_two_update
@@ -132,6 +135,12 @@ def serial_stage_two(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
     dx = type(dt)(c.dx)
     (h_c, q_c, u_c, s_h_c, s_u_c, h_d, q_d, u_d, dh_cd, du_cd, f_mass_left,
      f_mom_left) = window_at_wall(h_stage, q_stage, m, n, h_dry, beta, theta, c.axisymmetric)
+    # the step's reductions in the thread's registers, stored once after the sweep
+    speed_max = members.speed_next[m]
+    q_abs_max = members.q_abs_max[m]
+    h_min = members.h_min[m]
+    wet_last = members.wet_next[m]
+    depth_changed = members.depth_changed[m]
     i = int(0)
     while i < n_active:
         h_i = h_c  # stage one's state of cell i
@@ -152,12 +161,20 @@ def serial_stage_two(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
         if i == n - 1:
             outflow = type(dt)(0.5) * dt * (outflow + f_mass_right) * outlet_area(
                 n, dx, c.axisymmetric)
-        record_cell_update(members, c, m, i, n, h_old, h_new, q_new, h_dry, outflow)
+            members.outflow_step[m] = wp.float64(outflow)
+        if i == 0:
+            members.wall_changed[m] = wall_cell_changed(h_old, h_new, q_new)
+        (speed_max, q_abs_max, h_min, wet_last,
+         depth_changed) = reduce_cell(speed_max, q_abs_max, h_min, wet_last, depth_changed, i,
+                                      h_old, h_new, q_new, h_dry, beta)
+        if c.track_refailure != 0:
+            record_refailure_cell(members, c, m, i, h_new, q_new, h_dry)
         h[m, i] = h_new
         q[m, i] = q_new
         f_mass_left = f_mass_right
         f_mom_left = f_mom_right
         i = i + 1
+    store_member_reductions(members, m, speed_max, q_abs_max, h_min, wet_last, depth_changed)
 
 
 @wp.kernel(enable_backward=False)
@@ -189,6 +206,9 @@ def advance_members_serial(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
         if c.friction_law == LAW_COULOMB and c.has_field == 0 and c.n_slip_max == 0:
             uniform_friction = 1
         friction_member = type(zero)(members.friction_term[m])
+        if members.crossing[m] == 1:
+            for k in range(n):
+                save_snapshot_start_cell(h, q, snapshot_h, snapshot_q, members, c, m, k)
         outflow = serial_stage_one(h, q, h_stage, q_stage, drive_stage, members, c, m, n, n_active,
                                    dt, t, source_lock, uniform_friction, friction_member)
         serial_stage_two(h, q, h_stage, q_stage, drive_stage, members, c, m, n, n_active, dt, t,
@@ -196,4 +216,4 @@ def advance_members_serial(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
         finish_member_step(members, m, c)
         if members.snapshot_pending[m] >= 0:
             for k in range(n):
-                copy_snapshot_cell(h, q, snapshot_h, snapshot_q, members, m, k)
+                blend_snapshot_cell(h, q, snapshot_h, snapshot_q, members, c, m, k)

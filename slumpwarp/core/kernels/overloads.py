@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import warp as wp
 
-from .cell import fused_stage_one_kernel, fused_stage_two_kernel, snapshot_kernel
+from .cell import (fused_stage_one_kernel, fused_stage_two_kernel, snapshot_kernel,
+                   snapshot_start_kernel)
 from .cell_split import interface_flux_kernel, stage_one_kernel, stage_two_kernel
 from .member import advance_members_serial
 from .structs import Members, StepConstants
@@ -30,8 +31,9 @@ def overload_kernels() -> None:
                                        "drive_stage": a2,
                                        "f_mass": a2, "f_mom": a2, "members": Members,
                                        "c": StepConstants})
-        wp.overload(snapshot_kernel, {"h": a2, "q": a2, "snapshot_h": a3, "snapshot_q": a3,
-                                      "members": Members})
+        for snapshot in (snapshot_start_kernel, snapshot_kernel):
+            wp.overload(snapshot, {"h": a2, "q": a2, "snapshot_h": a3, "snapshot_q": a3,
+                                   "members": Members, "c": StepConstants})
 
 
 overload_kernels()

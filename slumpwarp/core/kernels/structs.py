@@ -26,9 +26,10 @@ class Members:
     mass_out: wp.array(dtype=wp.float64)  # mass that has left through the chute end
     outflow_step: wp.array(dtype=wp.float64)  # mass out this step (stage-one flux until stage two)
     # snapshot cursor
-    next_snapshot: wp.array(dtype=wp.int32)  # index of the next snapshot time to land on
-    landing: wp.array(dtype=wp.int32)  # 1 while the step in progress ends on a snapshot time
-    snapshot_pending: wp.array(dtype=wp.int32)  # snapshot just landed on, or -1
+    next_snapshot: wp.array(dtype=wp.int32)  # index of the next snapshot time to record
+    crossing: wp.array(dtype=wp.int32)  # 1 while the step in progress passes a snapshot time
+    snapshot_pending: wp.array(dtype=wp.int32)  # first snapshot the last step passed, or -1
+    t_step_start: wp.array(dtype=wp.float64)  # start of the last step that passed a snapshot
     # rest and wall records
     was_at_rest: wp.array(dtype=wp.int32)  # 1: every cell was exactly at rest after the last step
     rest_since: wp.array(dtype=wp.float64)  # since when

@@ -23,6 +23,7 @@ from ..api import PAPER_FIELDS, contract_records, json_units
 from ..core.parameters import MATERIALS, MemberParameters, Numerics, ParameterError, SlumpCase
 from ..core import memory
 from ..core.solver import SlumpSolver, Status
+from ..theory.analytic import expected_arrest_time
 from .options import add_device, add_json, add_output
 
 log = logging.getLogger(__name__)
@@ -49,15 +50,12 @@ def progress_mode(args, stream=None) -> str:
 
 
 def expected_stop_time(eps3, geometry: str = "planar") -> np.ndarray:
-    """The planar model's arrest time, max(2/eps^3, 1.2652/eps^2) (the front's exact arrest
-    and the back wall's, eq. 2.20): what a progress bar measures against. NaN where it does not
-    apply (eps^3 <= 0: no arrest; axisymmetric)."""
+    """The planar model's arrest time (`theory.analytic.expected_arrest_time`): what a progress
+    bar measures against. NaN where it does not apply (eps^3 <= 0: no arrest; axisymmetric)."""
     eps3 = np.asarray(eps3, dtype=float)
     if geometry != "planar":
         return np.full(eps3.shape, np.nan)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = np.maximum(2.0 / eps3, 1.2652 / np.cbrt(eps3) ** 2)
-    return np.where(eps3 > 0, t, np.nan)
+    return expected_arrest_time(eps3)
 
 
 class SolveProgress:

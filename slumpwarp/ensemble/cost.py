@@ -1,7 +1,7 @@
 """Expected cost of members and batches: what the run's progress bar and ETA weigh batches by.
 
 A member's work is about its time steps times the cells each step updates. In the paper's
-units the planar model arrests at max(2/eps^3, 1.2652/eps^2) (the front's exact arrest and
+units the planar model arrests at max(2/eps^3, T_s/eps^2) (the front's exact arrest and
 the back wall's, eq. 2.20), capped at the member's time limit; a step is dt ~ cfl dx / speed
 with the dam-break front speed 2 (in units of sqrt(K g cos(theta) h0)); the solver updates
 the wet cells only, so a step costs the cells the slump spans, from the back wall to its
@@ -22,18 +22,19 @@ from __future__ import annotations
 import numpy as np
 
 from ..core.parameters import default_t_max
+from ..theory.analytic import expected_arrest_time
 
 #: the dam-break front speed in the paper's units: the fastest wave of a step's CFL condition
 FRONT_SPEED = 2.0
 
 
 def expected_stop_time(eps3, t_max=None) -> np.ndarray:
-    """max(2/eps^3, 1.2652/eps^2) where eps^3 > 0, capped at ``t_max`` (default: the solver's
-    default limit, ``core.parameters.default_t_max``); the time limit where eps^3 <= 0."""
+    """The model's arrest time (`theory.analytic.expected_arrest_time`: max(2/eps^3, T_s/eps^2))
+    where eps^3 > 0, capped at ``t_max`` (default: the solver's default limit,
+    ``core.parameters.default_t_max``); the time limit where eps^3 <= 0."""
     eps3 = np.asarray(eps3, dtype=float)
     limit = default_t_max(eps3) if t_max is None else np.broadcast_to(np.asarray(t_max, float), eps3.shape)
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        arrest = np.maximum(2.0 / eps3, 1.2652 / np.cbrt(eps3) ** 2)
+    arrest = expected_arrest_time(eps3)
     return np.where(eps3 > 0, np.minimum(arrest, limit), limit)
 
 

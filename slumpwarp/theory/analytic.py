@@ -43,6 +43,7 @@ import numpy as np
 from scipy.special import hyp2f1
 
 from ..core.parameters import ParameterError, check_range
+from .constants import T_S
 
 log = logging.getLogger(__name__)
 
@@ -76,6 +77,16 @@ def front_arrest_time(eps: float) -> float:
     """Time at which the front stops, t = 2 / eps^3 [dimensionless]; inf for eps = 0."""
     eps3 = float(eps) ** 3
     return np.inf if eps3 == 0.0 else 2.0 / eps3
+
+
+def expected_arrest_time(eps3) -> np.ndarray:
+    """The planar model's arrest time max(2/eps^3, T_S/eps^2): the front's exact arrest and the
+    back wall's (eq. 2.20, T_S from `theory.constants`), vectorised over ``eps3``; NaN where
+    eps^3 <= 0 (no arrest). What progress bars and batch costs measure against."""
+    eps3 = np.asarray(eps3, dtype=float)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        t = np.maximum(2.0 / eps3, T_S / np.cbrt(eps3) ** 2)
+    return np.where(eps3 > 0, t, np.nan)
 
 
 def front_velocity(t, eps: float) -> np.ndarray:

@@ -61,6 +61,7 @@ def test_ritter_fan_region_of_validity():
     assert later.valid.tolist() == [False, False, True, True]
 
 
+@pytest.mark.slow
 def test_first_reflected_characteristic_is_a_c_plus_characteristic_of_the_fan():
     """Integrate dx/dt = u + sqrt(h) of the fan from the wall at t = 1 (RK4)."""
     t, x, dt = 1.0, 0.0, 1e-3

@@ -310,6 +310,7 @@ def test_an_old_store_opens_in_the_contract_layout(snap_store, tmp_path):
     assert ds.sel(t=2.0).snapshot_h.dims == ("member", "x")
 
 
+@pytest.mark.slow
 def test_summarize_and_solve_json_name_si_apart(store, capsys):
     assert cli.main(["summarize", str(store), "--json"]) == 0
     out = json.loads(capsys.readouterr().out)

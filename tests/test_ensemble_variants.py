@@ -134,6 +134,7 @@ def store(tmp_path_factory):
     return path
 
 
+@pytest.mark.slow
 def test_stored_members_equal_solve_of_their_inputs(store):
     spec = parse_spec(VARIANTS)
     root = zarr.open_group(str(store), mode="r")
@@ -157,6 +158,7 @@ def test_stored_members_equal_solve_of_their_inputs(store):
     assert verify.verify_store(str(store)).ok
 
 
+@pytest.mark.slow
 def test_verify_finds_a_changed_closure_input(store, tmp_path):
     import shutil
     copy = tmp_path / "c.zarr"

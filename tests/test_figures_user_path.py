@@ -222,6 +222,7 @@ def test_solve_plot_without_snapshots_draws_no_empty_panel(tmp_path):
     assert png.stat().st_size > 5_000
 
 
+@pytest.mark.slow
 def test_curve_log_axes_have_readable_tick_labels():
     from slumpwarp.theory.theory_curves import HInfCurve
     eps = np.geomspace(0.2, 1.2, 11)

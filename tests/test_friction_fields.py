@@ -74,6 +74,7 @@ def test_zero_std_reproduces_the_core_solver_exactly():
             np.testing.assert_array_equal(getattr(core, name), getattr(r, name), err_msg=name)
 
 
+@pytest.mark.slow
 def test_rough_bed_changes_results_and_kernel_shapes_agree():
     members = MemberParameters.from_eps([0.5, 0.9])
     bed = BedFriction(std_deg=2.0, length=0.3, delta_mean_deg=20.0, scale=1.0, seed=1)

@@ -63,6 +63,7 @@ def test_dimensional_members_conserve_mass_counting_what_left_the_chute(slope, m
 @SOLVER
 @given(eps=st.floats(0.5, 3.0), companions=st.lists(st.floats(0.3, 3.0), min_size=1, max_size=6),
        position=st.integers(0, 6))
+@pytest.mark.slow
 def test_a_member_alone_equals_the_member_anywhere_in_a_batch(eps, companions, position):
     numerics = Numerics(cells_per_lock=10)
     position = min(position, len(companions))

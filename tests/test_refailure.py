@@ -115,6 +115,7 @@ def test_front_first_arrest_waits_for_the_film_beyond_it():
     assert weak_until < r.t_first_arrest[0] <= r.t_stop[0]
 
 
+@pytest.mark.slow
 def test_cell_on_a_patch_below_gravity_that_moves_no_mass_counts_as_arrested():
     """One cell whose friction is 0.01 below gravity in the deposit: it slides a little,
     then sits at a fixed point of the scheme with q != 0 (u ~ 2e-4) and every depth
@@ -140,6 +141,7 @@ def test_cell_on_a_patch_below_gravity_that_moves_no_mass_counts_as_arrested():
         np.testing.assert_array_equal(r.t_stop, on[0].t_stop)
 
 
+@pytest.mark.slow
 def test_events_before_the_front_first_arrests_are_surges_not_refailures():
     """Rough beds: deposited tail cells pause and move on during the primary slump. Those
     events are surges; a refailure starts only after the front's first arrest."""

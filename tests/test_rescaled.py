@@ -46,6 +46,7 @@ def test_wall_extrapolations_are_exact_for_quadratics():
     assert rs.wall_velocity_gradient(H, Q, dy) == pytest.approx(0.7 / 2.0, abs=1e-12)
 
 
+@pytest.mark.slow
 def test_arrest_values_are_near_the_paper(refinement):
     finest = refinement[-1]
     assert 1.2 < finest.T_s < 1.33

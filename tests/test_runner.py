@@ -133,6 +133,7 @@ def test_cli_run_status_and_bad_input(tmp_path, cluster, reference):
     assert r.stderr.strip().splitlines()[-1].startswith("slumpwarp run: error: unknown key case[0].'slope'")
 
 
+@pytest.mark.slow
 def test_auto_batch_size_is_resolved_once_and_reused_on_resume(tmp_path):
     """batch_size = "auto": a size from the device's memory and the worker count, stored with
     the store, and the same size (and result) on a resume whatever the machine says then."""

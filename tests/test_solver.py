@@ -28,6 +28,7 @@ def test_ritter_fan_first_order_in_l1(device):
     assert errors[-1] < 6e-3
 
 
+@pytest.mark.slow
 def test_threshold_runout_converges_to_exact_runout():
     """The runout converges (slowly: h ~ (x_f - x)^2 at the tip) to 1 + 2/eps^3."""
     eps = 1.0
@@ -40,6 +41,7 @@ def test_threshold_runout_converges_to_exact_runout():
     assert abs(limit - runout_exact(eps)) / runout_exact(eps) < 0.01, limit
 
 
+@pytest.mark.slow
 def test_front_trajectory_converges_to_exact():
     """x_f(t) = 1 + 2t - eps^3 t^2 / 2 while the front moves (stopped at t_max = 1.5)."""
     eps, t = 0.7, 1.5
@@ -137,6 +139,7 @@ def test_kernel_shapes_agree_exactly():
             np.testing.assert_array_equal(getattr(out[0], name), getattr(other, name), err_msg=name)
 
 
+@pytest.mark.slow
 def test_h_inf_observed_order_of_convergence():
     values = [solve(MemberParameters.from_eps([0.5]), Numerics(cells_per_lock=n),
                     device="cpu").h_inf[0] for n in (50, 100, 200)]

@@ -148,6 +148,7 @@ def test_summary_counts_only_done_batches(tmp_path, store, spec):
 SNAPSHOTS = "times = [0.0, 0.5, 2.0]\nmembers_per_case = 2"
 
 
+@pytest.mark.slow
 def test_snapshots_for_the_first_members_of_each_case(tmp_path):
     spec = parse_spec(tiny_text(4, SNAPSHOTS))
     path = tmp_path / "snap.zarr"
@@ -183,6 +184,7 @@ def test_snapshots_for_the_first_members_of_each_case(tmp_path):
     assert verify.verify_store(path).ok
 
 
+@pytest.mark.slow
 def test_snapshots_for_every_member_and_the_batching_does_not_matter(tmp_path):
     paths = []
     for batch_size in (4, 7):

@@ -120,6 +120,7 @@ def test_ctrl_c_during_the_cluster_start_of_slumpwarp_run_exits_130(tmp_path):
 # --------------------------------------------------------------------------- item 5
 
 
+@pytest.mark.slow
 def test_verify_sees_an_array_whose_metadata_is_lost_and_a_resume_recreates_it(copy, reference, capsys):
     (copy / "h_inf" / "zarr.json").unlink()
     report = verify.verify_store(copy)
@@ -135,6 +136,7 @@ def test_verify_sees_an_array_whose_metadata_is_lost_and_a_resume_recreates_it(c
     _assert_same_store(reference, copy)
 
 
+@pytest.mark.slow
 def test_a_resume_recreates_lost_arrays_and_refills_them(copy, reference):
     shutil.rmtree(copy / "h_inf")  # metadata and chunks
     (copy / "x" / "zarr.json").unlink()
@@ -150,6 +152,7 @@ def test_a_resume_recreates_lost_arrays_and_refills_them(copy, reference):
 # --------------------------------------------------------------------------- item 6
 
 
+@pytest.mark.slow
 def test_exclude_damaged_leaves_out_a_chunk_that_does_not_decode(copy, reference, capsys):
     (copy / "h_inf" / "c" / "1").write_bytes(b"not a zstd frame at all")
     assert cli.main(["summarize", str(copy)]) == 2  # refused without the flag

@@ -52,6 +52,7 @@ def store(tmp_path_factory):
     return str(path)
 
 
+@pytest.mark.slow
 def test_summarize_histograms_as_text(store, capsys):
     assert cli.main(["summarize", store]) == 0
     plain = capsys.readouterr().out

@@ -12,6 +12,7 @@ from slumpwarp.cli import main
 from slumpwarp.core.parameters import Numerics, ParameterError
 
 
+@pytest.mark.slow
 def test_asymptotic_json(tmp_path, capsys):
     png = tmp_path / "fig2.png"
     assert main(["asymptotic", "--json", "--plot", str(png)]) == 0
@@ -25,6 +26,7 @@ def test_asymptotic_json(tmp_path, capsys):
     assert png.stat().st_size > 0
 
 
+@pytest.mark.slow
 def test_curve_json_has_solve_records_and_plot(tmp_path, capsys):
     png = tmp_path / "curve.png"
     assert main(["curve", "--eps-min", "0.4", "--eps-max", "1.2", "--count", "3", "--cells-per-lock", "8",

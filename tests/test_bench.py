@@ -54,3 +54,18 @@ def test_numba_baseline_is_bitwise_the_numpy_baseline(precision):
     np.testing.assert_array_equal(h_nb, h)
     np.testing.assert_array_equal(q_nb, q)
     np.testing.assert_array_equal(t_nb, t)
+
+
+def test_resized_fig4_spec_is_its_own_text():
+    """bench --workload fig4 runs a resized copy of the file: its text must parse to the
+    resized spec (the store records the text and verifies its arrays against it; a spec
+    changed field by field failed with 'negative dimensions')."""
+    from slumpwarp.bench.workloads import fig4_ensemble, resized_spec
+    from slumpwarp.ensemble import load_spec
+    from slumpwarp.ensemble.spec import parse_spec, spec_differences
+    spec = load_spec(fig4_ensemble(None))
+    small = resized_spec(spec, "float32", 64)
+    assert small.numerics.numerics.precision == "float32"
+    assert 32 <= small.n_members <= 96 and all(c.members >= 1 for c in small.cases)
+    assert spec_differences(small, parse_spec(small.text)) == []
+    assert spec_differences(spec, small)  # really another ensemble

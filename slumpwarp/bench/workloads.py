@@ -288,14 +288,34 @@ def fig4_workload(device: str, precision: str = "float32", members: int | None =
 
 def resized_spec(spec, precision: str, members: int | None):
     """The same ensemble at another precision and, optionally, with about ``members``
-    members spread over its cases in proportion (a CPU-sized run of the GPU workload)."""
-    from dataclasses import replace
+    members spread over its cases in proportion (a CPU-sized run of the GPU workload).
 
-    numerics = replace(spec.numerics, numerics=replace(spec.numerics.numerics, precision=precision))
-    cases = spec.cases
+    Built from an edited copy of the file's text, not by replacing fields: a store records
+    the text it was run from, and verifies its arrays against that text."""
+    from ..ensemble.spec import parse_spec, spec_differences
+
+    counts = [c.members for c in spec.cases]
     if members is not None:
-        cases = tuple(replace(c, members=max(1, round(c.members * members / spec.n_members))) for c in cases)
-    return replace(spec, numerics=numerics, cases=cases)
+        counts = [max(1, round(n * members / spec.n_members)) for n in counts]
+    lines, table, case = [], "", -1
+    for line in spec.text.splitlines():
+        stripped = line.strip()
+        if stripped.startswith("["):
+            table = stripped.split("#")[0].strip()
+            case += table == "[[case]]"
+        key = stripped.split("=")[0].strip() if "=" in stripped else ""
+        if key == "precision" and table == "[numerics]":
+            line = f'precision = "{precision}"'
+        elif key == "members" and table == "[[case]]":
+            line = f"members = {counts[case]}"
+        elif key == "members" and table == "":
+            line = f"members = {sum(counts)}"
+        lines.append(line)
+    resized = parse_spec("\n".join(lines) + "\n", source=f"{spec.name} resized")
+    if resized.numerics.numerics.precision != precision or [c.members for c in resized.cases] != counts:
+        raise ValueError(f"could not resize the ensemble {spec.name!r} by editing its text "
+                         f"(differences: {spec_differences(spec, resized)})")
+    return resized
 
 
 def host_description(device: str) -> str:

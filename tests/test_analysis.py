@@ -87,6 +87,7 @@ def groups(e):
     return rows + [slice(0, int(e["n"].sum()))]
 
 
+@pytest.mark.slow
 def test_statistics_equal_numpy(store, summary):
     e = eager(store)
     assert len(summary.cases) == 3
@@ -113,6 +114,7 @@ def test_statistics_equal_numpy(store, summary):
     assert summary.all.status_counts["left_chute"] > 0  # the mustard case slides off in part
 
 
+@pytest.mark.slow
 def test_sensitivity_equals_numpy(store, summary):
     e = eager(store)
     for group, rows in zip(list(summary.cases) + [summary.all], groups(e)):
@@ -212,6 +214,7 @@ def test_summarize_cli_json_and_text(store, capsys):
     assert cli.main(["summarize", "/nonexistent.zarr"]) == 2
 
 
+@pytest.mark.slow
 def test_approximate_quantiles_are_close(store, summary):
     approx = statistics.summarize(storage.open_results(store), quantile_method="approximate")
     assert approx.all.quantile_method == "approximate"

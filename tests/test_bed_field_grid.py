@@ -65,6 +65,7 @@ def test_refining_does_not_multiply_weak_patches():
 
 @pytest.mark.parametrize("covariance, model", [
     ("exponential", lambda r: np.exp(-r)), ("gaussian", lambda r: np.exp(-r ** 2))])
+@pytest.mark.slow
 def test_standard_deviation_and_correlation_length_match_the_inputs(covariance, model):
     n, length, ds = 400, 0.3, 0.02
     bed = BedFriction(std_deg=1.0, length=length, delta_mean_deg=20.0, scale=1.0, covariance=covariance,

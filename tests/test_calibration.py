@@ -32,6 +32,7 @@ def test_weights_normalise_and_ess_in_range():
     assert all(0 < e <= 120 for e in post.round_ess)
 
 
+@pytest.mark.slow
 def test_tiny_error_concentrates_delta_near_the_truth(tmp_path):
     truth = (21.4, 25.0)
     probe = parse_observations(_file())

@@ -55,12 +55,14 @@ def test_arrest_values_are_near_the_paper(refinement):
     assert 1.14 < finest.h_inf_coefficient < 1.17
 
 
+@pytest.mark.slow
 def test_observed_convergence_order_is_about_two(refinement):
     for quantity in ("T_s", "H0_s", "h_inf_coefficient"):
         estimate = rs.richardson([getattr(a, quantity) for a in refinement], [a.cell_width for a in refinement])
         assert 1.5 < estimate.observed_order < 3.0, (quantity, estimate)
 
 
+@pytest.mark.slow
 def test_the_two_arrest_criteria_agree_as_the_grid_is_refined(refinement):
     """V_y(0) = -1 read off the grid (first order) approaches the minimum of H(0, T)."""
     gaps = [abs(a.T_s_wall_gradient - a.T_s) for a in refinement]

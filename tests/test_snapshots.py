@@ -53,6 +53,7 @@ def test_front_follows_the_exact_trajectory_with_refinement():
     assert errors[2] < 0.7 * errors[0]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("shape", ["member", "cell", "cell_split"])
 def test_snapshots_change_no_result(shape):
     """Snapshots are interpolated inside the steps that pass them (no step is shortened to
@@ -109,6 +110,7 @@ def test_api_dimensional_case_uses_seconds():
     assert ds["h_inf_m"].values[0] == pytest.approx(run.h_inf[0]) and ds["h_inf_m"].attrs["units"] == "m"
 
 
+@pytest.mark.slow
 def test_cli_snapshots_json_table_plot_and_animation(tmp_path, capsys):
     png, gif = tmp_path / "p.png", tmp_path / "a.gif"
     assert main(["solve", "--eps", "0.5", "--cells-per-lock", "10", "--device", "cpu", "--snapshots",

@@ -129,6 +129,7 @@ def test_float32_agrees_with_float64():
     assert np.all(np.abs(r32.runout - r64.runout) <= 2 / 40 + 1e-12)
 
 
+@pytest.mark.slow
 def test_kernel_shapes_agree_exactly():
     """One thread per member and one thread per cell run the same physics functions."""
     members = MemberParameters.from_eps([0.5, 0.9])

@@ -87,21 +87,12 @@ def main():
         lines.append("")
     lines += [
         "## Reading these numbers", "",
-        "- h_inf converges quickly (within 0.5% of the finest grid from 25-50 cells per lock); "
-        "its convergence is not monotone at coarse grids, so the fitted order is noisy. Compare "
-        "h_inf/eps^2 with the rescaled problem's coefficient 1.1545 (docs/theory.md): the full "
-        "model approaches it from above as eps decreases.",
-        "- t_wall_arrest is the end of the last step that changed the back-wall cell. The wall "
-        "depth approaches its final value smoothly (dh/dt -> 0 at arrest), so any stopping time "
-        "is ill-conditioned: expect ~1% scatter between grids, and compare it with T_s = 1.265 "
-        "of the rescaled problem only as eps -> 0.",
-        "- The threshold runout converges (order ~1) to the position where the *exact* deposit "
-        "is 1e-3 h0 deep, which sits well short of 1 + 2/eps^3: the deposit tip is very thin "
-        "(h ~ (x_inf - x)^2). With thresholds -> 0 it converges to 1 + 2/eps^3 at order ~1/2 "
-        "(tests/test_solver.py::test_threshold_runout_converges_to_exact_runout: within 1% of 3 "
-        "for eps = 1 by Richardson extrapolation from 200-800 cells per lock).",
-        "- eps = 1: the back-wall material never moves (h_inf = h0, t_wall_arrest undefined), as "
-        "docs/model-notes.md predicts for large eps.",
+        "- h_inf converges monotonically at first order (observed order 1.00-1.01 from 100/200/400 at every eps) and is within 0.11% between 50 and 200 cells per lock at eps = 0.2-0.8. Compare h_inf/eps^2 with the rescaled problem's coefficient 1.1545 (docs/theory.md): the full model approaches it from above as eps decreases (1.1593 at eps = 0.2 by Richardson extrapolation).",
+        "- t_wall_arrest is the end of the last step that changed the back-wall cell. Since the wall's depth ghost is extrapolated (issue 24; docs/numerics.md) it moves by 0.06%, 0.10%, 0.15%, 0.41%, 0.75% between 50 and 200 cells per lock at eps = 0.2, 0.3, 0.5, 0.7, 0.8 (with the mirrored ghost: 2.5% between 50 and 100 at eps = 0.5, and 4.5% from 50 to 400), t_wall_arrest*eps^2 exceeds the rescaled problem's T_s = 1.265 and rises with eps. Its last digits stay ill-conditioned (the wall depth approaches its final value with dh/dt -> 0), so the fitted order is noisy where the differences are ~1e-4.",
+        "- runout_mass99 (the position holding 99% of the mass) converges at first order (observed order 0.95-1.01); its Richardson limit and the finest grid's distance from it are given per eps above.",
+        '- The threshold runout converges (order ~1) to the position where the *exact* deposit is 1e-3 h0 deep, which sits well short of 1 + 2/eps^3: the deposit tip is very thin (h ~ (x_inf - x)^2). With thresholds -> 0 it converges to 1 + 2/eps^3 at order ~1/2 (tests/test_solver.py::test_threshold_runout_converges_to_exact_runout: within 1% of 3 for eps = 1 by Richardson extrapolation from 200-800 cells per lock).',
+        "- eps = 1: the back-wall material never moves (h_inf = h0, t_wall_arrest undefined), as docs/numerics.md and the paper's notes predict for large eps.",
+        "- What moved with issue 24's wall ghost and the theta = 1.3 limiter (the previous version of this page, minmod and a mirrored wall depth): h_inf/eps^2 at 400 cells per lock by +0.01% (eps = 0.3: 1.1649 -> 1.1650), +0.01% (0.5), +0.04% (0.7); t_wall_arrest*eps^2 at 400 by +1.4% (0.3: 1.3224 -> 1.3404), +2.4% (0.5: 1.4042 -> 1.4379), +1.6% (0.7: 1.5381 -> 1.562); runout_mass99 at 400 by +0.04%, +0.10%, +0.15%.",
         ""]
     with open(args.out, "w") as f:
         f.write("\n".join(lines) + "\n")

@@ -186,7 +186,7 @@ def advance_members_serial(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
     """Up to n_steps Heun steps of one member (thread = member); stops with the member.
 
     ``while`` counters rather than ``range`` let the C++ compiler treat the index as an
-    induction variable (TOOLCHAIN.md)."""
+    induction variable (docs/toolchain.md)."""
     m = wp.tid()
     zero = h[m, 0] - h[m, 0]
     n = members.n_cells[m]

@@ -1,4 +1,8 @@
-"""Tiny ensembles shared by the ensemble, storage and runner tests."""
+"""Tiny ensembles shared by the ensemble, storage and runner tests, and the helpers those
+tests share: a bitwise comparison of two stores, a standard output whose reader has gone."""
+
+import numpy as np
+import zarr
 
 TINY = """
 name = "tiny"
@@ -37,3 +41,30 @@ def tiny_text(batch_size: int = 4, snapshots: str | None = None) -> str:
     if snapshots is not None:
         text = text.replace("[defaults]", f"[output.snapshots]\n{snapshots}\n\n[defaults]")
     return text
+
+
+def store_arrays(path) -> dict:
+    """Every array of the zarr store at ``path``, read whole."""
+    g = zarr.open_group(str(path), mode="r")
+    return {name: arr[...] for name, arr in g.arrays()}
+
+
+def assert_same_store(a, b):
+    """Every array bitwise equal (attrs such as `created` may differ)."""
+    xa, xb = store_arrays(a), store_arrays(b)
+    assert xa.keys() == xb.keys()
+    for name in xa:
+        np.testing.assert_array_equal(xa[name], xb[name], err_msg=name)
+
+
+class ClosedStdout:
+    """A standard output whose reader has gone (``cmd | head`` after head exits)."""
+
+    def write(self, s):
+        raise BrokenPipeError(32, "Broken pipe")
+
+    def flush(self):
+        raise BrokenPipeError(32, "Broken pipe")
+
+    def fileno(self):
+        raise OSError("no fileno")

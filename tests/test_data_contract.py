@@ -12,7 +12,7 @@ import pytest
 from slumpwarp import cli
 from slumpwarp.ensemble.runner import run_ensemble
 
-from ensemble_fixtures import tiny_text
+from ensemble_fixtures import ClosedStdout, tiny_text
 
 CLI = [sys.executable, "-m", "slumpwarp.cli"]
 
@@ -128,16 +128,7 @@ def test_figures_outdir_unwritable_is_one_line(store, tmp_path, capsys):
 
 @pytest.mark.slow
 def test_broken_pipe_is_quiet_and_full_disk_on_stdout_is_one_line(store, monkeypatch, capsys):
-    class Closed:
-        def write(self, s):
-            raise BrokenPipeError(32, "Broken pipe")
-
-        def flush(self):
-            raise BrokenPipeError(32, "Broken pipe")
-
-        def fileno(self):
-            raise OSError("no fileno")
-    monkeypatch.setattr(sys, "stdout", Closed())
+    monkeypatch.setattr(sys, "stdout", ClosedStdout())
     assert cli.main(["status", str(store)]) == 141  # quietly, as a Unix tool (issue 27 item 12)
     monkeypatch.undo()
     assert capsys.readouterr().err == ""

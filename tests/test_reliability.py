@@ -22,24 +22,13 @@ from slumpwarp.ensemble.runner import run_ensemble
 from slumpwarp.core.solver import Reason, Status, solve
 from slumpwarp.ensemble import store_lock, verify
 
-from ensemble_fixtures import tiny_text
+from ensemble_fixtures import assert_same_store, tiny_text
 
 CLI = [sys.executable, "-m", "slumpwarp.cli"]
 KILL_SEED = 8  # fixed: the same kill delays on every run of the suite
 KILL_POINTS = 4
 
 
-def _arrays(path):
-    g = zarr.open_group(str(path), mode="r")
-    return {name: arr[...] for name, arr in g.arrays()}
-
-
-def _assert_same_store(a, b):
-    """Every array bitwise equal (attrs such as `created` may differ)."""
-    xa, xb = _arrays(a), _arrays(b)
-    assert xa.keys() == xb.keys()
-    for name in xa:
-        np.testing.assert_array_equal(xa[name], xb[name], err_msg=name)
 
 
 def _lock_pid(store):
@@ -105,7 +94,7 @@ def test_sigkill_at_random_moments_then_the_same_command_gives_the_uninterrupted
     assert not store_lock.lock_path(out).exists()
     print(f"batches done at the {KILL_POINTS} kills (of 19; -1: no store yet): {seen}")
     assert len(set(seen)) == KILL_POINTS and max(seen) < 19, seen  # the kills hit different moments
-    _assert_same_store(reference_1, out)
+    assert_same_store(reference_1, out)
     ds = storage.open_results(out)
     np.testing.assert_array_equal(ds.member.values, np.arange(19))
     assert np.all(ds.status.values >= 1)
@@ -187,7 +176,7 @@ def test_a_worker_dying_mid_batch_is_retried_elsewhere_and_the_run_completes(tmp
                                    progress="none")
     assert marker.exists()  # a worker did die holding batch 2
     assert summary.batches_run == 5
-    _assert_same_store(reference_4, path)
+    assert_same_store(reference_4, path)
 
 
 # --------------------------------------------------------------------------- 2. store integrity
@@ -214,7 +203,7 @@ def test_verify_finds_every_kind_of_damage_and_a_resume_reruns_only_those(tmp_pa
     assert r.returncode == 1 and json.loads(r.stdout)["missing"] == [4]
     summary = run_ensemble(tiny_text(4), path, device="cpu", workers=0, progress="none")
     assert summary.batches_run == 5 and summary.batches_skipped == 0
-    _assert_same_store(reference_4, path)
+    assert_same_store(reference_4, path)
     ok = subprocess.run(CLI + ["verify", str(path)], capture_output=True, text=True)
     assert ok.returncode == 0 and "ok: complete" in ok.stdout
 
@@ -227,7 +216,7 @@ def test_verify_repair_unmarks_damaged_batches(tmp_path, reference_4):
     assert cli.main(["verify", str(path), "--repair"]) == 1
     assert storage.done_batches(storage.reopen(path)).tolist() == [1, 0, 1, 1, 1]
     assert run_ensemble(tiny_text(4), path, device="cpu", workers=0, progress="none").batches_run == 1
-    _assert_same_store(reference_4, path)
+    assert_same_store(reference_4, path)
 
 
 @pytest.mark.slow

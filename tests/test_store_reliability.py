@@ -23,21 +23,11 @@ from slumpwarp.core.parameters import ParameterError
 from slumpwarp.ensemble import runner, spec as spec_module, storage, store_lock, verify
 from slumpwarp.ensemble.runner import run_ensemble
 
-from ensemble_fixtures import tiny_text
+from ensemble_fixtures import assert_same_store, ClosedStdout, tiny_text
 
 CLI = [sys.executable, "-m", "slumpwarp.cli"]
 
 
-def _arrays(path):
-    g = zarr.open_group(str(path), mode="r")
-    return {name: arr[...] for name, arr in g.arrays()}
-
-
-def _assert_same_store(a, b):
-    xa, xb = _arrays(a), _arrays(b)
-    assert xa.keys() == xb.keys()
-    for name in xa:
-        np.testing.assert_array_equal(xa[name], xb[name], err_msg=name)
 
 
 @pytest.fixture(scope="module")
@@ -133,7 +123,7 @@ def test_verify_sees_an_array_whose_metadata_is_lost_and_a_resume_recreates_it(c
     # its chunks survived: --repair writes the metadata back, and the digests then hold
     assert cli.main(["verify", str(copy), "--repair"]) == 1
     assert verify.verify_store(copy).ok
-    _assert_same_store(reference, copy)
+    assert_same_store(reference, copy)
 
 
 @pytest.mark.slow
@@ -146,7 +136,7 @@ def test_a_resume_recreates_lost_arrays_and_refills_them(copy, reference):
     summary = run_ensemble(tiny_text(4), copy, device="cpu", workers=0, progress="none")
     assert summary.batches_run == 5  # every batch lost its h_inf
     assert verify.verify_store(copy).ok
-    _assert_same_store(reference, copy)
+    assert_same_store(reference, copy)
 
 
 # --------------------------------------------------------------------------- item 6
@@ -293,16 +283,7 @@ def test_quiet_run_without_dashboard_prints_nothing_when_port_8787_is_taken(tmp_
 
 @pytest.mark.slow
 def test_a_broken_pipe_exits_quietly(reference, monkeypatch, capsys):
-    class Closed:
-        def write(self, s):
-            raise BrokenPipeError(32, "Broken pipe")
-
-        def flush(self):
-            raise BrokenPipeError(32, "Broken pipe")
-
-        def fileno(self):
-            raise OSError("no fileno")
-    monkeypatch.setattr(sys, "stdout", Closed())
+    monkeypatch.setattr(sys, "stdout", ClosedStdout())
     assert cli.main(["status", str(reference)]) == BROKEN_PIPE_STATUS == 141
     monkeypatch.undo()
     assert capsys.readouterr().err == ""

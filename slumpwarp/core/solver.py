@@ -47,7 +47,8 @@ class SlumpSolver:
     ``initial_depth`` / ``initial_discharge``: optional (cell,) or (member, cell)
     dimensionless profiles replacing the dam-break lock (h = 1 on 0 < x < 1).
     ``snapshot_times``: dimensionless times (>= 0) at which every member's h and u
-    are recorded; steps are shortened to land on them exactly.
+    are recorded, interpolated in time inside the step that passes each (no step is
+    shortened, so recording changes no result).
 
     Closures (slumpwarp.core.rheology; the defaults are the paper's model, bit for bit):
     ``rheology``: the friction law, shape factor and refailure settings shared by all

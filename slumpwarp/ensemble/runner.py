@@ -69,9 +69,9 @@ def run_batch(store_path: str, batch: int, device: str) -> dict:
     """Solve one batch and write it: results, deposit, snapshots, digest, then (last) its flag.
 
     A batch is solved as one solve per group of members sharing a closure variant, a bed
-    covariance and whether they record snapshots (:func:`solve_groups`): members that record
-    snapshots have their steps shortened to land on the snapshot times, and a solve shares
-    one Rheology. Members are independent in the solver, so the split never changes a
+    covariance and whether they record snapshots (:func:`solve_groups`): only members that
+    record snapshots carry the snapshot buffers (snapshots are interpolated inside steps and
+    change no result), and a solve shares one Rheology. Members are independent in the solver, so the split never changes a
     member's result."""
     t0 = time.perf_counter()
     root = storage.reopen(store_path)

@@ -18,7 +18,7 @@ class Members:
     lock_mass: wp.array(dtype=wp.float64)  # initial mass (the lock's, collapsing or not)
     # clock and status
     t: wp.array(dtype=wp.float64)  # time at the start of the step in progress
-    dt: wp.array(dtype=wp.float64)  # the step in progress (CFL, shortened to land on snapshots)
+    dt: wp.array(dtype=wp.float64)  # the step in progress (CFL, not past t_max)
     step: wp.array(dtype=wp.int32)  # steps taken
     status: wp.array(dtype=wp.int32)  # status.Status
     reason: wp.array(dtype=wp.int32)  # status.Reason

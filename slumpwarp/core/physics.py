@@ -64,18 +64,59 @@ def hll_flux(h_left: Any, u_left: Any, h_right: Any, u_right: Any, h_dry: Any):
 
 
 @wp.func
+def pressure_seen(h_mean: Any, h_cell: Any):
+    """Pressure a cell feels through a face with a resting neighbour: that of the mean of the
+    two cell depths, but of no more than 2 h_cell, the deepest face value a non-negative
+    linear profile in the cell can have. For neighbours within a factor 3 of each other (every
+    smooth profile, a linear deposit down to its last cell) this is the mean depth's pressure
+    on both sides; a thin film beside a deep cell is not driven by a pressure it has no mass
+    to carry (it would reach a velocity far beyond the step's CFL speed), while the deep cell
+    keeps the support of the mean depth."""
+    h_face = wp.min(h_mean, type(h_mean)(2.0) * h_cell)
+    return type(h_mean)(0.5) * h_face * h_face
+
+
+@wp.func
 def rest_flux(h_cell_left: Any, h_cell_right: Any):
-    """Flux between two cells that are both exactly at rest: pressure only, no mass.
+    """Flux between two cells that are both exactly at rest: pressure only, no mass; returns
+    (mass, momentum flux felt by the left cell, by the right cell).
 
     HLL's upwind term would move mass between resting cells (a static deposit
     would creep): between resting cells friction decides whether anything
     moves, through the momentum update, and no mass crosses until it does.
     The pressure uses the mean of the two *cell* depths, not limited face
     values: then a linear deposit h = s (x_e - x) feels exactly the force s h
-    in every interior cell (and s h / 2 against the wall), so it stays at rest
-    exactly when the continuum would, whatever the limiter does at the wall."""
-    h_face = type(h_cell_left)(0.5) * (h_cell_left + h_cell_right)
-    return type(h_cell_left)(0.0), type(h_cell_left)(0.5) * h_face * h_face
+    in every interior cell (and in the wall cell, with the wall's extrapolated ghost), so it
+    stays at rest exactly when the continuum would, whatever the limiter does."""
+    h_mean = type(h_cell_left)(0.5) * (h_cell_left + h_cell_right)
+    return (type(h_cell_left)(0.0), pressure_seen(h_mean, h_cell_left),
+            pressure_seen(h_mean, h_cell_right))
+
+
+@wp.func
+def resting_face_flux(q_b: Any, h_b: Any, u_b: Any, h_c: Any, u_c: Any, beta: Any):
+    """Flux between a resting cell and a moving one (exactly one of q_b, q_c is 0, both wet);
+    returns (mass, momentum flux felt by b, by c).
+
+    No mass leaves the resting cell: the mass flux is the moving cell's own h u where it
+    points into the resting cell, else 0 (HLL's upwind term would drain the resting cell
+    while friction holds it, the leak of issue 15), carrying the moving cell's own velocity
+    (first-order upwind of cell values, so that what leaves a thin cell cannot leave it
+    faster than its momentum). The pressure is rest_flux's: as the moving cell slows to rest
+    the flux tends continuously to rest_flux, so the force on both cells is continuous
+    through the arrest of the second one."""
+    zero = type(h_b)(0.0)
+    f_mass = zero
+    u_moving = u_b
+    if q_b == zero:  # b rests, c moves: mass may only enter b, leftwards
+        u_moving = u_c
+        if u_c < zero:
+            f_mass = h_c * u_c
+    elif u_b > zero:  # c rests, b moves
+        f_mass = h_b * u_b
+    advected = beta * f_mass * u_moving
+    h_mean = type(h_b)(0.5) * (h_b + h_c)
+    return f_mass, advected + pressure_seen(h_mean, h_b), advected + pressure_seen(h_mean, h_c)
 
 
 @wp.func

@@ -102,6 +102,7 @@ class SlumpSolver:
         if self.kernel_shape == "cell_split":
             self.f_mass = wp.zeros((n, n_max + 1), dtype=self.dtype, device=d)
             self.f_mom = wp.zeros((n, n_max + 1), dtype=self.dtype, device=d)
+            self.f_mom_left_cell = wp.zeros((n, n_max + 1), dtype=self.dtype, device=d)
 
     def _build_member_state(self, state: InitialState, collapsing, initial_deposit: bool,
                             snapshot_times) -> None:
@@ -134,14 +135,16 @@ class SlumpSolver:
             return
         for h, q in ((self.h, self.q), (self.h_stage, self.q_stage)):
             wp.launch(kernels.interface_flux_kernel, dim=(n, n_max + 1),
-                      inputs=[h, q, self.f_mass, self.f_mom, ms, c], device=d)
+                      inputs=[h, q, self.f_mass, self.f_mom_left_cell, self.f_mom, ms, c],
+                      device=d)
             if h is self.h:
                 wp.launch(kernels.stage_one_kernel, dim=(n, n_max),
-                          inputs=[self.h, self.q, self.f_mass, self.f_mom, self.h_stage,
+                          inputs=[self.h, self.q, self.f_mass, self.f_mom_left_cell,
+                                  self.f_mom, self.h_stage,
                                   self.q_stage, self.drive_stage, ms, c], device=d)
         wp.launch(kernels.stage_two_kernel, dim=(n, n_max),
                   inputs=[self.h, self.q, self.h_stage, self.q_stage, self.drive_stage, self.f_mass,
-                          self.f_mom, ms, c], device=d)
+                          self.f_mom_left_cell, self.f_mom, ms, c], device=d)
         wp.launch(kernels.finish_step_kernel, dim=n, inputs=[ms, c], device=d)
         self._launch_snapshot_copy(kernels.snapshot_kernel)
 

@@ -75,14 +75,16 @@ def stage_two_cell(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
 @wp.func
 def cell_fluxes(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), members: Members,
                 c: StepConstants, m: int, i: int):
-    """Fluxes (mass, momentum) through cell i's left and right interfaces, from the state (h, q)."""
+    """Fluxes (mass, momentum as cell i feels it) through cell i's left and right interfaces,
+    from the state (h, q)."""
     h_dry = type(h[m, i])(c.h_dry)
     beta = type(h[m, i])(c.shape_factor)
     theta = type(h[m, i])(c.limiter_theta)
     n = members.n_cells[m]
-    f_mass_left, f_mom_left = interface_flux(h, q, m, i, n, h_dry, beta, theta, c.axisymmetric)
-    f_mass_right, f_mom_right = interface_flux(h, q, m, i + 1, n, h_dry, beta, theta,
-                                               c.axisymmetric)
+    f_mass_left, f_mom_of_left_cell, f_mom_left = interface_flux(h, q, m, i, n, h_dry, beta,
+                                                                 theta, c.axisymmetric)
+    f_mass_right, f_mom_right, f_mom_of_right_cell = interface_flux(h, q, m, i + 1, n, h_dry,
+                                                                    beta, theta, c.axisymmetric)
     return f_mass_left, f_mom_left, f_mass_right, f_mom_right
 
 

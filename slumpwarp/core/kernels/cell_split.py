@@ -17,39 +17,42 @@ from .structs import Members, StepConstants
 
 @wp.kernel(enable_backward=False)
 def interface_flux_kernel(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
-                          f_mass: wp.array2d(dtype=Any), f_mom: wp.array2d(dtype=Any),
-                          members: Members, c: StepConstants):
-    """Shape "cell_split": fluxes through every interface 0..n_active, stored."""
+                          f_mass: wp.array2d(dtype=Any), f_mom_left_cell: wp.array2d(dtype=Any),
+                          f_mom: wp.array2d(dtype=Any), members: Members, c: StepConstants):
+    """Shape "cell_split": fluxes through every interface 0..n_active, stored (the momentum
+    flux as the cells on either side feel it: f_mom_left_cell[i] by cell i - 1, f_mom[i] by
+    cell i)."""
     m, i = wp.tid()
     if members.status[m] != RUNNING or i > active_cells(members, m, c):
         return
-    fm, fq = interface_flux(h, q, m, i, members.n_cells[m], type(h[m, 0])(c.h_dry),
-                            type(h[m, 0])(c.shape_factor), type(h[m, 0])(c.limiter_theta),
-                            c.axisymmetric)
+    fm, fq_left_cell, fq = interface_flux(h, q, m, i, members.n_cells[m], type(h[m, 0])(c.h_dry),
+                                          type(h[m, 0])(c.shape_factor),
+                                          type(h[m, 0])(c.limiter_theta), c.axisymmetric)
     f_mass[m, i] = fm
+    f_mom_left_cell[m, i] = fq_left_cell
     f_mom[m, i] = fq
 
 
 @wp.kernel(enable_backward=False)
 def stage_one_kernel(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
-                     f_mass: wp.array2d(dtype=Any), f_mom: wp.array2d(dtype=Any),
-                     h_stage: wp.array2d(dtype=Any), q_stage: wp.array2d(dtype=Any),
+                     f_mass: wp.array2d(dtype=Any), f_mom_left_cell: wp.array2d(dtype=Any),
+                     f_mom: wp.array2d(dtype=Any), h_stage: wp.array2d(dtype=Any), q_stage: wp.array2d(dtype=Any),
                      drive_stage: wp.array2d(dtype=Any), members: Members, c: StepConstants):
     m, i = wp.tid()
     if cell_is_idle(members, c, m, i):
         return
     stage_one_cell(h, q, h_stage, q_stage, drive_stage, members, c, m, i,
-                   f_mass[m, i], f_mom[m, i], f_mass[m, i + 1], f_mom[m, i + 1])
+                   f_mass[m, i], f_mom[m, i], f_mass[m, i + 1], f_mom_left_cell[m, i + 1])
 
 
 @wp.kernel(enable_backward=False)
 def stage_two_kernel(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
                      h_stage: wp.array2d(dtype=Any), q_stage: wp.array2d(dtype=Any),
                      drive_stage: wp.array2d(dtype=Any),
-                     f_mass: wp.array2d(dtype=Any), f_mom: wp.array2d(dtype=Any),
-                     members: Members, c: StepConstants):
+                     f_mass: wp.array2d(dtype=Any), f_mom_left_cell: wp.array2d(dtype=Any),
+                     f_mom: wp.array2d(dtype=Any), members: Members, c: StepConstants):
     m, i = wp.tid()
     if cell_is_idle(members, c, m, i):
         return
     stage_two_cell(h, q, h_stage, q_stage, drive_stage, members, c, m, i,
-                   f_mass[m, i], f_mom[m, i], f_mass[m, i + 1], f_mom[m, i + 1])
+                   f_mass[m, i], f_mom[m, i], f_mass[m, i + 1], f_mom_left_cell[m, i + 1])

@@ -45,8 +45,8 @@ def window_at_wall(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), m: int, n
     s_u_b = limited_slope(u_b - u_a, du_bc, theta)
     s_h_c = limited_slope(dh_bc, dh_cd, theta)
     s_u_c = limited_slope(du_bc, du_cd, theta)
-    f_mass_wall, f_mom_wall = face_flux(h_b, q_b, h_c, q_c, u_b, u_c, s_h_b, s_u_b,
-                                        s_h_c, s_u_c, h_dry, beta)
+    f_mass_wall, f_mom_ghost, f_mom_wall = face_flux(h_b, q_b, h_c, q_c, u_b, u_c, s_h_b,
+                                                     s_u_b, s_h_c, s_u_c, h_dry, beta)
     return h_c, q_c, u_c, s_h_c, s_u_c, h_d, q_d, u_d, dh_cd, du_cd, type(h_c)(0.0), f_mom_wall
 
 
@@ -57,17 +57,17 @@ def slide_window(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), m: int, i: 
                  du_cd: Any):
     """One cell of a sweep. The window holds cell i (c: values, velocity, limited slopes) and
     i + 1 (d: values, velocity, differences d - c); this loads i + 2 (e), completes d's
-    slopes and returns the flux (mass, momentum) through the face between c and d, then the
-    window moved on by one cell (d and e in the places of c and d)."""
+    slopes and returns the flux through the face between c and d (mass, momentum felt by c,
+    by d), then the window moved on by one cell (d and e in the places of c and d)."""
     h_e, q_e = load_cell(h, q, m, i + 2, n, h_dry, axisymmetric)
     u_e = velocity(h_e, q_e, h_dry)
     dh_de = h_e - h_d
     du_de = u_e - u_d
     s_h_d = limited_slope(dh_cd, dh_de, theta)
     s_u_d = limited_slope(du_cd, du_de, theta)
-    f_mass, f_mom = face_flux(h_c, q_c, h_d, q_d, u_c, u_d, s_h_c, s_u_c, s_h_d, s_u_d,
-                              h_dry, beta)
-    return f_mass, f_mom, h_d, q_d, u_d, s_h_d, s_u_d, h_e, q_e, u_e, dh_de, du_de
+    f_mass, f_mom_c, f_mom_d = face_flux(h_c, q_c, h_d, q_d, u_c, u_d, s_h_c, s_u_c, s_h_d,
+                                         s_u_d, h_dry, beta)
+    return f_mass, f_mom_c, f_mom_d, h_d, q_d, u_d, s_h_d, s_u_d, h_e, q_e, u_e, dh_de, du_de
 
 
 @wp.func
@@ -101,8 +101,8 @@ def serial_stage_one(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
     while i < n_active:
         h_i = h_c
         q_i = q_c
-        (f_mass_right, f_mom_right, h_c, q_c, u_c, s_h_c, s_u_c, h_d, q_d, u_d, dh_cd,
-         du_cd) = slide_window(h, q, m, i, n, h_dry, beta, theta, c.axisymmetric, h_c, q_c, u_c,
+        (f_mass_right, f_mom_right, f_mom_next, h_c, q_c, u_c, s_h_c, s_u_c, h_d, q_d, u_d,
+         dh_cd, du_cd) = slide_window(h, q, m, i, n, h_dry, beta, theta, c.axisymmetric, h_c, q_c, u_c,
                                s_h_c, s_u_c, h_d, q_d, u_d, dh_cd, du_cd)
         friction_term = friction_member
         if uniform_friction == 0:
@@ -118,7 +118,7 @@ def serial_stage_one(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
         if i == n - 1:
             outflow = f_mass_right
         f_mass_left = f_mass_right
-        f_mom_left = f_mom_right
+        f_mom_left = f_mom_next  # the next cell's view of the face
         i = i + 1
     return outflow
 
@@ -145,8 +145,8 @@ def serial_stage_two(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
     while i < n_active:
         h_i = h_c  # stage one's state of cell i
         q_i = q_c
-        (f_mass_right, f_mom_right, h_c, q_c, u_c, s_h_c, s_u_c, h_d, q_d, u_d, dh_cd,
-         du_cd) = slide_window(h_stage, q_stage, m, i, n, h_dry, beta, theta, c.axisymmetric,
+        (f_mass_right, f_mom_right, f_mom_next, h_c, q_c, u_c, s_h_c, s_u_c, h_d, q_d, u_d,
+         dh_cd, du_cd) = slide_window(h_stage, q_stage, m, i, n, h_dry, beta, theta, c.axisymmetric,
                                h_c, q_c, u_c, s_h_c, s_u_c, h_d, q_d, u_d, dh_cd, du_cd)
         h_old = h[m, i]
         q_old = q[m, i]
@@ -172,7 +172,7 @@ def serial_stage_two(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
         h[m, i] = h_new
         q[m, i] = q_new
         f_mass_left = f_mass_right
-        f_mom_left = f_mom_right
+        f_mom_left = f_mom_next  # the next cell's view of the face
         i = i + 1
     store_member_reductions(members, m, speed_max, q_abs_max, h_min, wet_last, depth_changed)
 

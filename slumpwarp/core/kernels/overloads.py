@@ -22,14 +22,16 @@ def overload_kernels() -> None:
         for fused in (fused_stage_one_kernel, fused_stage_two_kernel):
             wp.overload(fused, {"h": a2, "q": a2, "h_stage": a2, "q_stage": a2,
                                 "drive_stage": a2, "members": Members, "c": StepConstants})
-        wp.overload(interface_flux_kernel, {"h": a2, "q": a2, "f_mass": a2, "f_mom": a2,
-                                            "members": Members, "c": StepConstants})
-        wp.overload(stage_one_kernel, {"h": a2, "q": a2, "f_mass": a2, "f_mom": a2,
+        wp.overload(interface_flux_kernel, {"h": a2, "q": a2, "f_mass": a2,
+                                            "f_mom_left_cell": a2, "f_mom": a2, "members": Members, "c": StepConstants})
+        wp.overload(stage_one_kernel, {"h": a2, "q": a2, "f_mass": a2, "f_mom_left_cell": a2,
+                                       "f_mom": a2,
                                        "h_stage": a2, "q_stage": a2, "drive_stage": a2,
                                        "members": Members, "c": StepConstants})
         wp.overload(stage_two_kernel, {"h": a2, "q": a2, "h_stage": a2, "q_stage": a2,
                                        "drive_stage": a2,
-                                       "f_mass": a2, "f_mom": a2, "members": Members,
+                                       "f_mass": a2, "f_mom_left_cell": a2, "f_mom": a2,
+                                       "members": Members,
                                        "c": StepConstants})
         for snapshot in (snapshot_start_kernel, snapshot_kernel):
             wp.overload(snapshot, {"h": a2, "q": a2, "snapshot_h": a3, "snapshot_q": a3,

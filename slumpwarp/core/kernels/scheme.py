@@ -9,7 +9,7 @@ from typing import Any
 import warp as wp
 
 from ..physics import (coulomb_friction, friction_threshold, gravity_impulse, hll_flux_shaped,
-                       limited_slope, rest_flux, velocity)
+                       limited_slope, rest_flux, resting_face_flux, velocity)
 
 
 @wp.func
@@ -51,7 +51,8 @@ def load_cell(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), m: int, i: int
 @wp.func
 def interface_flux(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), m: int, i: int, n: int,
                    h_dry: Any, beta: Any, theta: Any, axisymmetric: int):
-    """Numerical flux (mass, momentum) through interface i, between cells i-1 and i."""
+    """Numerical flux through interface i, between cells i-1 and i: (mass, momentum flux felt
+    by cell i-1, by cell i); see face_flux."""
     h_a, q_a = load_cell(h, q, m, i - 2, n, h_dry, axisymmetric)
     h_b, q_b = load_cell(h, q, m, i - 1, n, h_dry, axisymmetric)
     h_c, q_c = load_cell(h, q, m, i, n, h_dry, axisymmetric)
@@ -60,30 +61,36 @@ def interface_flux(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), m: int, i
     u_b = velocity(h_b, q_b, h_dry)
     u_c = velocity(h_c, q_c, h_dry)
     u_d = velocity(h_d, q_d, h_dry)
-    f_mass, f_mom = face_flux(h_b, q_b, h_c, q_c, u_b, u_c,
-                              limited_slope(h_b - h_a, h_c - h_b, theta),
-                              limited_slope(u_b - u_a, u_c - u_b, theta),
-                              limited_slope(h_c - h_b, h_d - h_c, theta),
-                              limited_slope(u_c - u_b, u_d - u_c, theta),
-                              h_dry, beta)
+    f_mass, f_mom_b, f_mom_c = face_flux(h_b, q_b, h_c, q_c, u_b, u_c,
+                                         limited_slope(h_b - h_a, h_c - h_b, theta),
+                                         limited_slope(u_b - u_a, u_c - u_b, theta),
+                                         limited_slope(h_c - h_b, h_d - h_c, theta),
+                                         limited_slope(u_c - u_b, u_d - u_c, theta),
+                                         h_dry, beta)
     if i == 0:
         f_mass = type(h_a)(0.0)  # the back wall: no mass crosses it, exactly
-    return f_mass, f_mom
+    return f_mass, f_mom_b, f_mom_c
 
 
 @wp.func
 def face_flux(h_b: Any, q_b: Any, h_c: Any, q_c: Any, u_b: Any, u_c: Any, s_h_b: Any,
               s_u_b: Any, s_h_c: Any, s_u_c: Any, h_dry: Any, beta: Any):
-    """Flux (mass, momentum) between cells b and c from their values and limited slopes s_*:
-    pressure only between two resting cells (rest_flux), else HLL of the reconstructed face
-    states. interface_flux loads the cells for it; advance_members_serial carries the
-    values and slopes in a sliding window, so both give the same bits."""
+    """Flux between cells b and c from their values and limited slopes s_*: (mass, momentum
+    flux felt by b, by c). Between two resting cells (q = 0; a dry cell has q = 0) pressure
+    only (rest_flux); between a resting wet cell and a moving one, no mass out of the
+    resting cell (resting_face_flux); else HLL of the reconstructed face states, the same
+    momentum flux on both sides. interface_flux loads the cells for it;
+    advance_members_serial carries the values and slopes in a sliding window, so both give
+    the same bits."""
     half = type(h_b)(0.5)
     zero = type(h_b)(0.0)
     if q_b == zero and q_c == zero:
         return rest_flux(h_b, h_c)
-    return hll_flux_shaped(h_b + half * s_h_b, u_b + half * s_u_b, h_c - half * s_h_c,
-                           u_c - half * s_u_c, h_dry, beta)
+    if (q_b == zero and h_b > h_dry) or (q_c == zero and h_c > h_dry):
+        return resting_face_flux(q_b, h_b, u_b, h_c, u_c, beta)
+    f_mass, f_mom = hll_flux_shaped(h_b + half * s_h_b, u_b + half * s_u_b, h_c - half * s_h_c,
+                                    u_c - half * s_u_c, h_dry, beta)
+    return f_mass, f_mom, f_mom
 
 
 @wp.func

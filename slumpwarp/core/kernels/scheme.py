@@ -88,9 +88,21 @@ def face_flux(h_b: Any, q_b: Any, h_c: Any, q_c: Any, u_b: Any, u_c: Any, s_h_b:
         return rest_flux(h_b, h_c)
     if (q_b == zero and h_b > h_dry) or (q_c == zero and h_c > h_dry):
         return resting_face_flux(q_b, h_b, u_b, h_c, u_c, beta)
-    f_mass, f_mom = hll_flux_shaped(h_b + half * s_h_b, u_b + half * s_u_b, h_c - half * s_h_c,
-                                    u_c - half * s_u_c, h_dry, beta)
+    h_face_b, u_face_b = wet_face_state(h_b, u_b, h_b + half * s_h_b, u_b + half * s_u_b, h_dry)
+    h_face_c, u_face_c = wet_face_state(h_c, u_c, h_c - half * s_h_c, u_c - half * s_u_c, h_dry)
+    f_mass, f_mom = hll_flux_shaped(h_face_b, u_face_b, h_face_c, u_face_c, h_dry, beta)
     return f_mass, f_mom, f_mom
+
+
+@wp.func
+def wet_face_state(h_cell: Any, u_cell: Any, h_face: Any, u_face: Any, h_dry: Any):
+    """The reconstructed face state, or the cell's own where the reconstruction would make a
+    wet cell's face dry: HLL carries nothing between two dry face values, so a film just
+    deeper than h_dry between such faces could neither drain nor stop (with q != 0 on a
+    patch weaker than the slope, it would accelerate for ever without changing depth)."""
+    if h_cell > h_dry and h_face <= h_dry:
+        return h_cell, u_cell
+    return h_face, u_face
 
 
 @wp.func
@@ -133,7 +145,13 @@ def stage_one_update(h: Any, q: Any, f_mass_left: Any, f_mom_left: Any, f_mass_r
         h_stage = h_stage + source
     drive = d_mom + gravity_impulse(h, gravity_term, dt)
     q_stage = coulomb_friction(q + drive, friction_threshold(h, friction_term, dt))
-    if h_stage <= h_dry:
+    if h_stage <= h_dry or (q == type(h)(0.0) and h > h_dry):
+        # A cell at rest at the step's start stays at rest through stage one: whether it fails
+        # is decided once, by the step's Heun-averaged impulse (stage two). Otherwise a
+        # marginal deposit (drive = friction, to round-off) fails by 1e-18 in stage one, its
+        # faces turn to HLL for stage two only, and stage two's HLL can return exactly the
+        # mass the moving neighbour's upwind flux took in stage one: a step that changes
+        # nothing, repeated for ever.
         q_stage = type(h)(0.0)
     return h_stage, q_stage, drive
 

@@ -52,6 +52,26 @@ def max_batch_size(n_cells: int, precision: str = "float32", device: str | None 
     return max(1, min(cap, int(fraction * free_device_bytes(device) // per)))
 
 
+def host_bytes_per_member(n_cells: int, precision: str = "float32", n_snapshots: int = 0) -> int:
+    """Host bytes one member of a solve needs: its initial state, grid and deposit copies
+    (float64) and its snapshot profiles."""
+    itemsize = 4 if precision == "float32" else 8
+    return int(n_cells * (8 * HOST_ARRAYS_PER_CELL + 2 * itemsize * n_snapshots))
+
+
+def max_task_members(n_cells: int, precision: str = "float32", device: str | None = None,
+                     fraction: float = 0.5, n_snapshots: int = 0, n_workers: int = 1,
+                     kernel_shape: str = "cell", cap: int = 1 << 20) -> int:
+    """Members one ensemble task may solve together (several batches at once, on CUDA): at
+    most ``fraction`` of the device's free memory (as max_batch_size) and, with ``n_workers``
+    tasks at a time on this host, their share of ``fraction`` of its available memory."""
+    on_device = bytes_per_member(n_cells, precision, n_snapshots, kernel_shape)
+    by_device = int(fraction * free_device_bytes(device) // on_device)
+    by_host = int(fraction * available_host_bytes() / max(n_workers, 1)
+                  // max(host_bytes_per_member(n_cells, precision, n_snapshots), 1))
+    return max(1, min(cap, by_device, by_host))
+
+
 # --------------------------------------------------------------------------- resource bounds
 # (issue 19: a request that cannot fit is refused before anything is allocated)
 

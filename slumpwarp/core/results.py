@@ -234,33 +234,45 @@ def mass_quantile_position(h: np.ndarray, dx: float, fraction: float) -> np.ndar
 # --------------------------------------------------------------------------- from a solver's state
 
 
-def assemble_result(solver) -> SolveResult:
-    """The SolveResult of a SlumpSolver's current device state (one copy to the host)."""
+def _host(array, rows: slice | None, copy: bool = True) -> np.ndarray:
+    """A device array (its members ``rows``, or all) on the host; ``copy=False`` where the
+    caller converts it anyway (on the CPU device it is otherwise a view of the solver's)."""
+    a = (array if rows is None else array[rows]).numpy()
+    return a.copy() if copy else a
+
+
+def assemble_result(solver, rows: slice | None = None) -> SolveResult:
+    """The SolveResult of a SlumpSolver's current device state (one copy to the host) for
+    the members ``rows`` (a slice; None: every member). Every diagnostic is computed member
+    by member, so a slice's result is bitwise that slice of the whole one's."""
     ms, num = solver.member_state, solver.numerics
+    rows = slice(0, solver.members.n_members) if rows is None else rows
     dx = num.dx
-    h = solver.h.numpy().astype(np.float64)
-    status = ms.status.numpy().copy()
-    reason = ms.reason.numpy().copy()
-    mass_out = ms.mass_out.numpy()
-    inside = np.arange(h.shape[1])[None, :] < solver.n_cells[:, None]
+    h = _host(solver.h, rows, copy=False).astype(np.float64)
+    status = _host(ms.status, rows)
+    reason = _host(ms.reason, rows)
+    mass_out = _host(ms.mass_out, rows)
+    lock_mass = solver.lock_mass[rows]
+    inside = np.arange(h.shape[1])[None, :] < solver.n_cells[rows, None]
     h_inside = np.where(inside, h, 0.0)
     mass_in = layer_mass(h_inside, solver.cell_volume, dx)
-    mass_left = mass_out / solver.lock_mass
+    mass_left = mass_out / lock_mass
     partly = (status == Status.ARRESTED) & (mass_left > 1e-9)
     status[partly] = Status.LEFT_CHUTE
     reason[partly] = Reason.PART_OF_MASS_LEFT
-    wall_moved = np.isfinite(ms.t_wall_arrest.numpy()) | (ms.wall_moving.numpy() == 1)
+    t_wall_arrest = _host(ms.t_wall_arrest, rows)
+    wall_moved = np.isfinite(t_wall_arrest) | (_host(ms.wall_moving, rows) == 1)
     runout = threshold_runout(h_inside, dx, num.runout_threshold)
     return SolveResult(
-        eps3=solver.members.eps3.copy(),
+        eps3=solver.members.eps3[rows].copy(),
         h_inf=wall_depth(h, wall_moved, num.geometry),
         runout=runout,
         runout_mass99=mass_quantile_position(h_inside * solver.cell_volume, dx, 0.99),
-        t_wall_arrest=ms.t_wall_arrest.numpy().copy(),
-        t_stop=ms.t_stop.numpy().copy(),
-        mass_error=(mass_in + mass_out - solver.lock_mass) / solver.lock_mass,
+        t_wall_arrest=t_wall_arrest,
+        t_stop=_host(ms.t_stop, rows),
+        mass_error=(mass_in + mass_out - lock_mass) / lock_mass,
         mass_left=mass_left,
-        steps=ms.step.numpy().copy(),
+        steps=_host(ms.step, rows),
         status=status,
         reason=reason,
         x=solver.x.copy(),
@@ -269,47 +281,48 @@ def assemble_result(solver) -> SolveResult:
         device=solver.device,
         runout_threshold=num.runout_threshold,
         geometry=num.geometry,
-        snapshots=assemble_snapshots(solver, status, h, inside),
+        snapshots=assemble_snapshots(solver, status, h, inside, rows),
         friction_law=solver.rheology.law,
         shape_factor=float(solver.rheology.shape_factor),
-        **refailure_results(ms, dx, solver.x, num.runout_threshold, runout, h_inside),
+        **refailure_results(ms, dx, solver.x, num.runout_threshold, runout, h_inside, rows),
     )
 
 
 def refailure_results(ms, dx: float, x: np.ndarray, threshold: float, runout: np.ndarray,
-                      h_inside: np.ndarray) -> dict:
+                      h_inside: np.ndarray, rows: slice | None = None) -> dict:
     """Refailure events, the front's first arrest and interior maxima of the deposit, from the
-    member struct ``ms`` (SolveResult's refailure fields)."""
-    count = ms.refailure_count.numpy().copy()
+    member struct ``ms`` (SolveResult's refailure fields; of the members ``rows``, or all)."""
+    count = _host(ms.refailure_count, rows)
     refailed = count > 0
-    start = ms.refailure_start_cell.numpy()
-    lo, hi = ms.refailure_min_cell.numpy(), ms.refailure_max_cell.numpy()
-    front = ms.front_arrest_cell.numpy()
+    start = _host(ms.refailure_start_cell, rows)
+    lo, hi = _host(ms.refailure_min_cell, rows), _host(ms.refailure_max_cell, rows)
+    front = _host(ms.front_arrest_cell, rows)
     first = np.where(front >= 0, (front + 1) * dx, np.nan)
     peak_x, peak_rise = deposit_interior_maximum(h_inside, x, threshold)
     return dict(
         refailure_count=count,
-        surge_count=ms.surge_count.numpy().copy(),
-        t_refailure=ms.t_refailure.numpy().copy(),
+        surge_count=_host(ms.surge_count, rows),
+        t_refailure=_host(ms.t_refailure, rows),
         x_refailure=np.where(refailed, (start + 0.5) * dx, np.nan),
         refailure_x_min=np.where(refailed, lo * dx, np.nan),
         refailure_x_max=np.where(refailed, (hi + 1) * dx, np.nan),
-        t_refailure_end=ms.t_refailure_end.numpy().copy(),
+        t_refailure_end=_host(ms.t_refailure_end, rows),
         runout_first_arrest=first,
-        t_first_arrest=ms.t_front_arrest.numpy().copy(),
+        t_first_arrest=_host(ms.t_front_arrest, rows),
         runout_extension=runout - first,
         deposit_peak_x=peak_x,
         deposit_peak_rise=peak_rise,
     )
 
 
-def assemble_snapshots(solver, status, h_final, inside) -> "Snapshots | None":
-    """The solver's snapshot buffers as Snapshots (None without snapshot times)."""
+def assemble_snapshots(solver, status, h_final, inside, rows: slice | None = None) -> "Snapshots | None":
+    """The solver's snapshot buffers as Snapshots (None without snapshot times), of the
+    members ``rows`` (or all; ``status``, ``h_final`` and ``inside`` are theirs)."""
     times = solver.snapshot_times
     if times.size == 0:
         return None
-    h = solver.snapshot_h.numpy().astype(np.float64)
-    q = solver.snapshot_q.numpy().astype(np.float64)
+    h = _host(solver.snapshot_h, rows, copy=False).astype(np.float64)
+    q = _host(solver.snapshot_q, rows, copy=False).astype(np.float64)
     # a member that arrested before a snapshot time is at rest there: its final state
     arrested = np.isin(status, (Status.ARRESTED, Status.LEFT_CHUTE))
     missing = np.isnan(h[:, :, 0]) & arrested[:, None]

@@ -6,7 +6,12 @@
 
 Each member has its own CFL time step, clock and status; a finished member's
 threads return at once. The host looks at the members only every
-``Numerics.steps_per_sync`` steps (on CUDA those steps replay a recorded graph).
+``Numerics.steps_per_sync`` steps (on CUDA those steps replay a recorded graph). The
+"cell" and "cell_split" shapes launch only the members in ``SlumpSolver.active``: at a
+sync where at most ``compact_at`` of the launched members still run, the stopped ones are
+dropped from the launch (and the graph recorded again), so a batch costs about the steps
+of its slowest member, not its size times them. ``run_together`` runs several solvers
+(the solves of one ensemble task) side by side.
 
 ``SlumpSolver`` lives here; its parts in their own modules, every name re-exported here:
 devices in ``device``, the builders of the state in ``state``, the results and their
@@ -34,11 +39,24 @@ from .state import (InitialState, SnapshotBuffers, _device_array, _f64, _i32,  #
                     snapshot_fields)
 from .status import Reason, Status
 
-__all__ = ["Reason", "SlumpSolver", "Snapshots", "SolveResult", "Status", "InitialState",
+__all__ = ["COMPACT_AT", "Reason", "SlumpSolver", "Snapshots", "SolveResult", "Status", "InitialState",
            "add_bed_fields", "add_refailure_fields", "add_snapshot_fields", "build_initial_state",
            "build_member_struct", "build_step_constants", "cell_volumes",
            "deposit_interior_maximum", "init_warp", "layer_mass", "mass_quantile_position",
-           "resolve_device", "solve", "threshold_runout", "wall_depth", "warp_dtype"]
+           "resolve_device", "run_together", "should_compact", "solve", "threshold_runout",
+           "wall_depth", "warp_dtype"]
+
+#: a sync compacts the launch once at most this fraction of its members still runs: at most
+#: log2(members) recompactions (each a host-to-device copy and a graph recorded again), each
+#: at least halving the threads launched every step
+COMPACT_AT = 0.5
+
+
+def should_compact(n_running: int, n_launched: int, compact_at: float = COMPACT_AT) -> bool:
+    """Drop the stopped members from a launch of ``n_launched`` rows, ``n_running`` of them
+    still running? Yes once at most ``compact_at`` of them run (none running: the solve is
+    over, nothing to launch); ``compact_at`` = 0 never compacts."""
+    return 0 < n_running < n_launched and n_running <= compact_at * n_launched
 
 
 class SlumpSolver:
@@ -57,13 +75,16 @@ class SlumpSolver:
     bed-friction fields and slip events (BedFriction), drawn on the device.
     ``initial_deposit``: the initial wet cells are a deposit that has come to rest (their
     later motion is a refailure), not a lock that has yet to fail.
+    ``compact_at``: the "cell" and "cell_split" shapes drop stopped members from the launch
+    at a sync where at most this fraction of the launched members runs (should_compact; 0:
+    never); ``recompactions`` counts the times. No result depends on it.
     """
 
     def __init__(self, members: MemberParameters, numerics: Numerics = Numerics(),
                  device: str | None = None, initial_depth=None, initial_discharge=None,
                  snapshot_times=None, rheology: Rheology | None = None,
                  closure: ClosureParameters | None = None, bed: BedFriction | None = None,
-                 initial_deposit: bool = False):
+                 initial_deposit: bool = False, compact_at: float = COMPACT_AT):
         init_warp()
         self.rheology = Rheology() if rheology is None else rheology
         self.closure = (ClosureParameters() if closure is None else closure).for_members(members.n_members)
@@ -86,7 +107,10 @@ class SlumpSolver:
         state = build_initial_state(members, numerics, initial_depth, initial_discharge, collapsing)
         self._allocate_cells(state)
         self._build_member_state(state, collapsing, initial_deposit, snapshot_times)
+        self.compact_at = float(compact_at)
+        self.recompactions = 0
         self._graph = None
+        self._launch_members(np.arange(members.n_members))
 
     def _allocate_cells(self, state: InitialState) -> None:
         """The grid, the (member, cell) state and the stage (and, for "cell_split", flux) arrays."""
@@ -119,38 +143,65 @@ class SlumpSolver:
         self.constants = build_step_constants(numerics, self.rheology, self.bed,
                                               self.snapshot_times, self.n_slip_events, d)
 
+    # ------------------------------------------------------------------ the launched members
+
+    def _launch_members(self, rows: np.ndarray) -> None:
+        """Launch rows = these members (cell shapes); a recorded graph has the old dims."""
+        self.active = _i32(rows, self.device)
+        self._graph = None
+
+    @property
+    def n_launched(self) -> int:
+        """Members the cell shapes launch each step (all of them for the member shape)."""
+        return self.active.shape[0]
+
+    def compact(self, running: np.ndarray) -> None:
+        """Launch only the members ``running`` (indices, ascending) from now on."""
+        self._launch_members(running)
+        self.recompactions += 1
+
+    def sync(self) -> np.ndarray:
+        """Every member's status (one copy to the host, which waits for the queued steps);
+        the cell shapes' launch compacted where should_compact says so."""
+        status = self.member_state.status.numpy().copy()
+        if self.kernel_shape != "member":
+            running = np.flatnonzero(status == Status.RUNNING)
+            if should_compact(running.size, self.n_launched, self.compact_at):
+                self.compact(running)
+        return status
+
     # ------------------------------------------------------------------ stepping
 
     def _launch_cell_step(self) -> None:
-        n, n_max = self.h.shape
-        ms, c, d = self.member_state, self.constants, self.device
+        n, n_max = self.n_launched, self.h.shape[1]
+        ms, c, d, rows = self.member_state, self.constants, self.device, self.active
         self._launch_snapshot_copy(kernels.snapshot_start_kernel)
         if self.kernel_shape == "cell":
-            stage = [self.h, self.q, self.h_stage, self.q_stage, self.drive_stage, ms, c]
+            stage = [rows, self.h, self.q, self.h_stage, self.q_stage, self.drive_stage, ms, c]
             wp.launch(kernels.fused_stage_one_kernel, dim=(n, n_max), inputs=stage, device=d)
             wp.launch(kernels.fused_stage_two_kernel, dim=(n, n_max), inputs=stage, device=d)
-            wp.launch(kernels.finish_step_kernel, dim=n, inputs=[ms, c], device=d)
+            wp.launch(kernels.finish_step_kernel, dim=n, inputs=[rows, ms, c], device=d)
             self._launch_snapshot_copy(kernels.snapshot_kernel)
             return
         for h, q in ((self.h, self.q), (self.h_stage, self.q_stage)):
             wp.launch(kernels.interface_flux_kernel, dim=(n, n_max + 1),
-                      inputs=[h, q, self.f_mass, self.f_mom, ms, c], device=d)
+                      inputs=[rows, h, q, self.f_mass, self.f_mom, ms, c], device=d)
             if h is self.h:
                 wp.launch(kernels.stage_one_kernel, dim=(n, n_max),
-                          inputs=[self.h, self.q, self.f_mass, self.f_mom, self.h_stage,
+                          inputs=[rows, self.h, self.q, self.f_mass, self.f_mom, self.h_stage,
                                   self.q_stage, self.drive_stage, ms, c], device=d)
         wp.launch(kernels.stage_two_kernel, dim=(n, n_max),
-                  inputs=[self.h, self.q, self.h_stage, self.q_stage, self.drive_stage, self.f_mass,
-                          self.f_mom, ms, c], device=d)
-        wp.launch(kernels.finish_step_kernel, dim=n, inputs=[ms, c], device=d)
+                  inputs=[rows, self.h, self.q, self.h_stage, self.q_stage, self.drive_stage,
+                          self.f_mass, self.f_mom, ms, c], device=d)
+        wp.launch(kernels.finish_step_kernel, dim=n, inputs=[rows, ms, c], device=d)
         self._launch_snapshot_copy(kernels.snapshot_kernel)
 
     def _launch_snapshot_copy(self, kernel) -> None:
         """snapshot_start_kernel before a step, snapshot_kernel after it (with snapshots)."""
         if self.constants.n_snapshots:
-            wp.launch(kernel, dim=self.h.shape,
-                      inputs=[self.h, self.q, self.snapshot_h, self.snapshot_q, self.member_state,
-                              self.constants], device=self.device)
+            wp.launch(kernel, dim=(self.n_launched, self.h.shape[1]),
+                      inputs=[self.active, self.h, self.q, self.snapshot_h, self.snapshot_q,
+                              self.member_state, self.constants], device=self.device)
 
     def advance(self, n_steps: int) -> None:
         """Queue up to n_steps steps for every running member (no host synchronisation)."""
@@ -182,7 +233,7 @@ class SlumpSolver:
         """Advance until every member has stopped; ``progress(n_finished, n_members)``."""
         n = self.members.n_members
         while True:
-            running = self.n_running()
+            running = int(np.count_nonzero(self.sync() == Status.RUNNING))
             if progress is not None:
                 progress(n - running, n)
             if running == 0:
@@ -192,9 +243,31 @@ class SlumpSolver:
 
     # ------------------------------------------------------------------ results
 
-    def result(self) -> SolveResult:
-        """The per-member results of the current state (results.assemble_result)."""
-        return assemble_result(self)
+    def result(self, rows: slice | None = None) -> SolveResult:
+        """The per-member results of the current state (results.assemble_result), of the
+        members ``rows`` (a slice of them, e.g. one ensemble batch's) or of all."""
+        return assemble_result(self, rows)
+
+
+def run_together(solvers: list[SlumpSolver],
+                 on_sync: Callable[[list[np.ndarray]], Callable[[], None] | None] | None = None) -> None:
+    """Advance several solvers until every member of each has stopped (the solves of one
+    ensemble task: their kernels queue one after another on the device, so the task costs
+    about the steps of its slowest member, not the sum over its solves).
+
+    ``on_sync(statuses)``: at each sync, each solver's statuses (after its compaction); it
+    may read the results of stopped members there and return a callable, run once the next
+    steps are queued (host work, such as writing those results, that overlaps the device's)."""
+    while True:
+        statuses = [s.sync() for s in solvers]
+        later = on_sync(statuses) if on_sync is not None else None
+        for s, status in zip(solvers, statuses):
+            if np.any(status == Status.RUNNING):
+                s.advance(s.numerics.steps_per_sync)
+        if later is not None:
+            later()
+        if not any(np.any(status == Status.RUNNING) for status in statuses):
+            return
 
 
 def solve(members: MemberParameters, numerics: Numerics = Numerics(), device: str | None = None,

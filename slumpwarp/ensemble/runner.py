@@ -1,4 +1,5 @@
-"""Run an ensemble into its zarr store through dask.distributed, one task per batch.
+"""Run an ensemble into its zarr store through dask.distributed: one task per batch on CPU,
+on CUDA one task per group of batches that fit the device together.
 
     summary = run_ensemble("ensembles/quickstart.toml", "quickstart.zarr", device="cpu")
     ds = storage.open_results("quickstart.zarr")
@@ -6,9 +7,14 @@
 The main process validates the spec, samples every member's inputs and writes
 them (with the metadata template) before any solving, then warms the Warp
 kernel cache so workers load compiled kernels instead of compiling each. Each
-task reads its members' inputs from the store, solves them, writes its own
-chunks and finally its completion flag, so memory is bounded by one batch per
-worker and an interrupted run resumes with only the missing batches.
+task reads its members' inputs from the store, solves them, and writes each
+batch's chunks and finally its completion flag as soon as that batch's members
+have all stopped, so memory is bounded by one task per worker and an
+interrupted run resumes with only the missing batches. On CPU a task is one
+batch (many small tasks balance the cores); on CUDA a task solves as many
+batches as fit the device at once (``plan_tasks``): the solver drops stopped
+members from its launches, so the task costs about the steps of its slowest
+member instead of the sum of its batches' slowest.
 
 By default a LocalCluster is started: one worker process per core on CPU
 (``threads_per_worker=1``; Warp's CPU backend is single-threaded) or one per
@@ -27,6 +33,7 @@ import time
 import warnings
 from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
+from functools import partial
 from pathlib import Path
 from typing import Callable, Literal
 
@@ -34,7 +41,7 @@ import numpy as np
 
 from ..core import memory
 from ..core.parameters import MemberParameters, ParameterError  # ParameterError: re-exported for the CLI
-from ..core.solver import Reason, SolveResult, Status, resolve_device, solve
+from ..core.solver import Reason, SlumpSolver, SolveResult, Status, resolve_device, run_together, solve
 from . import cost, storage, store_lock, verify
 from .sampling import friction_warnings, sample_members, solve_group_keys, solve_inputs
 from .spec import AUTO_BATCH, EnsembleSpec, load_spec, parse_spec
@@ -66,13 +73,14 @@ class RunSummary:
 
 
 def run_batch(store_path: str, batch: int, device: str) -> dict:
-    """Solve one batch and write it: results, deposit, snapshots, digest, then (last) its flag.
+    """Solve one batch and write it: results, deposit, snapshots, digest, then (last) its flag
+    (a CPU task: :func:`run_task`).
 
     A batch is solved as one solve per group of members sharing a closure variant, a bed
-    covariance and whether they record snapshots (:func:`solve_groups`): only members that
-    record snapshots carry the snapshot buffers (snapshots are interpolated inside steps and
-    change no result), and a solve shares one Rheology. Members are independent in the solver, so the split never changes a
-    member's result."""
+    covariance and whether they record snapshots (:func:`solve_groups`), one after another:
+    only members that record snapshots carry the snapshot buffers (snapshots are interpolated
+    inside steps and change no result), and a solve shares one Rheology. Members are
+    independent in the solver, so the split never changes a member's result."""
     t0 = time.perf_counter()
     root = storage.reopen(store_path)
     spec = storage.spec_of(root)
@@ -90,16 +98,179 @@ def run_batch(store_path: str, batch: int, device: str) -> dict:
                                     **solver_in.kwargs(), **extra)))
     result = parts[0][1] if len(parts) == 1 else _merge(parts, n)
     storage.write_batch(root, batch, result, inputs, np.flatnonzero(wants))
+    return _batch_info(batch, rows, result, time.perf_counter() - t0)
+
+
+def run_task(store_path: str, batches: list[int], device: str, report=None) -> list[dict]:
+    """One task of a run (a dask task, or a step of a run without dask): the batches not yet
+    flagged done among ``batches`` (a batch already done, in a task retried after its worker
+    died, is reported as skipped). A CPU task of one batch is :func:`run_batch`; on CUDA, or
+    with several batches, they are solved together and written as they finish
+    (:func:`run_batches`). ``report(info)`` after each batch (default: an event for the
+    client on a dask worker, for the progress bar)."""
+    report = _report_to_client if report is None else report
+    root = storage.reopen(store_path)
+    done = storage.done_batches(root)
+    infos = [_skipped_info(root, b) for b in batches if done[b]]
+    for info in infos:
+        report(info)
+    todo = [b for b in batches if not done[b]]
+    if len(todo) == 1 and not device.startswith("cuda"):
+        infos.append(run_batch(store_path, todo[0], device))
+        report(infos[-1])
+    elif todo:
+        infos += run_batches(store_path, todo, device, report)
+    return infos
+
+
+def run_batches(store_path: str, batches: list[int], device: str, report=None) -> list[dict]:
+    """Solve several batches together, writing each as soon as all its members have stopped:
+    results, deposit, snapshots, digest, then (last) its flag. Returns one info per batch,
+    in the order written; ``report(info)`` is called after each write.
+
+    The members of all the batches are split into solves by :func:`solve_groups` (closure
+    variant, bed covariance, snapshots), as :func:`run_batch` splits one batch, and the
+    solves run side by side (core.solver.run_together), so the task costs about the steps
+    of its slowest member. Members are independent in the solver, so neither the split nor
+    the batches solved together ever change a member's result."""
+    t0 = time.perf_counter()
+    root = storage.reopen(store_path)
+    spec = storage.spec_of(root)
+    task = _TaskMembers.read(root, batches)
+    dev = _worker_device(device)
+    solves = [_GroupSolve(picked, _group_solver(spec, task, picked, snapshots, dev))
+              for picked, snapshots in solve_groups(spec, task.inputs, task.wants)]
+    writer = _BatchWriter(root, task, solves, t0, report)
+    run_together([g.solver for g in solves], writer.on_sync)
+    return writer.infos
+
+
+@dataclass
+class _TaskMembers:
+    """The members of the batches a task solves: each batch's rows of the store and inputs
+    (as read, for its digest), and all of them concatenated in batch order (the task's
+    positions); ``offsets[j]``: the first position of batch j (the total at the end)."""
+
+    batches: list[int]
+    rows: list[slice]
+    batch_inputs: list[dict]
+    inputs: dict
+    member_index: np.ndarray
+    wants: np.ndarray  # records snapshots
+    offsets: np.ndarray
+
+    @classmethod
+    def read(cls, root, batches) -> "_TaskMembers":
+        rows = [storage.batch_slice(root, b) for b in batches]
+        batch_inputs = [storage.read_inputs(root, r) for r in rows]
+        inputs = {k: np.concatenate([part[k] for part in batch_inputs]) for k in batch_inputs[0]}
+        offsets = np.cumsum([0] + [r.stop - r.start for r in rows])
+        wants = (inputs["has_snapshots"].astype(bool) if "has_snapshots" in inputs
+                 else np.zeros(int(offsets[-1]), bool))
+        index = np.concatenate([np.arange(r.start, r.stop) for r in rows])
+        return cls(list(batches), rows, batch_inputs, inputs, index, wants, offsets)
+
+    def batch_positions(self, j: int, positions: np.ndarray) -> tuple[int, int]:
+        """The range [lo, hi) of the sorted task ``positions`` that falls in batch j."""
+        lo, hi = np.searchsorted(positions, self.offsets[j:j + 2])
+        return int(lo), int(hi)
+
+
+@dataclass
+class _GroupSolve:
+    """One solve of a task: its members' task positions (sorted) and its solver."""
+
+    positions: np.ndarray
+    solver: SlumpSolver
+
+
+def _group_solver(spec: EnsembleSpec, task: _TaskMembers, picked: np.ndarray, snapshots: bool,
+                  device: str) -> SlumpSolver:
+    part = {k: v[picked] for k, v in task.inputs.items()}
+    solver_in = solve_inputs(spec, part, task.member_index[picked], t_max=spec.numerics.numerics.t_max)
+    extra = {"snapshot_times": spec.snapshots.times} if snapshots else {}
+    return SlumpSolver(solver_in.members, spec.numerics.numerics, device, **solver_in.kwargs(), **extra)
+
+
+class _BatchWriter:
+    """run_together's ``on_sync`` for a task: a batch whose members have all stopped, in every
+    solve, has its results read at that sync and is written (storage.write_batch) while the
+    next steps run; ``infos``: one per batch written."""
+
+    def __init__(self, root, task: _TaskMembers, solves: list[_GroupSolve], t0: float, report):
+        self.root, self.task, self.solves, self.t0, self.report = root, task, solves, t0, report
+        self.pending = list(range(len(task.batches)))
+        self.infos: list[dict] = []
+
+    def on_sync(self, statuses: list[np.ndarray]):
+        ready = [j for j in self.pending if self._stopped(j, statuses)]
+        if not ready:
+            return None
+        self.pending = [j for j in self.pending if j not in ready]
+        results = [(j, self._result(j)) for j in ready]
+        return lambda: self._write(results)
+
+    def _stopped(self, j: int, statuses: list[np.ndarray]) -> bool:
+        for g, status in zip(self.solves, statuses):
+            lo, hi = self.task.batch_positions(j, g.positions)
+            if np.any(status[lo:hi] == Status.RUNNING):
+                return False
+        return True
+
+    def _result(self, j: int) -> SolveResult:
+        """Batch j's result from the rows of every solve that holds some of its members."""
+        parts = []
+        for g in self.solves:
+            lo, hi = self.task.batch_positions(j, g.positions)
+            if hi > lo:
+                parts.append((g.positions[lo:hi] - self.task.offsets[j], g.solver.result(slice(lo, hi))))
+        n = int(self.task.offsets[j + 1] - self.task.offsets[j])
+        return parts[0][1] if len(parts) == 1 else _merge(parts, n)
+
+    def _write(self, results: list[tuple[int, SolveResult]]) -> None:
+        task = self.task
+        for j, result in results:
+            wants = task.wants[task.offsets[j]:task.offsets[j + 1]]
+            storage.write_batch(self.root, task.batches[j], result, task.batch_inputs[j], np.flatnonzero(wants))
+            info = _batch_info(task.batches[j], task.rows[j], result, time.perf_counter() - self.t0)
+            self.infos.append(info)
+            if self.report is not None:
+                self.report(info)
+
+
+def _batch_info(batch: int, rows: slice, result: SolveResult, seconds: float) -> dict:
+    """What a task reports of a batch it wrote (the progress line, failed members)."""
     status = np.asarray(result.status)
-    return {"batch": batch, "members": n, "seconds": time.perf_counter() - t0,
+    return {"batch": batch, "members": rows.stop - rows.start, "seconds": seconds,
             "worker": _worker_address(), "status": np.bincount(status, minlength=len(Status)).tolist(),
             "failed": [(int(rows.start + k), Reason(int(result.reason[k])).name.lower())
                        for k in np.flatnonzero(status == Status.FAILED)]}
 
 
+def _skipped_info(root, batch: int) -> dict:
+    """The info of a batch a task found done already (counted, not solved again)."""
+    rows = storage.batch_slice(root, batch)
+    return {"batch": batch, "members": rows.stop - rows.start, "seconds": 0.0, "worker": _worker_address(),
+            "status": [], "failed": [], "skipped": True}
+
+
+#: the dask event topic of a batch written (a worker's message to the client's progress bar)
+BATCH_TOPIC = "slumpwarp-batch"
+
+
+def _report_to_client(info: dict) -> None:
+    """On a dask worker: the batch's info as an event for the client; elsewhere nothing."""
+    try:
+        from distributed import get_worker
+        get_worker().log_event(BATCH_TOPIC, info)
+    except (ImportError, ValueError):
+        pass
+
+
 def solve_groups(spec: EnsembleSpec, inputs: dict, wants: np.ndarray) -> list[tuple[np.ndarray, bool]]:
-    """The solves of one batch: (positions in the batch, record snapshots), one per distinct
-    (variant, bed covariance, snapshots) in batch order of first appearance."""
+    """The solves of a task's members (one batch's or several's, ``inputs`` concatenated):
+    (positions, ascending, record snapshots), one per distinct (variant, bed covariance,
+    snapshots) in order of first appearance."""
     keys = solve_group_keys(spec, inputs) * 2 + wants.astype(np.int64)
     _, first = np.unique(keys, return_index=True)
     return [(np.flatnonzero(keys == keys[i]), bool(wants[i])) for i in sorted(first)]
@@ -226,7 +397,9 @@ def _as_spec(spec_or_path) -> EnsembleSpec:
 def auto_batch_size(spec, store_path, sample, device: str, workers: int | None, overwrite: bool) -> int:
     """``batch_size = "auto"``: the batch size of the store being resumed; for a new store the
     largest batch that uses at most half the device's free memory, capped so one deposit chunk
-    stays under ~256 MB and so every worker gets at least four batches (load balance)."""
+    stays under ~256 MB and so that every worker gets batches: at least four each on CPU
+    (load balance over the cores), one each on CUDA (a GPU worker solves all the batches that
+    fit together, so there the batch is the unit of storage and resume, not of work)."""
     existing = storage.existing_batch_size(store_path, spec) if not overwrite else None
     if existing:
         return existing
@@ -237,11 +410,72 @@ def auto_batch_size(spec, store_path, sample, device: str, workers: int | None, 
     by_memory = memory.max_batch_size(n_x, num.precision, device, n_snapshots=n_snap)
     itemsize = 4 if num.precision == "float32" else 8
     by_chunk = max(1, (256 << 20) // (n_x * itemsize))
-    n_workers = 1 if workers == 0 else (workers or default_workers("cuda" if device.startswith("cuda") else "cpu"))
-    by_balance = max(1, -(-spec.n_members // (4 * n_workers)))
+    on_cuda = device.startswith("cuda")
+    n_workers = 1 if workers == 0 else (workers or default_workers("cuda" if on_cuda else "cpu"))
+    per_worker = 1 if on_cuda else 4
+    by_balance = max(1, -(-spec.n_members // (per_worker * n_workers)))
     size = int(min(by_memory, by_chunk, by_balance))
     log.info("batch_size auto: %d (memory %d, chunk %d, balance %d)", size, by_memory, by_chunk, by_balance)
     return size
+
+
+# --------------------------------------------------------------------------- tasks
+
+
+def plan_tasks(spec: EnsembleSpec, root, todo: list[int], device: str, n_workers: int) -> list[list[int]]:
+    """The batches of each task: one batch a task on CPU (the tasks balance the cores); on
+    CUDA as many batches a task as fit the device together (memory.max_task_members), the
+    batches ordered by the expected cost of their most expensive member (:func:`group_batches`)."""
+    if not device.startswith("cuda") or len(todo) <= 1:
+        return [[b] for b in todo]
+    num = spec.numerics.numerics
+    n_snap = 0 if spec.snapshots is None else len(spec.snapshots.times)
+    n_x = storage.store_grid(root, spec).n_x
+    fit = memory.max_task_members(n_x, num.precision, device, n_snapshots=n_snap, n_workers=n_workers,
+                                  kernel_shape="cell_split" if num.kernel_shape == "cell_split" else "cell")
+    tasks = group_batches(todo, batch_tails(root, spec)[todo], max(1, fit // spec.batch_size), n_workers)
+    log.info("%d batches in %d task%s (up to %d members solved together)", len(todo), len(tasks),
+             "s" if len(tasks) != 1 else "", fit)
+    return tasks
+
+
+def group_batches(todo: list[int], tails, per_task: int, n_workers: int) -> list[list[int]]:
+    """Batches into tasks of at most ``per_task`` batches, in order of ``tails`` (the cost of
+    each batch's most expensive member: a task costs about that of its slowest member),
+    highest first. When one round of tasks (at most one per worker) holds them all, the
+    batches are dealt out so that every worker's task costs about the same; otherwise they
+    go in runs, so that each task's members cost alike and the costly tasks start first."""
+    order = [todo[i] for i in np.argsort(-np.asarray(tails, dtype=float), kind="stable")]
+    n_tasks = max(min(n_workers, len(order)), -(-len(order) // per_task))
+    if n_tasks <= n_workers:
+        tasks = [order[t::n_tasks] for t in range(n_tasks)]
+    else:
+        tasks = [order[i:i + per_task] for i in range(0, len(order), per_task)]
+    return [sorted(t) for t in tasks]
+
+
+def batch_tails(root, spec: EnsembleSpec) -> np.ndarray:
+    """Each batch's largest expected member cost (:mod:`.cost`); zeros where the store's
+    inputs cannot give it (the tasks then keep the batches' order)."""
+    num = spec.numerics.numerics
+    try:
+        eps3 = np.asarray(root["eps"][:], dtype=float) ** 3
+        length = np.asarray(root["chute_length"][:], float) / np.asarray(root["lock_length"][:], float)
+        t_max = None if num.t_max is None else np.full(eps3.shape, num.t_max)
+        member = cost.member_costs(eps3, length, num.cells_per_lock, num.cfl, t_max)
+        tails = np.maximum.reduceat(member, np.arange(0, member.size, spec.batch_size))
+        if tails.size == spec.n_batches:
+            return np.where(np.isfinite(tails), tails, 0.0)
+    except (KeyError, ValueError, OSError) as err:
+        log.debug("expected batch costs unavailable (%s): tasks keep the batch order", err)
+    return np.zeros(spec.n_batches)
+
+
+def task_key(batches: list[int]) -> str:
+    """The dask key of a task (unique: tasks share no batch)."""
+    if len(batches) == 1:
+        return f"batch-{batches[0]}"
+    return f"batches-{batches[0]}-and-{len(batches) - 1}-more"
 
 
 def run_ensemble(spec_or_path, store_path, *, device: str | None = "auto", workers: int | None = None,
@@ -323,16 +557,16 @@ def _run_locked(spec, store_path, device, device_kind, workers, scheduler, progr
         warm_kernel_cache(spec, device)
         members_done = int(sum(len(spec.batch_range(b)) for b in np.flatnonzero(done)))
         tracker = _Tracker(spec, members_done, progress, _batch_costs(root, spec), done)
+        plan = partial(plan_tasks, spec, root, todo, device)  # plan(n_workers): the tasks' batches
         try:
             if workers == 0 and scheduler is None:
-                for b in todo:
+                for batches in plan(1):
                     try:
-                        info = run_batch(store_path, b, device_kind)
+                        run_task(store_path, batches, device_kind, lambda info: tracker.update(info, summary))
                     except OSError as err:
                         raise storage.write_error(err, store_path) or err from None
-                    tracker.update(info, summary)
             else:
-                _run_distributed(spec, store_path, todo, device_kind, workers, scheduler, tracker, summary,
+                _run_distributed(spec, store_path, plan, device_kind, workers, scheduler, tracker, summary,
                                  cluster)
         except (KeyboardInterrupt, storage.StoreError):
             tracker.close()
@@ -517,9 +751,12 @@ def check_scheduler(address: str, timeout: float = SCHEDULER_CONNECT_TIMEOUT_S) 
         raise ParameterError(f"--scheduler {address}: no dask scheduler reachable there ({why})") from None
 
 
-def _run_distributed(spec, store_path, todo, device_kind, workers, scheduler, tracker, summary,
+def _run_distributed(spec, store_path, plan, device_kind, workers, scheduler, tracker, summary,
                      cluster_options=(None, None)) -> None:
-    from distributed import Client, as_completed
+    """The tasks of ``plan(n_workers)`` on a LocalCluster of ``workers`` (or the cluster at
+    ``scheduler``); the tracker counts each batch once, from its worker's event or its
+    task's result, whichever comes first."""
+    from distributed import Client
 
     cluster = None
     if scheduler is None:
@@ -533,25 +770,17 @@ def _run_distributed(spec, store_path, todo, device_kind, workers, scheduler, tr
         client = Client(cluster)
     else:
         client = Client(scheduler, timeout=f"{4 * SCHEDULER_CONNECT_TIMEOUT_S:g}s")
-    failures = []
-    futures = []
+        n = len(client.scheduler_info()["workers"])
+    futures = {}
+    progress = _TaskProgress(tracker, summary)
     tracker.restart_clock()  # the rate is the batches': not the cluster's start
     try:
-        # a batch on a worker that dies is retried on another (distributed.scheduler.allowed-failures)
-        futures = [client.submit(run_batch, store_path, b, device_kind, pure=False, key=f"batch-{b}")
-                   for b in todo]
-        for future in as_completed(futures):
-            if future.status == "error":
-                err = future.exception()
-                stop = storage.write_error(err, store_path)
-                if stop is not None:  # the output cannot take more: stop now, keep what is saved
-                    raise stop
-                failures.append((future.key, err))
-                log.error("%s failed: %s: %s", future.key, type(err).__name__, err)
-                continue
-            if future.status == "cancelled":
-                continue
-            tracker.update(future.result(), summary)
+        client.subscribe_topic(BATCH_TOPIC, progress.on_event)
+        tasks = plan(max(n, 1))
+        # a task on a worker that dies is retried on another (distributed.scheduler.allowed-failures)
+        futures = {client.submit(run_task, store_path, batches, device_kind, pure=False, key=task_key(batches)):
+                   batches for batches in tasks}
+        failures = _collect_tasks(futures, progress, store_path)
     except KeyboardInterrupt:
         _quiet_distributed()  # closing a cluster mid-task logs comm errors: noise after Ctrl-C
         raise
@@ -563,9 +792,68 @@ def _run_distributed(spec, store_path, todo, device_kind, workers, scheduler, tr
         if cluster is not None:
             cluster.close()
     if failures:
-        key, err = failures[0]
-        raise EnsembleRunError(f"{len(failures)} of {len(todo)} batches failed (first: {key}: "
+        key, err, _ = failures[0]
+        n_failed = sum(lost for _, _, lost in failures)
+        n_batches = sum(len(b) for b in futures.values())
+        raise EnsembleRunError(f"{n_failed} of {n_batches} batches failed (first: {key}: "
                                f"{type(err).__name__}: {err}); the others are saved, run again to retry")
+
+
+#: seconds between looks at the workers' batch events while their tasks run
+PROGRESS_POLL_S = 0.5
+
+
+def _collect_tasks(futures: dict, progress: "_TaskProgress", store_path) -> list[tuple]:
+    """Wait for every task, counting batches as their events and results arrive. Returns the
+    failures, (task key, error, batches it left unwritten); raises the storage error of an
+    output that cannot take more (what is saved stays)."""
+    from distributed import wait
+
+    failures = []
+    pending = set(futures)
+    while pending:
+        try:
+            finished, pending = wait(pending, timeout=PROGRESS_POLL_S, return_when="FIRST_COMPLETED")
+        except TimeoutError:
+            finished = set()
+        progress.drain()
+        for future in finished:
+            if future.status == "error":
+                err = future.exception()
+                stop = storage.write_error(err, store_path)
+                if stop is not None:  # the output cannot take more: stop now, keep what is saved
+                    raise stop
+                lost = sum(b not in progress.reported for b in futures[future])
+                failures.append((future.key, err, lost))
+                log.error("%s failed: %s: %s", future.key, type(err).__name__, err)
+            elif future.status != "cancelled":
+                for info in future.result():
+                    progress.add(info)
+    return failures
+
+
+class _TaskProgress:
+    """Batches done, counted once each: from the workers' events (``on_event``, called on the
+    client's thread: queued, and counted by ``drain`` on this one) and from the tasks'
+    results (``add``)."""
+
+    def __init__(self, tracker: "_Tracker", summary: RunSummary):
+        import queue
+        self.tracker, self.summary = tracker, summary
+        self.events = queue.SimpleQueue()
+        self.reported: set[int] = set()
+
+    def on_event(self, event) -> None:
+        self.events.put(event[1])
+
+    def drain(self) -> None:
+        while not self.events.empty():
+            self.add(self.events.get())
+
+    def add(self, info: dict) -> None:
+        if info["batch"] not in self.reported:
+            self.reported.add(info["batch"])
+            self.tracker.update(info, self.summary)
 
 
 def _batch_costs(root, spec: EnsembleSpec) -> np.ndarray:

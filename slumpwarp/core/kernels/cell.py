@@ -2,7 +2,13 @@
 fluxes (every interface is computed twice, by its two cells); three launches a step
 (``fused_stage_one_kernel``, ``fused_stage_two_kernel``, ``finish_step_kernel``), no host
 synchronisation, recordable in a CUDA graph. For CUDA. The cell updates and the per-member
-kernels (finish_step_kernel, snapshot_start_kernel, snapshot_kernel) serve the "cell_split" shape too."""
+kernels (finish_step_kernel, snapshot_start_kernel, snapshot_kernel) serve the "cell_split" shape too.
+
+Every kernel of these shapes takes ``active``, the members it runs: launch row k is member
+``active[k]`` (launch dim (len(active), cells) or len(active)). The solver drops stopped
+members from it (SlumpSolver.compact); a thread reads and writes only its own member's
+entries (the per-member atomics index by the member), so no result depends on the rows
+launched."""
 
 from __future__ import annotations
 
@@ -107,46 +113,57 @@ def fused_cell_stage(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
 
 
 @wp.kernel(enable_backward=False)
-def fused_stage_one_kernel(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
-                           h_stage: wp.array2d(dtype=Any), q_stage: wp.array2d(dtype=Any),
-                           drive_stage: wp.array2d(dtype=Any), members: Members, c: StepConstants):
+def fused_stage_one_kernel(active: wp.array(dtype=wp.int32), h: wp.array2d(dtype=Any),
+                           q: wp.array2d(dtype=Any), h_stage: wp.array2d(dtype=Any),
+                           q_stage: wp.array2d(dtype=Any), drive_stage: wp.array2d(dtype=Any),
+                           members: Members, c: StepConstants):
     """Stage one, each cell computing its own two interface fluxes (every interface is
     computed twice, by its two cells): no flux arrays in global memory."""
-    m, i = wp.tid()
+    k, i = wp.tid()
+    m = active[k]
     fused_cell_stage(h, q, h_stage, q_stage, drive_stage, members, c, m, i, 1)
 
 
 @wp.kernel(enable_backward=False)
-def fused_stage_two_kernel(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
-                           h_stage: wp.array2d(dtype=Any), q_stage: wp.array2d(dtype=Any),
-                           drive_stage: wp.array2d(dtype=Any), members: Members, c: StepConstants):
+def fused_stage_two_kernel(active: wp.array(dtype=wp.int32), h: wp.array2d(dtype=Any),
+                           q: wp.array2d(dtype=Any), h_stage: wp.array2d(dtype=Any),
+                           q_stage: wp.array2d(dtype=Any), drive_stage: wp.array2d(dtype=Any),
+                           members: Members, c: StepConstants):
     """Stage two, fluxes from the stage-one state; (h, q) updated in place."""
-    m, i = wp.tid()
+    k, i = wp.tid()
+    m = active[k]
     fused_cell_stage(h, q, h_stage, q_stage, drive_stage, members, c, m, i, 2)
 
 
 @wp.kernel(enable_backward=False)
-def finish_step_kernel(members: Members, c: StepConstants):
-    m = wp.tid()
+def finish_step_kernel(active: wp.array(dtype=wp.int32), members: Members, c: StepConstants):
+    """After a step: finish_member_step for each running member. A stopped member's pending
+    snapshots were completed by the snapshot_kernel of the step that stopped it: cleared
+    here, so that later steps of the launch do not blend them again (as the member shape
+    blends once; a snapshot would otherwise depend on how long the other members run)."""
+    m = active[wp.tid()]
     if members.status[m] != RUNNING:
+        members.snapshot_pending[m] = -1
         return
     finish_member_step(members, m, c)
 
 
 @wp.kernel(enable_backward=False)
-def snapshot_start_kernel(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
-                          snapshot_h: wp.array3d(dtype=Any), snapshot_q: wp.array3d(dtype=Any),
-                          members: Members, c: StepConstants):
+def snapshot_start_kernel(active: wp.array(dtype=wp.int32), h: wp.array2d(dtype=Any),
+                          q: wp.array2d(dtype=Any), snapshot_h: wp.array3d(dtype=Any),
+                          snapshot_q: wp.array3d(dtype=Any), members: Members, c: StepConstants):
     """Before a step: the profiles of members whose step passes snapshot times."""
-    m, i = wp.tid()
+    k, i = wp.tid()
+    m = active[k]
     if members.status[m] == RUNNING:
         save_snapshot_start_cell(h, q, snapshot_h, snapshot_q, members, c, m, i)
 
 
 @wp.kernel(enable_backward=False)
-def snapshot_kernel(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
-                    snapshot_h: wp.array3d(dtype=Any), snapshot_q: wp.array3d(dtype=Any),
-                    members: Members, c: StepConstants):
+def snapshot_kernel(active: wp.array(dtype=wp.int32), h: wp.array2d(dtype=Any),
+                    q: wp.array2d(dtype=Any), snapshot_h: wp.array3d(dtype=Any),
+                    snapshot_q: wp.array3d(dtype=Any), members: Members, c: StepConstants):
     """After a step: the snapshots it passed, interpolated in time inside it."""
-    m, i = wp.tid()
+    k, i = wp.tid()
+    m = active[k]
     blend_snapshot_cell(h, q, snapshot_h, snapshot_q, members, c, m, i)

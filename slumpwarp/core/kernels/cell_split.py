@@ -1,6 +1,7 @@
 """Launch shape "cell_split": as "cell", with the fluxes computed once per interface and
 stored (``interface_flux_kernel``, then ``stage_one_kernel`` / ``stage_two_kernel``); kept
-to measure what the fusion of the "cell" shape gains."""
+to measure what the fusion of the "cell" shape gains. Launch row k is member ``active[k]``,
+as in the "cell" shape."""
 
 from __future__ import annotations
 
@@ -16,11 +17,12 @@ from .structs import Members, StepConstants
 
 
 @wp.kernel(enable_backward=False)
-def interface_flux_kernel(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
-                          f_mass: wp.array2d(dtype=Any), f_mom: wp.array2d(dtype=Any),
-                          members: Members, c: StepConstants):
+def interface_flux_kernel(active: wp.array(dtype=wp.int32), h: wp.array2d(dtype=Any),
+                          q: wp.array2d(dtype=Any), f_mass: wp.array2d(dtype=Any),
+                          f_mom: wp.array2d(dtype=Any), members: Members, c: StepConstants):
     """Shape "cell_split": fluxes through every interface 0..n_active, stored."""
-    m, i = wp.tid()
+    k, i = wp.tid()
+    m = active[k]
     if members.status[m] != RUNNING or i > active_cells(members, m, c):
         return
     fm, fq = interface_flux(h, q, m, i, members.n_cells[m], type(h[m, 0])(c.h_dry),
@@ -31,11 +33,13 @@ def interface_flux_kernel(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
 
 
 @wp.kernel(enable_backward=False)
-def stage_one_kernel(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
-                     f_mass: wp.array2d(dtype=Any), f_mom: wp.array2d(dtype=Any),
-                     h_stage: wp.array2d(dtype=Any), q_stage: wp.array2d(dtype=Any),
-                     drive_stage: wp.array2d(dtype=Any), members: Members, c: StepConstants):
-    m, i = wp.tid()
+def stage_one_kernel(active: wp.array(dtype=wp.int32), h: wp.array2d(dtype=Any),
+                     q: wp.array2d(dtype=Any), f_mass: wp.array2d(dtype=Any),
+                     f_mom: wp.array2d(dtype=Any), h_stage: wp.array2d(dtype=Any),
+                     q_stage: wp.array2d(dtype=Any), drive_stage: wp.array2d(dtype=Any),
+                     members: Members, c: StepConstants):
+    k, i = wp.tid()
+    m = active[k]
     if cell_is_idle(members, c, m, i):
         return
     stage_one_cell(h, q, h_stage, q_stage, drive_stage, members, c, m, i,
@@ -43,12 +47,13 @@ def stage_one_kernel(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
 
 
 @wp.kernel(enable_backward=False)
-def stage_two_kernel(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
-                     h_stage: wp.array2d(dtype=Any), q_stage: wp.array2d(dtype=Any),
-                     drive_stage: wp.array2d(dtype=Any),
+def stage_two_kernel(active: wp.array(dtype=wp.int32), h: wp.array2d(dtype=Any),
+                     q: wp.array2d(dtype=Any), h_stage: wp.array2d(dtype=Any),
+                     q_stage: wp.array2d(dtype=Any), drive_stage: wp.array2d(dtype=Any),
                      f_mass: wp.array2d(dtype=Any), f_mom: wp.array2d(dtype=Any),
                      members: Members, c: StepConstants):
-    m, i = wp.tid()
+    k, i = wp.tid()
+    m = active[k]
     if cell_is_idle(members, c, m, i):
         return
     stage_two_cell(h, q, h_stage, q_stage, drive_stage, members, c, m, i,

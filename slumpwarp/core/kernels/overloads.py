@@ -14,25 +14,26 @@ from .structs import Members, StepConstants
 def overload_kernels() -> None:
     """Explicit float32/float64 overloads: a launch with mixed dtypes would otherwise
     create an implicit overload that fails to build and breaks the whole module."""
+    rows = wp.array(dtype=wp.int32)  # the launch's members (cell and cell_split shapes)
     for dtype in (wp.float32, wp.float64):
         a2, a3 = wp.array2d(dtype=dtype), wp.array3d(dtype=dtype)
         wp.overload(advance_members_serial, {"h": a2, "q": a2, "h_stage": a2, "q_stage": a2,
                                              "drive_stage": a2, "snapshot_h": a3, "snapshot_q": a3,
                                              "members": Members, "c": StepConstants, "n_steps": int})
         for fused in (fused_stage_one_kernel, fused_stage_two_kernel):
-            wp.overload(fused, {"h": a2, "q": a2, "h_stage": a2, "q_stage": a2,
+            wp.overload(fused, {"active": rows, "h": a2, "q": a2, "h_stage": a2, "q_stage": a2,
                                 "drive_stage": a2, "members": Members, "c": StepConstants})
-        wp.overload(interface_flux_kernel, {"h": a2, "q": a2, "f_mass": a2, "f_mom": a2,
+        wp.overload(interface_flux_kernel, {"active": rows, "h": a2, "q": a2, "f_mass": a2, "f_mom": a2,
                                             "members": Members, "c": StepConstants})
-        wp.overload(stage_one_kernel, {"h": a2, "q": a2, "f_mass": a2, "f_mom": a2,
+        wp.overload(stage_one_kernel, {"active": rows, "h": a2, "q": a2, "f_mass": a2, "f_mom": a2,
                                        "h_stage": a2, "q_stage": a2, "drive_stage": a2,
                                        "members": Members, "c": StepConstants})
-        wp.overload(stage_two_kernel, {"h": a2, "q": a2, "h_stage": a2, "q_stage": a2,
+        wp.overload(stage_two_kernel, {"active": rows, "h": a2, "q": a2, "h_stage": a2, "q_stage": a2,
                                        "drive_stage": a2,
                                        "f_mass": a2, "f_mom": a2, "members": Members,
                                        "c": StepConstants})
         for snapshot in (snapshot_start_kernel, snapshot_kernel):
-            wp.overload(snapshot, {"h": a2, "q": a2, "snapshot_h": a3, "snapshot_q": a3,
+            wp.overload(snapshot, {"active": rows, "h": a2, "q": a2, "snapshot_h": a3, "snapshot_q": a3,
                                    "members": Members, "c": StepConstants})
 
 

@@ -39,9 +39,10 @@ def assert_same_result(a, b):
             np.testing.assert_array_equal(value, getattr(b.snapshots, name), err_msg=f"snapshots.{name}")
 
 
-def run(members, shape, compact_at, steps_per_sync=8, **kwargs):
+def run(members, shape, compact_at, steps_per_sync=8, device="cpu", **kwargs):
+    """A solve of the cell shapes (on CUDA: graph replays, recorded again at each compaction)."""
     numerics = Numerics(cells_per_lock=10, kernel_shape=shape, steps_per_sync=steps_per_sync)
-    solver = SlumpSolver(members, numerics, "cpu", compact_at=compact_at, **kwargs)
+    solver = SlumpSolver(members, numerics, device, compact_at=compact_at, **kwargs)
     return solver, solver.run()
 
 
@@ -54,10 +55,10 @@ def test_compaction_rule():
 
 
 @pytest.mark.parametrize("shape", CELL_SHAPES)
-def test_compacted_launch_gives_bitwise_the_same_results(shape):
+def test_compacted_launch_gives_bitwise_the_same_results(shape, device):
     members = mixed_members()
-    plain_solver, plain = run(members, shape, compact_at=0.0)
-    compact_solver, compacted = run(members, shape, compact_at=0.5)
+    plain_solver, plain = run(members, shape, compact_at=0.0, device=device)
+    compact_solver, compacted = run(members, shape, compact_at=0.5, device=device)
     statuses = set(Status(s).name for s in plain.status)
     assert {"ARRESTED", "LEFT_CHUTE", "LIMIT_REACHED"} <= statuses, statuses
     assert plain_solver.recompactions == 0 and plain_solver.n_launched == members.n_members
@@ -65,28 +66,32 @@ def test_compacted_launch_gives_bitwise_the_same_results(shape):
     assert_same_result(plain, compacted)
 
 
-def test_forced_recompaction_at_every_stop_gives_the_same_results():
+def test_forced_recompaction_at_every_stop_gives_the_same_results(device):
     """compact_at near 1: a new launch each time a member stops (here at least twice)."""
     members = mixed_members()
-    _, plain = run(members, "cell", compact_at=0.0, steps_per_sync=4)
-    solver, forced = run(members, "cell", compact_at=0.99, steps_per_sync=4)
+    _, plain = run(members, "cell", compact_at=0.0, steps_per_sync=4, device=device)
+    solver, forced = run(members, "cell", compact_at=0.99, steps_per_sync=4, device=device)
     assert solver.recompactions >= 2, solver.recompactions
     assert solver.n_launched == 1  # the slowest member alone at the end
     assert_same_result(plain, forced)
 
 
-def test_snapshots_of_a_member_stopped_mid_launch_are_blended_once():
+def test_snapshots_of_a_member_stopped_mid_launch_are_blended_once(device):
     """A member whose last step passes a snapshot time (its time limit just after it) while
     another runs on: the snapshot is interpolated once, as the member shape does, whether the
-    stopped member stays in the launch or is compacted away."""
+    stopped member stays in the launch or is compacted away (the cell shapes blended it again
+    on every later step of the launch)."""
     slow = MemberParameters.from_eps([0.6], domain_length=8.0)
     members = MemberParameters(np.array([2.0, slow.gravity_term[0]]), np.array([0.3, slow.friction_term[0]]),
                                np.array([1.5, 8.0]), np.array([1.0, slow.t_max[0]]))
     times = [0.5, 1.0 - 1e-3, 2.0]
-    _, reference = run(members, "member", compact_at=0.0, snapshot_times=times)
+    # the shapes agree bitwise on the CPU; on CUDA to round-off (docs/performance.md), so
+    # there the uncompacted cell shape is the reference
+    shape = "member" if device == "cpu" else "cell"
+    _, reference = run(members, shape, compact_at=0.0, snapshot_times=times, device=device)
     assert reference.status[0] == Status.LIMIT_REACHED and reference.steps[1] > 2 * reference.steps[0]
     for compact_at in (0.0, 0.5):
-        _, cell = run(members, "cell", compact_at=compact_at, snapshot_times=times)
+        _, cell = run(members, "cell", compact_at=compact_at, snapshot_times=times, device=device)
         assert_same_result(reference, cell)
 
 

@@ -4,8 +4,9 @@ Used only by the benchmark (``slumpwarp bench --device cpu``) as the per-core sp
 plain compiled loop reaches; the solver never calls it. The same scheme and the same order
 of operations as ``numpy_baseline`` (so the results are bitwise equal to it, and to the
 solver on the steps workload): generalized-minmod MUSCL on h and u, HLL with dry-front
-speeds, a pressure-only flux between resting cells, the wall's extrapolated depth ghost,
-Heun stages with Coulomb friction as a bounded impulse. One member at a time; each stage
+speeds, a pressure-only flux between resting cells and no mass out of a resting cell
+beside a moving one, the wall's extrapolated depth ghost, Heun stages with Coulomb friction
+as a bounded impulse (a cell at rest at the step's start stays so through stage one). One member at a time; each stage
 one sweep over the interfaces, every face flux computed once.
 
 Every constant is passed in the state's dtype: a Python float literal would promote a
@@ -69,16 +70,38 @@ def _build():
         return h[i], q[i]
 
     @njit
+    def seen(h_mean, h_cell, half, two):
+        h_face = min(h_mean, two * h_cell)
+        return half * h_face * h_face
+
+    @njit
     def face(ha, hb, hc, hd, qb, qc, ua, ub, uc, ud, h_dry, theta, half, zero, one, two):
+        """(mass, momentum flux felt by b, by c) through the face between b and c."""
         if qb == zero and qc == zero:
-            h_face = half * (hb + hc)
-            return zero, half * h_face * h_face
+            h_mean = half * (hb + hc)
+            return zero, seen(h_mean, hb, half, two), seen(h_mean, hc, half, two)
+        if (qb == zero and hb > h_dry) or (qc == zero and hc > h_dry):
+            fm = zero
+            u_moving = ub
+            if qb == zero:
+                u_moving = uc
+                if uc < zero:
+                    fm = hc * uc
+            elif ub > zero:
+                fm = hb * ub
+            advected = fm * u_moving
+            h_mean = half * (hb + hc)
+            return fm, advected + seen(h_mean, hb, half, two), advected + seen(h_mean, hc, half, two)
         hl = hb + half * slope(hb - ha, hc - hb, theta, half, zero)
         ul = ub + half * slope(ub - ua, uc - ub, theta, half, zero)
         hr = hc - half * slope(hc - hb, hd - hc, theta, half, zero)
         ur = uc - half * slope(uc - ub, ud - uc, theta, half, zero)
+        if hb > h_dry and hl <= h_dry:
+            hl, ul = hb, ub
+        if hc > h_dry and hr <= h_dry:
+            hr, ur = hc, uc
         if hl <= h_dry and hr <= h_dry:
-            return zero, zero
+            return zero, zero, zero
         cl = np.sqrt(max(hl, zero))
         cr = np.sqrt(max(hr, zero))
         sl = min(ul - cl, ur - cr)
@@ -92,13 +115,13 @@ def _build():
         fmr = hr * ur
         fqr = hr * ur * ur + half * hr * hr
         if sl >= zero:
-            return fml, fql
+            return fml, fql, fql
         if sr <= zero:
-            return fmr, fqr
+            return fmr, fqr, fqr
         inv = one / (sr - sl)
         fm = (sr * fml - sl * fmr + sl * sr * (hr - hl)) * inv
         fq = (sr * fql - sl * fqr + sl * sr * (hr * ur - hl * ul)) * inv
-        return fm, fq
+        return fm, fq, fq
 
     @njit
     def friction(q_driven, impulse, zero):
@@ -122,21 +145,23 @@ def _build():
         u_c = velocity(h_c, q_c, h_dry, zero)
         h_d, q_d = cell(h_src, q_src, 1, n, h_dry, zero, one, two)
         u_d = velocity(h_d, q_d, h_dry, zero)
-        fm_left, fq_left = face(h_a, h_b, h_c, h_d, q_b, q_c, u_a, u_b, u_c, u_d, h_dry, theta,
-                                half, zero, one, two)
+        fm_left, fq_ghost, fq_left = face(h_a, h_b, h_c, h_d, q_b, q_c, u_a, u_b, u_c, u_d,
+                                          h_dry, theta, half, zero, one, two)
         fm_left = zero  # the back wall
         i = 0
         while i < n:
             h_e, q_e = cell(h_src, q_src, i + 2, n, h_dry, zero, one, two)
             u_e = velocity(h_e, q_e, h_dry, zero)
-            fm_right, fq_right = face(h_b, h_c, h_d, h_e, q_c, q_d, u_b, u_c, u_d, u_e, h_dry,
-                                      theta, half, zero, one, two)
+            fm_right, fq_right, fq_next = face(h_b, h_c, h_d, h_e, q_c, q_d, u_b, u_c, u_d, u_e,
+                                               h_dry, theta, half, zero, one, two)
             h_old = h[i]  # stage two writes (h, q) in place
             if first:
                 h_new = h_old - ratio * (fm_right - fm_left)
                 d = -ratio * (fq_right - fq_left) + dt * G * h_old
                 drive[i] = d
                 q_new = friction(q[i] + d, dt * F * h_old, zero)
+                if q[i] == zero and h_old > h_dry:
+                    q_new = zero  # at rest at the step's start: at rest through stage one
             else:
                 h_new = half * (h_old + h_src[i] - ratio * (fm_right - fm_left))
                 d = -ratio * (fq_right - fq_left) + dt * G * h_src[i]
@@ -146,7 +171,7 @@ def _build():
                 q_new = zero
             out_h[i] = h_new
             out_q[i] = q_new
-            fm_left, fq_left = fm_right, fq_right
+            fm_left, fq_left = fm_right, fq_next
             h_b, q_b, u_b = h_c, q_c, u_c
             h_c, q_c, u_c = h_d, q_d, u_d
             h_d, q_d, u_d = h_e, q_e, u_e

@@ -3,8 +3,9 @@
 Used only by the benchmark (``slumpwarp bench``) to time what slumpwarp is
 compared against and to check that both give the same numbers; the solver
 never calls it. Same scheme as slumpwarp.kernels: MUSCL (generalized minmod, theta) on h and u,
-HLL with dry-front speeds, a pressure-only flux between resting cells, Heun
-stages with Coulomb friction as a bounded impulse, reflecting wall, open end.
+HLL with dry-front speeds, a pressure-only flux between resting cells and no mass out of
+a resting cell beside a moving one, Heun stages with Coulomb friction as a bounded impulse
+(a cell at rest at the step's start stays so through stage one), reflecting wall, open end.
 Every member takes its own CFL step; all cells are updated every step.
 
 The functions take the array namespace ``xp`` (NumPy by default), so that
@@ -46,21 +47,22 @@ def _velocity(h, q, h_dry, xp=np):
     return xp.where(h > h_dry, q / xp.where(h > h_dry, h, 1), 0).astype(h.dtype)
 
 
-def interface_fluxes(h, q, h_dry, theta=DEFAULT_LIMITER_THETA, xp=np):
-    """Mass and momentum fluxes through the n + 1 interfaces of every member, (member, n + 1)."""
-    h_g, q_g = _with_ghosts(h, q, h_dry, xp)
-    u_g = _velocity(h_g, q_g, h_dry, xp)
-    half = h.dtype.type(0.5)
-    n = h.shape[1]
-    # interface i sits between ghosted cells b = i + 1 and c = i + 2
-    ha, hb, hc, hd = (h_g[:, k:k + n + 1] for k in range(4))
-    ua, ub, uc, ud = (u_g[:, k:k + n + 1] for k in range(4))
-    qb, qc = q_g[:, 1:n + 2], q_g[:, 2:n + 3]
-    hl = hb + half * _limited_slope(hb - ha, hc - hb, theta, xp)
-    ul = ub + half * _limited_slope(ub - ua, uc - ub, theta, xp)
-    hr = hc - half * _limited_slope(hc - hb, hd - hc, theta, xp)
-    ur = uc - half * _limited_slope(uc - ub, ud - uc, theta, xp)
-    zero = h.dtype.type(0)
+def _pressure_seen(h_mean, h_cell, xp=np):
+    """physics.pressure_seen: the mean depth's pressure, of no more than 2 h_cell."""
+    h_face = xp.minimum(h_mean, h_cell.dtype.type(2) * h_cell)
+    return h_cell.dtype.type(0.5) * h_face * h_face
+
+
+def _wet_face(h_cell, u_cell, h_face, u_face, h_dry, xp=np):
+    """scheme.wet_face_state: the cell's own state where the reconstruction dries a wet cell."""
+    own = (h_cell > h_dry) & (h_face <= h_dry)
+    return xp.where(own, h_cell, h_face), xp.where(own, u_cell, u_face)
+
+
+def _hll(hl, ul, hr, ur, h_dry, xp=np):
+    """physics.hll_flux (shape factor 1): (mass, momentum) fluxes."""
+    half = hl.dtype.type(0.5)
+    zero = hl.dtype.type(0)
     cl, cr = xp.sqrt(xp.maximum(hl, zero)), xp.sqrt(xp.maximum(hr, zero))
     sl = xp.minimum(ul - cl, ur - cr)
     sr = xp.maximum(ul + cl, ur + cr)
@@ -74,14 +76,42 @@ def interface_fluxes(h, q, h_dry, theta=DEFAULT_LIMITER_THETA, xp=np):
         fq = xp.where(sl >= 0, fql, xp.where(sr <= 0, fqr,
                                              (sr * fql - sl * fqr + sl * sr * (hr * ur - hl * ul)) * inv))
     dry = (hl <= h_dry) & (hr <= h_dry)
-    fm = xp.where(dry, zero, fm)
-    fq = xp.where(dry, zero, fq)
+    return xp.where(dry, zero, fm), xp.where(dry, zero, fq)
+
+
+def interface_fluxes(h, q, h_dry, theta=DEFAULT_LIMITER_THETA, xp=np):
+    """Fluxes through the n + 1 interfaces of every member, (member, n + 1) each: mass, the
+    momentum flux felt by the cell left of the interface, that felt by the cell right of it."""
+    h_g, q_g = _with_ghosts(h, q, h_dry, xp)
+    u_g = _velocity(h_g, q_g, h_dry, xp)
+    half = h.dtype.type(0.5)
+    zero = h.dtype.type(0)
+    n = h.shape[1]
+    # interface i sits between ghosted cells b = i + 1 and c = i + 2
+    ha, hb, hc, hd = (h_g[:, k:k + n + 1] for k in range(4))
+    ua, ub, uc, ud = (u_g[:, k:k + n + 1] for k in range(4))
+    qb, qc = q_g[:, 1:n + 2], q_g[:, 2:n + 3]
+    hl, ul = _wet_face(hb, ub, hb + half * _limited_slope(hb - ha, hc - hb, theta, xp),
+                       ub + half * _limited_slope(ub - ua, uc - ub, theta, xp), h_dry, xp)
+    hr, ur = _wet_face(hc, uc, hc - half * _limited_slope(hc - hb, hd - hc, theta, xp),
+                       uc - half * _limited_slope(uc - ub, ud - uc, theta, xp), h_dry, xp)
+    fm, fq = _hll(hl, ul, hr, ur, h_dry, xp)
+    # a resting cell (q = 0; a dry cell too) beside a resting one: pressure only; a wet resting
+    # cell beside a moving one: upwind mass into the resting cell only (physics.resting_face_flux)
+    h_mean = half * (hb + hc)
+    seen_b, seen_c = _pressure_seen(h_mean, hb, xp), _pressure_seen(h_mean, hc, xp)
     rest = (qb == 0) & (qc == 0)
-    h_face = half * (hb + hc)
+    b_rests = (qb == 0) & (hb > h_dry)
+    c_rests = (qc == 0) & (hc > h_dry)
+    mixed = ~rest & (b_rests | c_rests)
+    fm_mixed = xp.where(b_rests, xp.where(uc < 0, hc * uc, zero), xp.where(ub > 0, hb * ub, zero))
+    advected = fm_mixed * xp.where(b_rests, uc, ub)
+    fm = xp.where(rest, zero, xp.where(mixed, fm_mixed, fm))
+    fq_b = xp.where(rest, seen_b, xp.where(mixed, advected + seen_b, fq))
+    fq_c = xp.where(rest, seen_c, xp.where(mixed, advected + seen_c, fq))
     wall = xp.arange(n + 1)[None, :] == 0  # no mass through the back wall
-    fm = xp.where(rest | wall, zero, fm)
-    fq = xp.where(rest, half * h_face * h_face, fq)
-    return fm.astype(h.dtype), fq.astype(h.dtype)
+    fm = xp.where(wall, zero, fm)
+    return fm.astype(h.dtype), fq_b.astype(h.dtype), fq_c.astype(h.dtype)
 
 
 def _friction(q_driven, impulse, xp=np):
@@ -97,14 +127,15 @@ def heun_step(h, q, G, F, dx, cfl, h_dry, theta=DEFAULT_LIMITER_THETA, xp=np):
     dt64 = cfl * dx / speed
     dt = dt64.astype(h.dtype)[:, None]
     ratio = dt / dtype(dx)
-    fm, fq = interface_fluxes(h, q, h_dry, theta, xp)
+    fm, fq_b, fq_c = interface_fluxes(h, q, h_dry, theta, xp)
     h1 = h - ratio * (fm[:, 1:] - fm[:, :-1])
-    drive0 = -ratio * (fq[:, 1:] - fq[:, :-1]) + dt * G * h
+    drive0 = -ratio * (fq_b[:, 1:] - fq_c[:, :-1]) + dt * G * h
     q1 = _friction(q + drive0, dt * F * h, xp)
-    q1 = xp.where(h1 <= h_dry, 0, q1).astype(h.dtype)
-    fm, fq = interface_fluxes(h1, q1, h_dry, theta, xp)
+    held = (q == 0) & (h > h_dry)  # at rest at the step's start: at rest through stage one
+    q1 = xp.where((h1 <= h_dry) | held, 0, q1).astype(h.dtype)
+    fm, fq_b, fq_c = interface_fluxes(h1, q1, h_dry, theta, xp)
     h_new = half * (h + h1 - ratio * (fm[:, 1:] - fm[:, :-1]))
-    drive1 = -ratio * (fq[:, 1:] - fq[:, :-1]) + dt * G * h1
+    drive1 = -ratio * (fq_b[:, 1:] - fq_c[:, :-1]) + dt * G * h1
     q_new = _friction(q + half * (drive0 + drive1), dt * F * (half * (h + h1)), xp)
     q_new = xp.where(h_new <= h_dry, 0, q_new).astype(h.dtype)
     return h_new, q_new, dt64

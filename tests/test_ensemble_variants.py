@@ -192,7 +192,9 @@ def test_refailure_summary_equals_numpy(store):
     assert [(g.case, g.variant) for g in ref.groups] == [("rough", "sd"), ("rough", "mu_i"),
                                                          ("smooth, collapsing", "sd"),
                                                          ("smooth, collapsing", "mu_i")]
-    assert ref.all.refailed > 0  # the rough bed near delta refails
+    # no member of this store refails since issue 24: the rough bed's 'refailures' were HLL's
+    # drain of resting cells; issue 29 brings cases that refail by their physics
+    assert ref.all.refailed == 0
     text = format_summary(summary)
     assert "P(refail)" in text and "rough / mu_i" in text
     assert summary.to_dict()["refailure"]["all"]["members_run"] == 12

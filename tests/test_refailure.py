@@ -91,28 +91,27 @@ def test_refailure_results_agree_between_kernel_shapes():
             np.testing.assert_array_equal(getattr(out[0], name), getattr(other, name), err_msg=name)
 
 
-def test_front_first_arrest_waits_for_the_film_beyond_it():
+def test_a_resting_front_keeps_its_mass_beside_a_moving_film():
     """A deposit whose front cell is at rest next to a thin film (h < runout_threshold) that
-    keeps moving on a weak patch beyond it: HLL drains the resting front cell into the
-    moving film until it drops below the threshold. The front has not arrested while the
-    film beyond it moves, so its first arrest comes after the film stops and the runout
-    extension is not negative (before: first arrest at t = 0.77 with runout 4, final
-    runout 3.95, extension -0.05)."""
+    moves on a weak patch beyond it and drains off the chute. Before issue 24 HLL drained the
+    resting front cell into the moving film below the threshold (the runout fell from 4 to
+    3.95 after the front's first arrest); now no mass leaves a resting cell, so the front
+    cell keeps its depth bit for bit, the runout stays at the deposit's edge and the
+    extension is 0 (minmod, the limiter under which the drain was largest)."""
     h0 = np.where(X > EDGE, 5e-4, DEPOSIT)
     h0[X > 6.0] = 0.0
     weak_until = 80.0
     events = [[[0.0, weak_until, EDGE, 8.0, EPS3 + 0.5]]]  # friction below gravity beyond EDGE
     members = MemberParameters(GRAVITY, np.full(1, GRAVITY + EPS3), 8.0, 150.0)
     bed = BedFriction(std_deg=0.0, length=0.3, delta_mean_deg=20.0, scale=SCALE, events=events)
-    # minmod (theta = 1): its extra diffusion drains the front cell below the threshold here,
-    # which is the case the bookkeeping must handle (theta = 1.3 leaves 1.1e-3 in it)
     r = solve(members, Numerics(cells_per_lock=N, limiter_theta=1.0), device="cpu",
               initial_depth=h0, initial_deposit=True, bed=bed)
     front = int(EDGE * N) - 1
-    assert h0[front] > 1e-3 > r.deposit[0, front]  # the resting front cell was drained
-    assert r.runout[0] == pytest.approx(EDGE - 1.0 / N)
+    assert r.deposit[0, front] == h0[front] > 1e-3  # the resting front cell was not drained
+    assert r.deposit[0, front + 1] < 1e-3  # the film beyond it moved on
+    assert r.runout[0] == pytest.approx(EDGE)
     assert r.runout_first_arrest[0] == r.runout[0] and r.runout_extension[0] == 0.0
-    assert weak_until < r.t_first_arrest[0] <= r.t_stop[0]
+    assert r.t_first_arrest[0] <= r.t_stop[0]
 
 
 @pytest.mark.slow

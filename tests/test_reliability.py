@@ -269,8 +269,11 @@ def test_lock_refuses_a_live_run_and_takes_over_a_dead_or_reused_pid(tmp_path, c
 
 
 POISON = {17: ("t_max", 1e-3, Status.LIMIT_REACHED, Reason.TIME_LIMIT),
-          500: ("gravity_term", 1e3, Status.FAILED, Reason.NEGATIVE_DEPTH),
-          999: ("gravity_term", 1e200, Status.FAILED, Reason.NOT_FINITE)}
+          # a gravity term 1e8 times the friction's: the velocity passes the blow-up bound (since
+          # issue 24 a cell at rest stays so through a step's first stage, and the gravity terms
+          # 1e3 and 1e200 that used to drive a member to a negative or non-finite depth no
+          # longer do)
+          500: ("gravity_term", 1e8, Status.FAILED, Reason.VELOCITY_BLOWUP)}
 
 
 def test_a_poisoned_member_is_marked_and_the_rest_of_its_batch_of_1000_is_unaffected():

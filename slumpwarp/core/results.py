@@ -259,7 +259,8 @@ def assemble_result(solver, rows: slice | None = None) -> SolveResult:
     mass_left = mass_out / lock_mass
     partly = (status == Status.ARRESTED) & (mass_left > 1e-9)
     status[partly] = Status.LEFT_CHUTE
-    reason[partly] = Reason.PART_OF_MASS_LEFT
+    # a member whose rest was only diagnosed (no_mass_moving) keeps that reason visible
+    reason[partly & (reason == Reason.NONE)] = Reason.PART_OF_MASS_LEFT
     t_wall_arrest = _host(ms.t_wall_arrest, rows)
     wall_moved = np.isfinite(t_wall_arrest) | (_host(ms.wall_moving, rows) == 1)
     runout = threshold_runout(h_inside, dx, num.runout_threshold)

@@ -1,0 +1,119 @@
+"""Rest at resting/moving faces (issue 24, item 2): no mass leaves a resting cell, the force on
+a cell is continuous through its neighbour's arrest, and members on rough beds end exactly at
+rest without the no_mass_moving diagnostic."""
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import warp as wp
+
+from slumpwarp import MemberParameters, Numerics
+from slumpwarp.core import kernels
+from slumpwarp.core.solver import SlumpSolver
+from slumpwarp.core.status import Reason, Status
+
+H_DRY = 1e-10
+
+
+@wp.kernel
+def _face_kernel(state: wp.array2d(dtype=wp.float64), out: wp.array2d(dtype=wp.float64)):
+    """face_flux of (h_b, q_b, h_c, q_c, limited slopes s_h_b, s_u_b, s_h_c, s_u_c) rows."""
+    k = wp.tid()
+    h_b = state[k, 0]
+    q_b = state[k, 1]
+    h_c = state[k, 2]
+    q_c = state[k, 3]
+    u_b = q_b / h_b
+    u_c = q_c / h_c
+    f_mass, f_mom_b, f_mom_c = kernels.face_flux(h_b, q_b, h_c, q_c, u_b, u_c, state[k, 4],
+                                                 state[k, 5], state[k, 6], state[k, 7],
+                                                 wp.float64(H_DRY), wp.float64(1.0))
+    out[k, 0] = f_mass
+    out[k, 1] = f_mom_b
+    out[k, 2] = f_mom_c
+
+
+def face_fluxes(rows: np.ndarray) -> np.ndarray:
+    out = wp.zeros((rows.shape[0], 3), dtype=wp.float64, device="cpu")
+    wp.launch(_face_kernel, dim=rows.shape[0], inputs=[wp.array(rows, dtype=wp.float64, device="cpu"), out],
+              device="cpu")
+    return out.numpy()
+
+
+def random_faces(rng, n: int, b_rests: bool) -> np.ndarray:
+    """Faces between a wet resting cell and a moving one (b resting if b_rests, else c), with
+    arbitrary depths over four decades, velocities of either sign and limited slopes."""
+    rows = np.empty((n, 8))
+    rows[:, 0] = 10 ** rng.uniform(-4, 0, n)
+    rows[:, 2] = 10 ** rng.uniform(-4, 0, n)
+    u = rng.uniform(-2, 2, n)
+    moving = 2 if b_rests else 0
+    rows[:, 1] = 0.0
+    rows[:, 3] = 0.0
+    rows[:, moving + 1] = u * rows[:, moving]
+    rows[:, 4:] = rng.uniform(-0.5, 0.5, (n, 4)) * rows[:, [0, 0, 2, 2]]
+    return rows
+
+
+def test_no_mass_leaves_a_resting_cell():
+    """Whatever the states and slopes, the mass flux at a resting/moving face points into the
+    resting cell or is 0, and is the moving cell's own h u when it points in (HLL, the scheme
+    before issue 24, takes mass out of the resting cell in about half of these faces)."""
+    rng = np.random.default_rng(24)
+    for b_rests in (True, False):
+        rows = random_faces(rng, 4000, b_rests)
+        f = face_fluxes(rows)
+        if b_rests:  # mass may only enter b: leftwards, f <= 0
+            assert np.all(f[:, 0] <= 0.0)
+            into = rows[:, 3] < 0
+            np.testing.assert_array_equal(f[into, 0], rows[into, 3])
+        else:
+            assert np.all(f[:, 0] >= 0.0)
+            into = rows[:, 1] > 0
+            np.testing.assert_array_equal(f[into, 0], rows[into, 1])
+        assert np.count_nonzero(f[:, 0] == 0.0) > 1000  # the faces where the mover leaves
+
+
+def test_the_face_force_is_continuous_through_the_arrest_of_the_moving_cell():
+    """As the moving cell's velocity goes to 0 the resting/moving flux tends to the flux
+    between two resting cells, linearly in u (construction A of issue 15 jumped by O(dh h))."""
+    h_b, h_c = 0.8, 0.6
+    rest = face_fluxes(np.array([[h_b, 0.0, h_c, 0.0, -0.1, 0.0, -0.1, 0.0]]))[0]
+    gaps = []
+    for u in (1e-2, 1e-3, 1e-4):
+        moving = face_fluxes(np.array([[h_b, u * h_b, h_c, 0.0, -0.1, 0.0, -0.1, 0.0]]))[0]
+        gaps.append(np.abs(moving - rest).max())
+    assert gaps[0] < 1e-2 and gaps[1] / gaps[0] < 0.11 and gaps[2] / gaps[1] < 0.11
+
+
+def test_a_thin_film_beside_a_deep_resting_cell_feels_its_own_scale_of_pressure():
+    """The film sees a pressure of at most (2 h_film)^2 / 2, the deep cell that of the mean
+    depth: a film with no mass is not shot off by the deposit's pressure."""
+    h_deep, h_film = 1e-2, 1e-9
+    f = face_fluxes(np.array([[h_deep, 0.0, h_film, 0.0, 0.0, 0.0, 0.0, 0.0]]))[0]
+    assert f[0] == 0.0
+    assert f[1] == 0.5 * (0.5 * (h_deep + h_film)) ** 2
+    assert f[2] == 0.5 * (2 * h_film) ** 2
+
+
+def test_members_on_a_rough_bed_end_exactly_at_rest():
+    """350 um ballotini on 18 deg, delta ~ N(19, 0.5) deg, a bed field of sigma 0.5 deg, l =
+    0.02 m, 10 cells per lock (scripts/rough_bed_rest.py, the issue's ensemble): every member
+    stops with q = 0 in every cell and no member needs the no_mass_moving diagnostic or
+    reaches its time limit (before issue 24: 13 of 32 no_mass_moving, 14 at the limit), at
+    less than twice the steps of the same members on a smooth bed."""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+    import rough_bed_rest
+    cases = rough_bed_rest.cases(12)
+    members = MemberParameters.from_cases(cases)
+    members = MemberParameters(members.gravity_term, members.friction_term, members.domain_length,
+                               members.t_max * 3)
+    numerics = Numerics(cells_per_lock=10)
+    solver = SlumpSolver(members, numerics, device="cpu", bed=rough_bed_rest.bed_for(cases, 0.5))
+    r = solver.run()
+    smooth = SlumpSolver(members, numerics, device="cpu").run()
+    assert np.all(solver.q.numpy() == 0.0)
+    assert set(r.status.tolist()) <= {Status.ARRESTED, Status.LEFT_CHUTE}
+    assert set(r.reason.tolist()) <= {Reason.NONE, Reason.PART_OF_MASS_LEFT}
+    assert r.steps.sum() < 2 * smooth.steps.sum()

@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 import warp as wp
 
 from slumpwarp import MemberParameters, Numerics
@@ -117,3 +118,33 @@ def test_members_on_a_rough_bed_end_exactly_at_rest():
     assert set(r.status.tolist()) <= {Status.ARRESTED, Status.LEFT_CHUTE}
     assert set(r.reason.tolist()) <= {Reason.NONE, Reason.PART_OF_MASS_LEFT}
     assert r.steps.sum() < 2 * smooth.steps.sum()
+
+
+def failure_boundary(cells_per_lock: int, gap: float, t_end: float) -> float:
+    """Upslope edge of the moving region at t_end of a uniform layer h = 1 on [0, 4] at rest,
+    static friction gap above gravity and dynamic friction 0.2 below it (law static_dynamic):
+    the layer fails at its open edge x = 4 and the failure retrogresses upslope."""
+    from slumpwarp.core.rheology import ClosureParameters, Rheology
+    gravity = 2.0
+    x = (np.arange(16 * cells_per_lock) + 0.5) / cells_per_lock
+    members = MemberParameters(np.full(1, gravity), np.full(1, gravity - 0.2), 16.0, 30.0)
+    solver = SlumpSolver(members, Numerics(cells_per_lock=cells_per_lock), device="cpu",
+                         initial_depth=np.where(x < 4.0, 1.0, 0.0)[None, :],
+                         rheology=Rheology(law="static_dynamic"), initial_deposit=True,
+                         closure=ClosureParameters(static_increment=np.array([gap + 0.2])))
+    while solver.member_state.t.numpy()[0] < t_end:
+        solver.advance(1)
+    moving = np.flatnonzero(solver.q.numpy()[0] != 0.0)
+    return moving[0] / cells_per_lock - (4.0 - solver.member_state.t.numpy()[0])
+
+
+@pytest.mark.xfail(strict=True, reason="issue 24 item 3(b): the numerical failure front runs "
+                   "ahead of the characteristic (0.45 lock lengths at t = 1 at 20 and 40 cells "
+                   "per lock, static gap 0.05): the rarefaction's numerical precursor mobilises "
+                   "resting cells")
+def test_a_retrogressive_failure_never_outruns_the_characteristic():
+    """Ahead of the resting layer's characteristic x = 4 - sqrt(h0) t nothing has reached the
+    resting material, so no cell there may move: the boundary stays behind it, to within two
+    cells, and comes closer on refinement."""
+    lead = [failure_boundary(n, 0.05, 1.0) for n in (20, 40)]
+    assert lead[0] >= -2 / 20 and lead[1] >= -2 / 40

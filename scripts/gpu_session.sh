@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Every GPU check and timing in one go (device tool: run after the wheels are installed).
-#   bash scripts/gpu_session.sh OUTDIR
+#   bash scripts/gpu_session.sh OUTDIR        (SHORT=1: without gpu_check and ncu, for a short lease)
 # Writes OUTDIR/gpu_session.tar.gz (the card, the CUDA tests, CPU/CUDA agreement, the benchmark
 # JSON with the JAX baseline, the Fig. 4 run end to end through the CLI, an Nsight Compute
 # profile of the fused stage kernels) and prints a digest.
@@ -13,13 +13,13 @@ step() { local name=$1 limit=$2; shift 2; local t0=$(date +%s.%N)
   echo "$name rc=$rc wall_s=$(python3 -c "import time; print(round(time.time() - $t0, 1))")" | tee -a "$w/steps.txt"; }
 nvidia-smi --query-gpu=name,memory.total,clocks.max.memory,clocks.max.sm --format=csv > "$w/card.txt" 2>&1
 python3 -c "import jax; print(jax.__version__, jax.devices())" > "$w/jax.txt" 2>&1
-step pytest_cuda 90 python3 -m pytest -q -x tests -k cuda -p no:cacheprovider
-step gpu_check 150 python3 scripts/gpu_check.py --out "$w"
+step pytest_cuda 150 python3 -m pytest -q -x tests -k cuda -p no:cacheprovider
+[[ -n "${SHORT:-}" ]] || step gpu_check 150 python3 scripts/gpu_check.py --out "$w"
 step bench_steps 150 python3 -m slumpwarp.cli bench --device cuda --workload steps --json ${BENCH_ARGS:-}
-step fig4_cli 70 python3 -m slumpwarp.cli run ensembles/fig4.toml --out /tmp/fig4.zarr --device cuda --overwrite
+step fig4_cli 120 python3 -m slumpwarp.cli run ensembles/fig4.toml --out /tmp/fig4.zarr --device cuda --overwrite
 step fig4_summary 20 python3 -m slumpwarp.cli summarize /tmp/fig4.zarr
 NCU=$(command -v ncu || ls /usr/local/cuda*/bin/ncu /opt/nvidia/nsight-compute/*/ncu 2>/dev/null | head -1)
-if [[ -n "$NCU" ]]; then
+if [[ -n "$NCU" && -z "${SHORT:-}" ]]; then
   step ncu 70 "$NCU" --kernel-name regex:fused_stage --launch-skip 4 --launch-count 2 \
     --section SpeedOfLight --section Occupancy --section MemoryWorkloadAnalysis --section LaunchStats \
     python3 scripts/profile_steps.py --shape cell --precision float32

@@ -102,8 +102,8 @@ def serial_stage_one(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
         h_i = h_c
         q_i = q_c
         (f_mass_right, f_mom_right, f_mom_next, h_c, q_c, u_c, s_h_c, s_u_c, h_d, q_d, u_d,
-         dh_cd, du_cd) = slide_window(h, q, m, i, n, h_dry, beta, theta, c.axisymmetric, h_c, q_c, u_c,
-                               s_h_c, s_u_c, h_d, q_d, u_d, dh_cd, du_cd)
+         dh_cd, du_cd) = slide_window(h, q, m, i, n, h_dry, beta, theta, c.axisymmetric, h_c,
+                                      q_c, u_c, s_h_c, s_u_c, h_d, q_d, u_d, dh_cd, du_cd)
         friction_term = friction_member
         if uniform_friction == 0:
             at_rest = cell_at_rest(h_i, q_i, h_dry)
@@ -146,8 +146,9 @@ def serial_stage_two(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
         h_i = h_c  # stage one's state of cell i
         q_i = q_c
         (f_mass_right, f_mom_right, f_mom_next, h_c, q_c, u_c, s_h_c, s_u_c, h_d, q_d, u_d,
-         dh_cd, du_cd) = slide_window(h_stage, q_stage, m, i, n, h_dry, beta, theta, c.axisymmetric,
-                               h_c, q_c, u_c, s_h_c, s_u_c, h_d, q_d, u_d, dh_cd, du_cd)
+         dh_cd, du_cd) = slide_window(h_stage, q_stage, m, i, n, h_dry, beta, theta,
+                                      c.axisymmetric, h_c, q_c, u_c, s_h_c, s_u_c, h_d, q_d, u_d,
+                                      dh_cd, du_cd)
         h_old = h[m, i]
         q_old = q[m, i]
         friction_term = friction_member

@@ -115,29 +115,27 @@ def test_a_resting_front_keeps_its_mass_beside_a_moving_film():
 
 
 @pytest.mark.slow
-def test_cell_on_a_patch_below_gravity_that_moves_no_mass_counts_as_arrested():
-    """One cell whose friction is 0.01 below gravity in the deposit: it slides a little,
-    then sits at a fixed point of the scheme with q != 0 (u ~ 2e-4) and every depth
-    unchanged, bit for bit (no mass crosses any face). Without the steady-depth rule the
-    member runs to its time limit; with it, it is arrested (reason no_mass_moving), with
-    t_stop the start of the steady depths and the same deposit, in every kernel shape."""
+def test_a_cell_on_a_patch_below_gravity_stops_without_the_steady_depth_rule():
+    """One cell whose friction is 0.01 below gravity in the deposit. Before issue 24 it slid a
+    little and then sat at a fixed point of the scheme with q != 0 and every depth unchanged
+    (stage one's HLL took back what stage two's moved), so only the steady-depth rule ended
+    the member (reason no_mass_moving). Now it drains into its resting neighbours and stops:
+    arrested with reason none and q = 0 in every cell, with or without the steady-depth rule,
+    the same deposit in every kernel shape."""
     events = [[[0.0, np.inf, 2.0, 2.0 + 1.0 / N, EPS3 + 0.01]]]
     bed = BedFriction(std_deg=0.0, length=0.3, delta_mean_deg=20.0, scale=SCALE, events=events)
     members = MemberParameters(GRAVITY, np.full(1, GRAVITY + EPS3), 8.0, 100.0)
     run = lambda steady, shape="member": solve(  # noqa: E731
         members, Numerics(cells_per_lock=N, kernel_shape=shape), device="cpu",
         initial_depth=DEPOSIT, initial_deposit=True, bed=bed,
-        rheology=Rheology(steady_depth_time=steady), snapshot_times=[50.0, 99.0])
+        rheology=Rheology(steady_depth_time=steady))
     off = run(0.0)
-    assert off.status[0] == Status.LIMIT_REACHED
-    assert np.array_equal(off.snapshots.h[0, 0], off.snapshots.h[0, 1])  # static depths ...
-    assert np.count_nonzero(off.snapshots.u[0, 1][:DEPOSIT.size]) == 1  # ... one cell "moving"
-    on = [run(10.0, shape) for shape in ("member", "cell", "cell_split")]
-    for r in on:
-        assert r.status[0] == Status.ARRESTED and r.reason[0] == Reason.NO_MASS_MOVING
-        assert 2.0 < r.t_stop[0] < 10.0
+    assert off.status[0] == Status.ARRESTED and off.reason[0] == Reason.NONE
+    assert off.t_stop[0] < 20.0  # the patch is one cell: it empties within a few time units
+    for r in [run(10.0, shape) for shape in ("member", "cell", "cell_split")]:
+        assert r.status[0] == Status.ARRESTED and r.reason[0] == Reason.NONE
         np.testing.assert_array_equal(r.deposit, off.deposit)
-        np.testing.assert_array_equal(r.t_stop, on[0].t_stop)
+        np.testing.assert_array_equal(r.t_stop, off.t_stop)
 
 
 @pytest.mark.slow

@@ -81,6 +81,29 @@ def bed_grid_lines(members: int = 256) -> list[str]:
     return lines
 
 
+def rest_lines() -> list[str]:
+    """Rest on the rough bed (issue 24, scripts/rough_bed_rest.py): does every member end
+    exactly at rest, without the no_mass_moving diagnostic, at what cost?"""
+    import sys
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import rough_bed_rest
+    lines = ["## Rest on the rough bed (issue 24)", "",
+             "`scripts/rough_bed_rest.py`: 32 members, δ ~ N(19°, 0.5°) per member, Coulomb"
+             " friction on the bed field (l = 0.02 m), 10 cells per lock, 3 × the time limit, CPU,"
+             " float64. 'exactly at rest': q = 0 in every cell at the end; 'cost': the steps of all"
+             " members over those of the same members on a smooth bed.", "",
+             "| σ [°] | arrested | left chute | time limit | failed | no_mass_moving |"
+             " stopped exactly at rest | cost |", "|---|---|---|---|---|---|---|---|"]
+    for r in rough_bed_rest.summary_rows():
+        lines.append(f"| {r['sigma']:g} | {r['arrested']} | {r['left']} | {r['limit']} | {r['failed']} |"
+                     f" {r['no_mass_moving']} | {r['exact']} of {r['arrested'] + r['left']} |"
+                     f" {r['cost']:.2f} |")
+    lines += ["", "Before issue 24 (HLL between resting and moving cells), at σ = 0.5°: 18 stopped, 13 of"
+              " them only by the no_mass_moving diagnostic, 14 at the time limit, 5 exactly at rest,"
+              " cost 10.1; at σ = 1°: 2 stopped (both no_mass_moving), 30 at the time limit, cost 16.0."]
+    return lines
+
+
 def run(members_per_setting: int, cells: int):
     case = SlumpCase.from_material("ballotini-350", 18.0, area=0.005, aspect_ratio=0.5,
                                    chute_length=6.0)
@@ -180,6 +203,12 @@ def main(argv=None) -> None:
         " grid dependence is the scheme's approximate arrest at resting/moving interfaces (issue 15,"
         " docs/numerics.md) and the missing depth and mass thresholds (issue 16, item 2), so the"
         " table below is a 10-cells-per-lock snapshot, not a converged statistic.",
+        "",
+        "These grid numbers predate issue 24's resting-face flux (no mass out of a resting cell,"
+        " docs/numerics.md), which removed most of that arrest error; the grid study is to be"
+        " repeated (issue 29).",
+        "",
+        *rest_lines(),
         "",
         "## Refailure statistics",
         "",

@@ -81,6 +81,31 @@ def at_rest_exactly(r, q_final: np.ndarray) -> str:
     return f"{int(exact.sum())} of {int(stopped.sum())} stopped members with q = 0 in every cell"
 
 
+def summary_rows(n_members: int = 32, cells: int = 10, sigmas=(0.25, 0.5, 1.0),
+                 t_max_factor: float = 3.0) -> list[dict]:
+    """Per sigma (0 first, the smooth bed): status and reason counts, how many stopped members
+    end with q = 0 in every cell, and the steps over the smooth bed's (docs/refailure.md)."""
+    cs = cases(n_members)
+    members = MemberParameters.from_cases(cs)
+    members = MemberParameters(members.gravity_term, members.friction_term, members.domain_length,
+                               members.t_max * t_max_factor)
+    numerics = Numerics(cells_per_lock=cells)
+    smooth, q_smooth, _ = run(members, numerics, None)
+    rows = []
+    for sigma in (0.0, *sigmas):
+        r, q_final = (smooth, q_smooth) if sigma == 0.0 else run(members, numerics,
+                                                                  bed_for(cs, sigma))[:2]
+        stopped = (r.status == Status.ARRESTED) | (r.status == Status.LEFT_CHUTE)
+        rows.append(dict(sigma=sigma, arrested=int(np.sum(r.status == Status.ARRESTED)),
+                         left=int(np.sum(r.status == Status.LEFT_CHUTE)),
+                         limit=int(np.sum(r.status == Status.LIMIT_REACHED)),
+                         failed=int(np.sum(r.status == Status.FAILED)),
+                         no_mass_moving=int(np.sum(r.reason == Reason.NO_MASS_MOVING)),
+                         exact=int(np.sum(stopped & ~np.any(q_final != 0, axis=1))),
+                         cost=float(r.steps.sum() / smooth.steps.sum())))
+    return rows
+
+
 def report(sigma: float, r, q_final, steps_smooth: np.ndarray, seconds: float,
            causes: list[str]) -> None:
     status = np.bincount(r.status, minlength=len(Status))

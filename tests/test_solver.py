@@ -30,14 +30,19 @@ def test_ritter_fan_first_order_in_l1(device):
 
 @pytest.mark.slow
 def test_threshold_runout_converges_to_exact_runout():
-    """The runout converges (slowly: h ~ (x_f - x)^2 at the tip) to 1 + 2/eps^3."""
+    """The runout converges (slowly: h ~ (x_f - x)^2 at the tip, order 1/2) to 1 + 2/eps^3.
+
+    The observed order is checked; the limit is extrapolated with the tip's order 1/2, since
+    the fitted one moves with the runout's quantisation to whole cells (0.45 from 200/400/800
+    cells per lock, 0.68 from 100/200/400) and a Richardson step with it overshoots by 1%."""
     eps = 1.0
     runouts = [solve(MemberParameters.from_eps([eps]),
                      Numerics(cells_per_lock=n, runout_threshold=1e-6, h_dry=1e-12),
                      device="cpu").runout[0] for n in (200, 400, 800)]
     assert runouts[0] < runouts[1] < runouts[2] < runout_exact(eps)
-    p, limit = observed_order(runouts)
+    p, _ = observed_order(runouts)
     assert 0.3 < p < 0.9, p
+    limit = runouts[2] + (runouts[2] - runouts[1]) / (np.sqrt(2.0) - 1.0)
     assert abs(limit - runout_exact(eps)) / runout_exact(eps) < 0.01, limit
 
 

@@ -30,7 +30,6 @@ import logging
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import stats
 
 from ..core import memory
 from ..core.parameters import (MemberParameters, ParameterError, check_range, earth_pressure_coefficient,
@@ -293,6 +292,7 @@ def calibrate_many(obs_list: list[Observations], device: str | None = "cpu", *, 
     # sized before anything is drawn: a round that cannot fit is refused now, not after hours
     check_round_fits(ref, N, device, calibrations=len(obs_list))
     seeds = [o.seed for o in obs_list] if seeds is None else list(seeds)
+    from scipy import stats  # here, not at import: it costs every CLI call about a second
     states = []
     for o, sd in zip(obs_list, seeds):
         m0, s0 = np.array(o.prior_mean), np.array(o.prior_sd)

@@ -109,9 +109,11 @@ class Rheology:
     ``steady_depth_time``: a member none of whose cell depths has changed (bitwise) for
     this long (dimensionless time) has arrested (status arrested, reason no_mass_moving)
     even if some cells keep q != 0: with a closed back wall, unchanged depths mean no mass
-    crosses any face. On beds with patches where delta(x) < theta the scheme can hold
-    such a cell at a fixed point with q != 0 for ever (docs/refailure.md); 0 turns the
-    rule off. Slumps on uniform beds arrest by the exact-rest rule first (results
+    crosses any face. A diagnostic, counted as its own reason: since issue 24 (no mass out
+    of a resting cell, rest through a step's first stage) no member of the rough-bed
+    ensembles of docs/refailure.md needs it, where before the scheme held cells on patches
+    with delta(x) < theta at a fixed point with q != 0 for ever; 0 turns the rule off.
+    Members that come to rest exactly arrest by the exact-rest rule first (results
     unchanged bit for bit)."""
 
     law: FrictionLaw = "coulomb"

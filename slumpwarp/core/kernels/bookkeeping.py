@@ -109,10 +109,10 @@ def rest_status(members: Members, m: int, c: StepConstants, t: wp.float64):
     else:
         members.was_at_rest[m] = 0
     # No mass moves: with no flux through the back wall, a step that leaves every depth
-    # unchanged had (to round-off) zero mass flux through every face. Cells on a patch
-    # where gravity beats friction can keep q != 0 for ever in such a state (HLL's
-    # numerical viscosity against resting neighbours balancing the excess of gravity,
-    # its mass diffusion balancing the advection): the deposit is static, so it has arrested.
+    # unchanged had (to round-off) zero mass flux through every face, so the deposit is
+    # static and has arrested, even with q != 0 somewhere. A counted diagnostic: before
+    # issue 24 HLL between resting and moving cells could hold such a state for ever on a
+    # patch where gravity beats friction; the resting-face flux no longer does.
     if members.depth_changed[m] == 1 or t < members.hold_until[m]:
         members.depth_steady_since[m] = t
     elif status == RUNNING and c.steady_depth_time > zero:

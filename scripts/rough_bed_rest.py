@@ -9,7 +9,7 @@ delta(x) = delta + sigma xi(x) (exponential covariance, l = 0.02 m, seed 7). For
 the statuses and reasons, how many members end with q = 0 exactly in every cell, the steps
 per member against the same members on a smooth bed (sigma = 0), and for each member that
 reached its time limit the physical cause the bed offers: its mean friction below the slope,
-or a run of cells weaker than the slope connected to the chute end."""
+or a cell weaker than the slope at the chute end."""
 
 from __future__ import annotations
 
@@ -34,6 +34,13 @@ def cases(n: int) -> list[SlumpCase]:
     delta = np.random.default_rng(SEED_DELTA).normal(19.0, 0.5, n)
     return [SlumpCase.from_material("ballotini-350", 18.0, area=0.005, aspect_ratio=0.5,
                                     chute_length=6.0, delta_deg=float(d)) for d in delta]
+
+
+def members_of(cs: list[SlumpCase], t_max_factor: float) -> MemberParameters:
+    """The cases' members, with t_max_factor times their default time limit."""
+    members = MemberParameters.from_cases(cs)
+    return MemberParameters(members.gravity_term, members.friction_term, members.domain_length,
+                            members.t_max * t_max_factor)
 
 
 def bed_for(cs: list[SlumpCase], sigma: float) -> BedFriction:
@@ -75,9 +82,14 @@ def limit_causes(r, q_final: np.ndarray, members: MemberParameters, bed: BedFric
     return causes
 
 
-def at_rest_exactly(r, q_final: np.ndarray) -> str:
+def stopped_and_exactly_at_rest(r, q_final: np.ndarray):
+    """(members that stopped, members that stopped with q = 0 in every cell), bool arrays."""
     stopped = (r.status == Status.ARRESTED) | (r.status == Status.LEFT_CHUTE)
-    exact = stopped & ~np.any(q_final != 0, axis=1)
+    return stopped, stopped & ~np.any(q_final != 0, axis=1)
+
+
+def at_rest_exactly(r, q_final: np.ndarray) -> str:
+    stopped, exact = stopped_and_exactly_at_rest(r, q_final)
     return f"{int(exact.sum())} of {int(stopped.sum())} stopped members with q = 0 in every cell"
 
 
@@ -86,22 +98,20 @@ def summary_rows(n_members: int = 32, cells: int = 10, sigmas=(0.25, 0.5, 1.0),
     """Per sigma (0 first, the smooth bed): status and reason counts, how many stopped members
     end with q = 0 in every cell, and the steps over the smooth bed's (docs/refailure.md)."""
     cs = cases(n_members)
-    members = MemberParameters.from_cases(cs)
-    members = MemberParameters(members.gravity_term, members.friction_term, members.domain_length,
-                               members.t_max * t_max_factor)
+    members = members_of(cs, t_max_factor)
     numerics = Numerics(cells_per_lock=cells)
     smooth, q_smooth, _ = run(members, numerics, None)
     rows = []
     for sigma in (0.0, *sigmas):
         r, q_final = (smooth, q_smooth) if sigma == 0.0 else run(members, numerics,
                                                                   bed_for(cs, sigma))[:2]
-        stopped = (r.status == Status.ARRESTED) | (r.status == Status.LEFT_CHUTE)
+        exact = stopped_and_exactly_at_rest(r, q_final)[1]
         rows.append(dict(sigma=sigma, arrested=int(np.sum(r.status == Status.ARRESTED)),
                          left=int(np.sum(r.status == Status.LEFT_CHUTE)),
                          limit=int(np.sum(r.status == Status.LIMIT_REACHED)),
                          failed=int(np.sum(r.status == Status.FAILED)),
                          no_mass_moving=int(np.sum(r.reason == Reason.NO_MASS_MOVING)),
-                         exact=int(np.sum(stopped & ~np.any(q_final != 0, axis=1))),
+                         exact=int(exact.sum()),
                          cost=float(r.steps.sum() / smooth.steps.sum())))
     return rows
 
@@ -129,9 +139,7 @@ def main(argv=None) -> None:
     parser.add_argument("--t-max-factor", type=float, default=3.0)
     args = parser.parse_args(argv)
     cs = cases(args.members)
-    members = MemberParameters.from_cases(cs)
-    members = MemberParameters(members.gravity_term, members.friction_term, members.domain_length,
-                               members.t_max * args.t_max_factor)
+    members = members_of(cs, args.t_max_factor)
     numerics = Numerics(cells_per_lock=args.cells)
     smooth, q_smooth, seconds = run(members, numerics, None)
     report(0.0, smooth, q_smooth, smooth.steps, seconds, [])

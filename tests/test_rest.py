@@ -107,9 +107,7 @@ def test_members_on_a_rough_bed_end_exactly_at_rest():
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
     import rough_bed_rest
     cases = rough_bed_rest.cases(12)
-    members = MemberParameters.from_cases(cases)
-    members = MemberParameters(members.gravity_term, members.friction_term, members.domain_length,
-                               members.t_max * 3)
+    members = rough_bed_rest.members_of(cases, 3.0)
     numerics = Numerics(cells_per_lock=10)
     solver = SlumpSolver(members, numerics, device="cpu", bed=rough_bed_rest.bed_for(cases, 0.5))
     r = solver.run()

@@ -75,11 +75,16 @@ def _build():
         return half * h_face * h_face
 
     @njit
+    def resting_pressures(hb, hc, half, two):
+        h_mean = half * (hb + hc)
+        return seen(h_mean, hb, half, two), seen(h_mean, hc, half, two)
+
+    @njit
     def face(ha, hb, hc, hd, qb, qc, ua, ub, uc, ud, h_dry, theta, half, zero, one, two):
         """(mass, momentum flux felt by b, by c) through the face between b and c."""
         if qb == zero and qc == zero:
-            h_mean = half * (hb + hc)
-            return zero, seen(h_mean, hb, half, two), seen(h_mean, hc, half, two)
+            pb, pc = resting_pressures(hb, hc, half, two)
+            return zero, pb, pc
         if (qb == zero and hb > h_dry) or (qc == zero and hc > h_dry):
             fm = zero
             u_moving = ub
@@ -90,8 +95,8 @@ def _build():
             elif ub > zero:
                 fm = hb * ub
             advected = fm * u_moving
-            h_mean = half * (hb + hc)
-            return fm, advected + seen(h_mean, hb, half, two), advected + seen(h_mean, hc, half, two)
+            pb, pc = resting_pressures(hb, hc, half, two)
+            return fm, advected + pb, advected + pc
         hl = hb + half * slope(hb - ha, hc - hb, theta, half, zero)
         ul = ub + half * slope(ub - ua, uc - ub, theta, half, zero)
         hr = hc - half * slope(hc - hb, hd - hc, theta, half, zero)

@@ -77,6 +77,14 @@ def pressure_seen(h_mean: Any, h_cell: Any):
 
 
 @wp.func
+def resting_pressures(h_cell_left: Any, h_cell_right: Any):
+    """The pressures the left and the right cell feel through a face with a resting cell on
+    either side: pressure_seen of the mean of the two cell depths."""
+    h_mean = type(h_cell_left)(0.5) * (h_cell_left + h_cell_right)
+    return pressure_seen(h_mean, h_cell_left), pressure_seen(h_mean, h_cell_right)
+
+
+@wp.func
 def rest_flux(h_cell_left: Any, h_cell_right: Any):
     """Flux between two cells that are both exactly at rest: pressure only, no mass; returns
     (mass, momentum flux felt by the left cell, by the right cell).
@@ -88,9 +96,8 @@ def rest_flux(h_cell_left: Any, h_cell_right: Any):
     values: then a linear deposit h = s (x_e - x) feels exactly the force s h
     in every interior cell (and in the wall cell, with the wall's extrapolated ghost), so it
     stays at rest exactly when the continuum would, whatever the limiter does."""
-    h_mean = type(h_cell_left)(0.5) * (h_cell_left + h_cell_right)
-    return (type(h_cell_left)(0.0), pressure_seen(h_mean, h_cell_left),
-            pressure_seen(h_mean, h_cell_right))
+    p_left, p_right = resting_pressures(h_cell_left, h_cell_right)
+    return type(h_cell_left)(0.0), p_left, p_right
 
 
 @wp.func
@@ -115,8 +122,8 @@ def resting_face_flux(q_b: Any, h_b: Any, u_b: Any, h_c: Any, u_c: Any, beta: An
     elif u_b > zero:  # c rests, b moves
         f_mass = h_b * u_b
     advected = beta * f_mass * u_moving
-    h_mean = type(h_b)(0.5) * (h_b + h_c)
-    return f_mass, advected + pressure_seen(h_mean, h_b), advected + pressure_seen(h_mean, h_c)
+    p_b, p_c = resting_pressures(h_b, h_c)
+    return f_mass, advected + p_b, advected + p_c
 
 
 @wp.func

@@ -229,9 +229,6 @@ class SlumpSolver:
         for _ in range(n_steps):
             self._launch_cell_step()
 
-    def n_running(self) -> int:
-        return int(np.count_nonzero(self.member_state.status.numpy() == Status.RUNNING))
-
     def run(self, progress: Callable[[int, int], None] | None = None) -> "SolveResult":
         """Advance until every member has stopped; ``progress(n_finished, n_members)``."""
         n = self.members.n_members

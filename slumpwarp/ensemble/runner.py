@@ -87,15 +87,13 @@ def run_batch(store_path: str, batch: int, device: str) -> dict:
     rows = storage.batch_slice(root, batch)
     inputs = storage.read_inputs(root, rows)
     n = rows.stop - rows.start
-    wants = inputs["has_snapshots"].astype(bool) if "has_snapshots" in inputs else np.zeros(n, bool)
+    wants = _snapshot_wants(inputs, n)
     dev = _worker_device(device)
     parts = []
     for picked, snapshots in solve_groups(spec, inputs, wants):
-        part = {k: v[picked] for k, v in inputs.items()}
-        solver_in = solve_inputs(spec, part, rows.start + picked, t_max=spec.numerics.numerics.t_max)
-        extra = {"snapshot_times": spec.snapshots.times} if snapshots else {}
-        parts.append((picked, solve(solver_in.members, spec.numerics.numerics, device=dev,
-                                    **solver_in.kwargs(), **extra)))
+        members, kwargs = _group_inputs(spec, inputs, np.arange(rows.start, rows.stop), picked,
+                                        snapshots)
+        parts.append((picked, solve(members, spec.numerics.numerics, device=dev, **kwargs)))
     result = parts[0][1] if len(parts) == 1 else _merge(parts, n)
     storage.write_batch(root, batch, result, inputs, np.flatnonzero(wants))
     return _batch_info(batch, rows, result, time.perf_counter() - t0)
@@ -165,8 +163,7 @@ class _TaskMembers:
         batch_inputs = [storage.read_inputs(root, r) for r in rows]
         inputs = {k: np.concatenate([part[k] for part in batch_inputs]) for k in batch_inputs[0]}
         offsets = np.cumsum([0] + [r.stop - r.start for r in rows])
-        wants = (inputs["has_snapshots"].astype(bool) if "has_snapshots" in inputs
-                 else np.zeros(int(offsets[-1]), bool))
+        wants = _snapshot_wants(inputs, int(offsets[-1]))
         index = np.concatenate([np.arange(r.start, r.stop) for r in rows])
         return cls(list(batches), rows, batch_inputs, inputs, index, wants, offsets)
 
@@ -184,12 +181,26 @@ class _GroupSolve:
     solver: SlumpSolver
 
 
+def _snapshot_wants(inputs: dict, n: int) -> np.ndarray:
+    """Which of the n members record snapshots."""
+    return inputs["has_snapshots"].astype(bool) if "has_snapshots" in inputs else np.zeros(n, bool)
+
+
+def _group_inputs(spec: EnsembleSpec, inputs: dict, member_index: np.ndarray, picked: np.ndarray,
+                  snapshots: bool):
+    """(MemberParameters, solver keyword arguments) of one solve: the members ``picked`` of
+    ``inputs`` (global indices ``member_index[picked]``), with the snapshot times if they
+    record snapshots."""
+    part = {k: v[picked] for k, v in inputs.items()}
+    solver_in = solve_inputs(spec, part, member_index[picked], t_max=spec.numerics.numerics.t_max)
+    extra = {"snapshot_times": spec.snapshots.times} if snapshots else {}
+    return solver_in.members, {**solver_in.kwargs(), **extra}
+
+
 def _group_solver(spec: EnsembleSpec, task: _TaskMembers, picked: np.ndarray, snapshots: bool,
                   device: str) -> SlumpSolver:
-    part = {k: v[picked] for k, v in task.inputs.items()}
-    solver_in = solve_inputs(spec, part, task.member_index[picked], t_max=spec.numerics.numerics.t_max)
-    extra = {"snapshot_times": spec.snapshots.times} if snapshots else {}
-    return SlumpSolver(solver_in.members, spec.numerics.numerics, device, **solver_in.kwargs(), **extra)
+    members, kwargs = _group_inputs(spec, task.inputs, task.member_index, picked, snapshots)
+    return SlumpSolver(members, spec.numerics.numerics, device, **kwargs)
 
 
 class _BatchWriter:

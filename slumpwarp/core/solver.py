@@ -26,6 +26,7 @@ import numpy as np
 import warp as wp
 
 from . import kernels
+from .initial_states import InitialCondition, grid_cells, solver_arguments
 from .device import _native_stderr_logged, init_warp, resolve_device, warp_dtype  # noqa: F401
 from .parameters import MemberParameters, Numerics, ParameterError
 from .results import (Snapshots, SolveResult, _json_float, assemble_result,  # noqa: F401
@@ -62,8 +63,10 @@ def should_compact(n_running: int, n_launched: int, compact_at: float = COMPACT_
 class SlumpSolver:
     """Holds the device state of a batch of members and advances it.
 
-    ``initial_depth`` / ``initial_discharge``: optional (cell,) or (member, cell)
-    dimensionless profiles replacing the dam-break lock (h = 1 on 0 < x < 1).
+    ``initial``: the initial state, described (core.initial_states: LockRelease, the default;
+    UniformLayer; Profile) and built here as cell averages on each member's grid; or
+    ``initial_depth`` / ``initial_discharge``: (cell,) or (member, cell) dimensionless
+    profiles replacing the dam-break lock (h = 1 on 0 < x < 1), as built.
     ``snapshot_times``: dimensionless times (>= 0) at which every member's h and u
     are recorded, interpolated in time inside the step that passes each (no step is
     shortened, so recording changes no result).
@@ -84,8 +87,18 @@ class SlumpSolver:
                  device: str | None = None, initial_depth=None, initial_discharge=None,
                  snapshot_times=None, rheology: Rheology | None = None,
                  closure: ClosureParameters | None = None, bed: BedFriction | None = None,
-                 initial_deposit: bool = False, compact_at: float = COMPACT_AT):
+                 initial_deposit=False, compact_at: float = COMPACT_AT,
+                 initial: InitialCondition | None = None):
         init_warp()
+        if initial is not None:
+            if initial_depth is not None or initial_discharge is not None:
+                raise ParameterError("give initial (a description) or initial_depth / initial_discharge "
+                                     "(built profiles), not both")
+            built = solver_arguments(initial, grid_cells(members.domain_length, numerics.cells_per_lock),
+                                     numerics.cells_per_lock)
+            initial_depth = built.get("initial_depth")
+            initial_discharge = built.get("initial_discharge")
+            initial_deposit = built.get("initial_deposit", initial_deposit)
         self.rheology = Rheology() if rheology is None else rheology
         self.closure = (ClosureParameters() if closure is None else closure).for_members(members.n_members)
         self.bed = None if bed is None else bed.for_members(members.n_members)

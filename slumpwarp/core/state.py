@@ -15,6 +15,7 @@ import numpy as np
 import warp as wp
 
 from . import friction_fields, kernels
+from .initial_states import grid_cells, lock_depth
 from .parameters import MemberParameters, Numerics, ParameterError
 from .rheology import _CLOSURE_FIELDS as CLOSURE_FIELDS
 from .rheology import BedFriction, ClosureParameters, Rheology
@@ -58,14 +59,12 @@ def build_initial_state(members: MemberParameters, numerics: Numerics, initial_d
     n = members.n_members
     collapsing = np.zeros(n, dtype=bool) if collapsing is None else collapsing
     dx = numerics.dx
-    n_cells = np.maximum(np.rint(members.domain_length * numerics.cells_per_lock),
-                         numerics.cells_per_lock).astype(np.int32)
+    n_cells = grid_cells(members.domain_length, numerics.cells_per_lock)
     n_max = int(n_cells.max())
     x = (np.arange(n_max) + 0.5) * dx
 
     if initial_depth is None:
-        h0 = np.zeros((n, n_max), dtype=npdt)
-        h0[:, : numerics.cells_per_lock] = 1.0
+        h0 = lock_depth(n, n_max, numerics.cells_per_lock, npdt)
     else:
         h0 = np.broadcast_to(np.asarray(initial_depth, dtype=npdt), (n, n_max)).copy()
     q0 = (np.zeros((n, n_max), dtype=npdt) if initial_discharge is None else
@@ -160,19 +159,22 @@ def bed_fields(bed: BedFriction | None, closure: ClosureParameters, members: Mem
     return dict(friction_field=field, slip_events=slips, hold_until=_f64(hold, device)), n_slip
 
 
-def refailure_fields(rheology: Rheology, initial_deposit: bool, h0: np.ndarray, h_dry: float,
+def refailure_fields(rheology: Rheology, initial_deposit, h0: np.ndarray, h_dry: float,
                      device: str) -> dict:
     """Per-cell rest bookkeeping (only when the rheology tracks refailure) and the per-member
-    refailure and front-arrest records."""
+    refailure and front-arrest records. ``initial_deposit``: one bool, or one per member (an
+    ensemble's solve may hold cases whose initial layers are and are not resting deposits)."""
     i32 = lambda a: _i32(a, device)  # noqa: E731
     f64 = lambda a: _f64(a, device)  # noqa: E731
     n, n_max = h0.shape
     zeros, none, minus_one = np.zeros(n), np.full(n, kernels.NO_CELL), np.full(n, -1)
     track = int(rheology.track_refailure)
     cell_shape = (n, n_max) if track else (n, 1)
-    if track and initial_deposit:
-        cell_state = i32(np.where(h0 > h_dry, kernels.CELL_DEPOSITED, kernels.CELL_UNTOUCHED))
-        rest_start = f64(np.full(cell_shape, -np.inf))
+    deposit = np.broadcast_to(np.asarray(initial_deposit, dtype=bool), (n,))
+    if track and np.any(deposit):
+        cell_state = i32(np.where((h0 > h_dry) & deposit[:, None], kernels.CELL_DEPOSITED,
+                                  kernels.CELL_UNTOUCHED))
+        rest_start = f64(np.where(deposit[:, None], -np.inf, np.zeros(cell_shape)))
     else:
         cell_state = wp.zeros(cell_shape, dtype=wp.int32, device=device)
         rest_start = wp.zeros(cell_shape, dtype=wp.float64, device=device)

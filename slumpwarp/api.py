@@ -10,7 +10,12 @@
 Three kinds of run, as on the command line (``slumpwarp solve``): dimensionless planar
 slumps (``eps``), axisymmetric slumps over a horizontal plane (``aspect_parameter``,
 eq. 2.21) and one dimensional case (``case``, a `SlumpCase`; results in SI units,
-``snapshot_times`` in seconds).
+``snapshot_times`` in seconds). Each starts from the lock unless ``initial`` says otherwise:
+
+    from slumpwarp.api import Disturbance, Profile, UniformLayer
+    run_slump(eps=[0.8], initial=UniformLayer(depth=0.5, extent=(0, 2),
+                                              disturbance=Disturbance(1.0, 0.2, 0.1)))
+    run_slump(eps=[0.8], initial=Profile.from_file("profile.npz"))   # x, h[, u] in lock units
 """
 
 from __future__ import annotations
@@ -22,6 +27,7 @@ import numpy as np
 from .core.contract import (PAPER_UNIT_OF_KIND, RESULT_KINDS, RESULTS, SCALE_OF_KIND, SNAPSHOT_POSITIONS,
                             SNAPSHOT_PROFILES, SOLVE_SI_FIELDS, TIME_UNITS, VELOCITY_UNITS, unit_attrs)
 from .core.parameters import MemberParameters, Numerics, ParameterError, Scales, SlumpCase
+from .core.initial_states import Disturbance, InitialCondition, LockRelease, Profile, UniformLayer  # noqa: F401
 from .core.solver import Snapshots, SolveResult, solve
 from .core import memory
 
@@ -104,7 +110,8 @@ def member_records(result: SolveResult, scales=None, aspect_parameter=None, incl
 
 def run_slump(eps=None, *, aspect_parameter=None, case: SlumpCase | None = None, snapshot_times=None,
               cells_per_lock: int = 100, cfl: float = 0.45, precision: str = "float64",
-              device: str | None = None, numerics: Numerics | None = None) -> SlumpRun:
+              device: str | None = None, numerics: Numerics | None = None,
+              initial: InitialCondition | None = None) -> SlumpRun:
     """Solve slumps and keep snapshots.
 
     Give exactly one of ``eps`` (dimensionless planar, one member per value),
@@ -113,6 +120,8 @@ def run_slump(eps=None, *, aspect_parameter=None, case: SlumpCase | None = None,
     ``snapshot_times``: times at which h and u are recorded (dimensionless, or s for a case).
     ``numerics`` overrides cells_per_lock, cfl and precision (its geometry is set here).
     ``device``: None/"auto" (CUDA when present), "cpu", "cuda:N".
+    ``initial``: the initial state (`LockRelease`, the default; `UniformLayer`; `Profile`), in
+    lock units x/x0, h/h0 (also for a case), built as cell averages (core/initial_states.py).
     """
     given = [v is not None for v in (eps, aspect_parameter, case)]
     if sum(given) != 1:
@@ -135,7 +144,7 @@ def run_slump(eps=None, *, aspect_parameter=None, case: SlumpCase | None = None,
             times = times / float(case.scales.time)
     memory.check_solve_fits(members, numerics, device, 0 if times is None else times.size,
                             what=f"run_slump ({members.n_members} member(s))")
-    result = solve(members, numerics, device=device, snapshot_times=times)
+    result = solve(members, numerics, device=device, snapshot_times=times, initial=initial)
     return SlumpRun(result=result, scales=scales, aspect_parameter=A)
 
 

@@ -187,3 +187,134 @@ def test_initial_and_built_profiles_exclude_each_other():
     with pytest.raises(ParameterError, match="not both"):
         SlumpSolver(members, Numerics(cells_per_lock=10), device="cpu", initial=UniformLayer(depth=1.0),
                     initial_depth=np.zeros(30))
+
+
+# --------------------------------------------------------------------------- the ensemble file
+
+ENSEMBLE = """
+name = "initial states"
+seed = 3
+batch_size = 4
+
+[numerics]
+cells_per_lock = 10
+
+[defaults]
+chute_length = 0.5
+material = "ballotini-100"
+lock_length = 0.1
+lock_height = 0.05
+
+[[case]]
+name = "lock"
+members = 3
+slope_deg = 12.0
+
+[[case]]
+name = "resting layer"
+members = 3
+slope_deg = 12.0
+initial = {{ kind = "uniform_layer", depth = 0.5, at_rest = true }}
+
+[[case]]
+name = "profile"
+members = 2
+slope_deg = 12.0
+initial = {{ kind = "profile", {profile} }}
+"""
+
+
+def ensemble_text(profile: str = 'x = [0.0, 2.0], h = [1.0, 0.0]') -> str:
+    return ENSEMBLE.format(profile=profile)
+
+
+def test_ensemble_initial_tables_parse_and_are_checked(tmp_path):
+    from slumpwarp.ensemble.spec import load_spec, parse_spec
+
+    spec = parse_spec(ensemble_text())
+    assert [c.initial.kind for c in spec.cases] == ["lock", "uniform_layer", "profile"]
+    assert spec.cases[1].initial == UniformLayer(depth=0.5, at_rest=True) and not spec.lock_releases_only
+    np.savez(tmp_path / "p.npz", x=[0.0, 2.0], h=[1.0, 0.0])
+    (tmp_path / "e.toml").write_text(ensemble_text('file = "p.npz"'))
+    assert load_spec(tmp_path / "e.toml").cases[2].initial == spec.cases[2].initial  # relative to the file
+    with pytest.raises(ParameterError, match=r"case\[1\]\.initial\.depth = -1 is outside"):
+        parse_spec(ensemble_text().replace("depth = 0.5", "depth = -1"))
+    with pytest.raises(ParameterError, match=r"case\[2\]\.initial\.kind = 'dam'"):
+        parse_spec(ensemble_text().replace('kind = "profile"', 'kind = "dam"'))
+    with pytest.raises(ParameterError, match=r"collapse_factor"):
+        parse_spec(ensemble_text().replace("depth = 0.5,", "depth = 0.5,").replace(
+            'name = "resting layer"', 'name = "resting layer"\ncollapse_factor = 1.0'))
+
+
+def test_profile_past_a_sampled_chute_end_is_refused_before_any_batch():
+    from slumpwarp.ensemble.sampling import sample_members
+    from slumpwarp.ensemble.spec import parse_spec
+
+    spec = parse_spec(ensemble_text('x = [0.0, 6.0], h = [1.0, 0.0]'))  # the chute is 5 lock lengths
+    with pytest.raises(ParameterError, match=r"case 'profile': initial\.profile x\[-1\] = 6 is outside"):
+        sample_members(spec)
+
+
+def test_ensemble_run_stores_the_initial_states_and_skips_the_lock_theory(tmp_path):
+    from slumpwarp.analysis import report, statistics
+    from slumpwarp.ensemble.runner import run_ensemble
+    from slumpwarp.ensemble.storage import open_results
+
+    path = tmp_path / "s.zarr"
+    run_ensemble(ensemble_text(), path, device="cpu", workers=0, progress="none")
+    ds = open_results(path)
+    assert ds.attrs["case_initial_states"] == ["lock", "uniform_layer depth=0.5 velocity=0 at_rest",
+                                               "profile arrays (2 nodes)"]
+    assert ds.attrs["lock_releases_only"] is False
+    status = ds["status"].values
+    case = ds["case_index"].values
+    assert np.all(status[case == 1] == Status.ARRESTED)  # 12 deg below ballotini's delta: at rest
+    np.testing.assert_array_equal(ds["deposit"].values[case == 1][:, :50], 0.5)
+    # the lock members are the same bits as an ensemble of the lock case alone
+    lock_only = tmp_path / "lock.zarr"
+    text = ensemble_text()
+    run_ensemble(text[:text.index('[[case]]\nname = "resting')], lock_only, device="cpu", workers=0,
+                 progress="none")
+    np.testing.assert_array_equal(open_results(lock_only)["h_inf"].values, ds["h_inf"].values[case == 0])
+    summary = statistics.summarize(ds)
+    assert "not a lock release" in summary.theory_note and "'resting layer'" in summary.theory_note
+    rep = report.write_store_figures(ds, tmp_path / "figs", summary=summary, full_model=True)
+    assert "not a lock release" in rep.skipped["fig4_h_inf"]
+    assert not any(p.name.startswith("fig4") for p in rep.written)
+
+
+# --------------------------------------------------------------------------- the CLI and the API
+
+
+def _solve_json(capsys, *argv):
+    import json
+
+    from slumpwarp.cli.main import main
+    code = main(["solve", *argv, "--device", "cpu", "--cells-per-lock", "10", "--json", "--no-deposit"])
+    out = capsys.readouterr()
+    return code, (json.loads(out.out) if code == 0 else out.err)
+
+
+def test_cli_initial_uniform_layer_and_toml_file(tmp_path, capsys):
+    code, doc = _solve_json(capsys, "--eps", "0.9", "--initial", "uniform_layer", "--initial-depth", "0.3",
+                            "--at-rest")
+    assert code == 0
+    rec = doc["members"][0]
+    assert rec["initial_state"] == "uniform_layer depth=0.3 velocity=0 at_rest"
+    assert rec["status"] == "arrested" and rec["t_stop"] == 0.0 and rec["h_inf"] == 0.3
+    toml = tmp_path / "start.toml"
+    toml.write_text('initial = { kind = "uniform_layer", depth = 0.3, at_rest = true }\n')
+    code, again = _solve_json(capsys, "--eps", "0.9", "--initial", str(toml))
+    assert code == 0 and again["members"][0]["h_inf"] == rec["h_inf"]
+    code, err = _solve_json(capsys, "--eps", "0.9", "--initial", "uniform_layer", "--initial-depth", "-1")
+    assert code == 2 and "--initial: depth = -1 is outside the allowed range [0, inf)" in err
+    code, err = _solve_json(capsys, "--eps", "0.9", "--disturbance", "1", "0.1", "0.1")
+    assert code == 2 and "--disturbance applies only with --initial uniform_layer" in err
+
+
+def test_api_profile_mass_is_conserved():
+    from slumpwarp.api import Profile, run_slump
+
+    run = run_slump(eps=[0.9], cells_per_lock=10, device="cpu",
+                    initial=Profile.from_arrays([0.0, 1.5], [1.0, 0.0], [0.5, 0.5]))
+    assert run.status == ["arrested"] and abs(run.mass_error[0]) < 1e-13

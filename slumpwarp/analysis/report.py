@@ -35,7 +35,8 @@ def write_store_figures(ds: xr.Dataset, outdir: str | Path, *, summary: statisti
     refailure results, the probability of refailure per case, as PNG and PDF in ``outdir``.
 
     Skipped, with the reason in the report: everything but the status counts when no member
-    arrested; the profiles when the store has no deposits. ``full_model``: add the full-model
+    arrested; the profiles when the store has no deposits; Figs. 4 and 5 (the lock's theory
+    against eps) when a case starts from another state than the lock (Summary.theory_note). ``full_model``: add the full-model
     curve (deterministic solves over the arrested members' eps, eps >= 0.25) with the store's
     numerics (``reference.store_numerics``: its cells per lock and precision), on ``device``
     (cpu, cuda, auto).
@@ -62,18 +63,22 @@ def write_store_figures(ds: xr.Dataset, outdir: str | Path, *, summary: statisti
         for name in ("fig4_h_inf", "fig5_runout", "hist_h_inf", "hist_runout", "deposit_profiles"):
             report.skipped[name] = "no arrested member"
         return report
+    if summary.theory_note:  # eq. 2.20 and the full-model curve are the lock's: nothing to compare
+        for name in ("fig4_h_inf", "fig5_runout", "full-model curve"):
+            report.skipped[name] = summary.theory_note
     curve = None
-    if full_model:
+    if full_model and not summary.theory_note:
         grid = reference.eps_grid_for(summary)
         if grid.size:
             curve = reference.full_model_curve(grid, reference.store_numerics(ds), device=device)
         else:
             report.skipped["full-model curve"] = f"no arrested member with eps >= {reference.EPS_MIN_FULL_MODEL}"
     intervals = statistics.median_intervals(ds)  # Monte Carlo error of each case's medians
-    save(figures.fig4_h_inf(summary, curve, intervals), "fig4_h_inf")
-    save(figures.fig5_runout(summary, curve, intervals), "fig5_runout")
-    for stem in ("fig4_h_inf", "fig5_runout"):
-        report.captions[stem] = figures.caption(stem)
+    if not summary.theory_note:
+        save(figures.fig4_h_inf(summary, curve, intervals), "fig4_h_inf")
+        save(figures.fig5_runout(summary, curve, intervals), "fig5_runout")
+        for stem in ("fig4_h_inf", "fig5_runout"):
+            report.captions[stem] = figures.caption(stem)
     save(figures.histograms(summary, "h_inf"), "hist_h_inf")
     save(figures.histograms(summary, "runout"), "hist_runout")
     if "deposit" not in ds:

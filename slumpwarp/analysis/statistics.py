@@ -208,13 +208,32 @@ class Summary:
     def n_arrested(self) -> int:
         return self.all.status_counts.get("arrested", 0)
 
+    @property
+    def lock_releases_only(self) -> bool:
+        """Does every case start from the lock (stores before issue 29 all do)? The paper's
+        theory (eq. 2.20, the full-model curve against eps) describes only the lock's release."""
+        return bool(self.attrs.get("lock_releases_only", True))
+
+    @property
+    def theory_note(self) -> str | None:
+        """Why the theory comparisons are left out (None: they apply)."""
+        if self.lock_releases_only:
+            return None
+        states = self.attrs.get("case_initial_states", [])
+        names = self.attrs.get("case_names", [])
+        others = [f"{n!r} ({s})" for n, s in zip(names, states) if s != "lock"]
+        return ("not a lock release: the theory curves against eps describe the lock's release, and "
+                f"case(s) {', '.join(others) or '?'} start from another initial state")
+
     def to_dict(self, histogram: bool = True) -> dict:
         return {"ensemble_name": self.ensemble_name, "store": self.store,
                 "quantiles": list(QUANTILES), "std_ddof": 1,
                 "membership": {n: q.members for n, q in QUANTITIES.items()},
                 "cases": [c.to_dict(histogram) for c in self.cases], "all": self.all.to_dict(histogram),
                 **({"refailure": self.refailure.to_dict()} if self.refailure is not None else {}),
-                **{k: self.attrs[k] for k in ("seed", "precision", "device", "cells_per_lock") if k in self.attrs}}
+                **{k: self.attrs[k] for k in ("seed", "precision", "device", "cells_per_lock",
+                                              "case_initial_states") if k in self.attrs},
+                **({"theory_note": self.theory_note} if self.theory_note else {})}
 
 
 def _num(v) -> float | None:

@@ -3,7 +3,12 @@ axisymmetric over a horizontal plane (--geometry axisymmetric --aspect-parameter
 
 --snapshots T1 T2 ... records h, u, front and tip at those times (dimensionless, or seconds
 with --material); --plot FILE.png draws the profiles (the deposits without --snapshots);
---animate FILE.gif|.mp4 animates one member's snapshots."""
+--animate FILE.gif|.mp4 animates one member's snapshots.
+
+--initial uniform_layer --initial-depth H [--initial-velocity U] [--initial-extent A B]
+[--disturbance POSITION WIDTH AMPLITUDE] [--at-rest], or --initial FILE (.npz/.npy/.csv: a
+profile; .toml: an ``initial`` table as in an ensemble file) starts from another state than
+the lock (core.initial_states; lock units x0, h0 also with --material)."""
 
 from __future__ import annotations
 
@@ -21,7 +26,7 @@ import numpy as np
 
 from ..api import PAPER_FIELDS, contract_records, json_units
 from ..core.parameters import MATERIALS, MemberParameters, Numerics, ParameterError, SlumpCase
-from ..core import memory
+from ..core import initial_states, memory
 from ..core.solver import SlumpSolver, Status
 from ..theory.analytic import expected_arrest_time
 from .options import add_device, add_json, add_output
@@ -130,9 +135,9 @@ class SolveProgress:
 
 
 def solve_with_progress(args, members, numerics, device, snapshot_times=None, time_unit: float = 1.0,
-                        unit: str = ""):
+                        unit: str = "", initial=None):
     """``solver.solve`` with the progress of ``progress_mode(args)`` on stderr."""
-    solver = SlumpSolver(members, numerics, device, snapshot_times=snapshot_times)
+    solver = SlumpSolver(members, numerics, device, snapshot_times=snapshot_times, initial=initial)
     progress = SolveProgress(solver, progress_mode(args), time_unit, unit)
     try:
         return solver.run(progress=progress)
@@ -148,6 +153,84 @@ def add_numerics_arguments(p: argparse.ArgumentParser) -> None:
 
 def numerics_from(args) -> Numerics:
     return Numerics(cells_per_lock=args.cells_per_lock, cfl=args.cfl, precision=args.precision)
+
+
+INITIAL_CHOICES = ("lock", "uniform_layer")
+
+
+def add_initial_arguments(p: argparse.ArgumentParser) -> None:
+    """The initial state (docs/ensembles.md, ``initial``), in lock units (x/x0, h/h0)."""
+    g = p.add_argument_group("initial state (lock units x0, h0; default: the lock released from rest)")
+    g.add_argument("--initial", default="lock", metavar="{lock,uniform_layer,FILE}",
+                   help="lock (default), uniform_layer (with --initial-depth), or FILE: a profile "
+                        "x, h[, u] (.npz arrays, .npy columns, .csv with a header) or a .toml file "
+                        "holding an initial table as in an ensemble file")
+    g.add_argument("--initial-depth", type=float, metavar="H", help="uniform_layer: depth [h0]")
+    g.add_argument("--initial-velocity", type=float, metavar="U", help="uniform_layer: velocity (default 0)")
+    g.add_argument("--initial-extent", type=float, nargs=2, metavar=("START", "END"),
+                   help="uniform_layer: the layer's span [x0] (default: the whole chute)")
+    g.add_argument("--disturbance", type=float, nargs=3, metavar=("POSITION", "WIDTH", "AMPLITUDE"),
+                   help="uniform_layer: a localized change of the depth [x0, x0, h0]")
+    g.add_argument("--disturbance-shape", choices=initial_states.DISTURBANCE_SHAPES, default=None,
+                   help="gaussian (default; WIDTH the standard deviation) or box (WIDTH its length)")
+    g.add_argument("--at-rest", action="store_true",
+                   help="the initial layer is a deposit at rest (its motion counts as a refailure)")
+
+
+LAYER_ONLY = ("initial_depth", "initial_velocity", "initial_extent", "disturbance", "disturbance_shape")
+
+
+def initial_from(args) -> initial_states.InitialCondition:
+    """The initial-state description of the --initial options (ParameterError naming the option)."""
+    kind = args.initial
+    given = [_option(n) for n in LAYER_ONLY if getattr(args, n, None) is not None]
+    if kind != "uniform_layer" and given:
+        raise ParameterError(f"{', '.join(given)} appl{'ies' if len(given) == 1 else 'y'} only with "
+                             f"--initial uniform_layer (--initial is {kind!r})")
+    if kind == "lock":
+        if args.at_rest:
+            raise ParameterError("--at-rest applies only with --initial uniform_layer or a profile FILE")
+        return initial_states.LockRelease()
+    try:
+        if kind == "uniform_layer":
+            if args.initial_depth is None:
+                raise ParameterError("--initial uniform_layer needs --initial-depth H (h0, >= 0)")
+            d = args.disturbance
+            if args.disturbance_shape is not None and d is None:
+                raise ParameterError("--disturbance-shape needs --disturbance POSITION WIDTH AMPLITUDE")
+            disturbance = None if d is None else initial_states.Disturbance(
+                *d, shape=args.disturbance_shape or "gaussian")
+            return initial_states.UniformLayer(
+                depth=args.initial_depth, velocity=args.initial_velocity or 0.0,
+                extent=None if args.initial_extent is None else tuple(args.initial_extent),
+                disturbance=disturbance, at_rest=args.at_rest)
+        path = Path(kind)
+        if path.suffix.lower() == ".toml":
+            return _initial_from_toml(path, args.at_rest)
+        if path.suffix.lower() not in initial_states.PROFILE_SUFFIXES:
+            raise ParameterError(f"--initial {kind!r} is unknown: lock, uniform_layer or a file "
+                                 f"({', '.join(initial_states.PROFILE_SUFFIXES + ('.toml',))})")
+        return initial_states.Profile.from_file(path, at_rest=args.at_rest)
+    except ParameterError as err:
+        text = str(err)
+        raise ParameterError(text if text.startswith("--") or text.startswith("profile file") else
+                             f"--initial: {text}") from None
+
+
+def _initial_from_toml(path: Path, at_rest: bool) -> initial_states.InitialCondition:
+    import tomllib
+    try:
+        doc = tomllib.loads(path.read_text())
+    except OSError as err:
+        raise ParameterError(f"--initial {str(path)!r} cannot be read: {err.strerror}") from None
+    except tomllib.TOMLDecodeError as err:
+        raise ParameterError(f"--initial {str(path)!r}: malformed TOML: {err}") from None
+    if "initial" not in doc:
+        raise ParameterError(f"--initial {str(path)!r} has no initial table (initial = {{ kind = ... }})")
+    table = dict(doc["initial"]) if isinstance(doc["initial"], dict) else doc["initial"]
+    if at_rest and isinstance(table, dict):
+        table.setdefault("at_rest", True)
+    return initial_states.from_table(table, "initial.", path.resolve().parent)
 
 
 def register(sub) -> None:
@@ -173,6 +256,7 @@ def register(sub) -> None:
     p.add_argument("--aspect-parameter", type=float, nargs="+", metavar="A",
                    help="A = K h0 / (r0 tan delta), one axisymmetric member per value")
     add_numerics_arguments(p)
+    add_initial_arguments(p)
     p.add_argument("--snapshots", type=float, nargs="+", metavar="T",
                    help="record profiles at these times (dimensionless; seconds with --material)")
     add_json(p)
@@ -239,6 +323,7 @@ def run_solve(args) -> int:
     _check_output_path(args.animate, "--animate", (".gif", ".mp4"))
     if args.animate and not args.snapshots:
         raise ParameterError("--animate needs --snapshots T1 T2 ... (the frames)")
+    initial = initial_from(args)
     extra = []
     scales = None
     A = None
@@ -271,10 +356,13 @@ def run_solve(args) -> int:
     memory.check_solve_fits(members, numerics, args.device, 0 if times is None else times.size,
                             what=f"solve ({members.n_members} member(s))")
     result = solve_with_progress(args, members, numerics, args.device, snapshot_times=times,
-                                 time_unit=float(scales[0].time) if scales else 1.0, unit="s" if scales else "")
+                                 time_unit=float(scales[0].time) if scales else 1.0, unit="s" if scales else "",
+                                 initial=initial)
     records = contract_records(result, scales, A, include_deposit=not args.no_deposit)
     for rec, more in zip(records, extra):
         rec.update(more)
+    for rec in records:
+        rec["initial_state"] = initial_states.describe(initial)
     # the results first: a figure that then fails to write never loses them
     _print_results(args, result, records, scales, A)
     if args.plot or args.animate:
@@ -311,6 +399,8 @@ def _print_results(args, result, records, scales, A) -> None:
     units = "m, s" if scales else "dimensionless"
     print(f"# {len(records)} member(s), {result.precision} on {result.device}; units: {units}; "
           f"geometry: {result.geometry}")
+    if records and records[0].get("initial_state", "lock") != "lock":
+        print(f"# initial state: {records[0]['initial_state']} (lock units x0, h0)")
     first = "aspect_parameter" if A is not None else "eps"
     # axisymmetric: the mass-based runout first; the depth threshold is kept and explained below
     order = (("h_inf", "runout_mass99", "runout") if result.geometry == "axisymmetric"

@@ -27,7 +27,7 @@ Bad input is a ParameterError naming the parameter and its allowed range.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import ClassVar, Literal
 
@@ -157,7 +157,7 @@ class Profile:
     x: tuple[float, ...]
     h: tuple[float, ...]
     u: tuple[float, ...]
-    source: str = "arrays"
+    source: str = field(default="arrays", compare=False)  # the same values from elsewhere: the same state
     at_rest: bool = False
     kind: ClassVar[str] = "profile"
 
@@ -293,7 +293,7 @@ def build_layer(initial: InitialCondition, n_cells: np.ndarray, cells_per_lock: 
         return lock_depth(n, n_max, cells_per_lock, dtype), np.zeros((n, n_max), dtype=dtype)
     faces = np.arange(n_max + 1) * dx
     chute_end = (n_cells * dx)[:, None]
-    _check_within_chute(initial, float(chute_end.min()))
+    check_within_chute(initial, float(chute_end.min()))
     a, b = faces[None, :-1], faces[None, 1:]
     if isinstance(initial, UniformLayer):
         h = initial.depth_average(np.broadcast_to(a, (n, n_max)), np.broadcast_to(b, (n, n_max)), chute_end)
@@ -310,8 +310,8 @@ def build_layer(initial: InitialCondition, n_cells: np.ndarray, cells_per_lock: 
     return h.astype(dtype), q.astype(dtype)
 
 
-def _check_within_chute(initial: InitialCondition, chute_end: float) -> None:
-    """The description ends at or before the (shortest) member's chute end."""
+def check_within_chute(initial: InitialCondition, chute_end: float) -> None:
+    """The description ends at or before ``chute_end`` [x0] (the shortest member's grid end)."""
     tol = 1e-9 * max(chute_end, 1.0)
     if isinstance(initial, UniformLayer) and initial.extent is not None and initial.extent[1] > chute_end + tol:
         raise ParameterError(f"extent[1] = {initial.extent[1]:g} is outside the allowed range "

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..core.initial_states import build_layer, check_within_chute, grid_cells
 from ..core.parameters import GRAVITY, MemberParameters, ParameterError, earth_pressure_coefficient, eps_cubed
 from ..core.rheology import (EDWARDS_KAPPA, FIELD_COVARIANCE_CODES, BedFriction, ClosureParameters, Rheology,
                              collapse_time_free_fall)
@@ -129,6 +130,14 @@ def sample_members(spec: EnsembleSpec, members=None) -> Samples:
                 f"case {case.name!r}: chute_length is not longer than lock_length for {int(short.sum())} "
                 f"of {int(rows.sum())} members (e.g. chute {out['chute_length'][rows][short][0]:g} m, "
                 f"lock {out['lock_length'][rows][short][0]:g} m)")
+        if not case.is_lock_release:  # checked here, before a batch runs: no batch fails on it
+            cells = spec.numerics.numerics.cells_per_lock
+            ends = grid_cells(out["chute_length"][rows] / out["lock_length"][rows], cells) / cells
+            try:
+                check_within_chute(case.initial, float(ends.min()))
+            except ParameterError as err:
+                raise ParameterError(f"case {case.name!r}: initial.{err} (the shortest sampled chute "
+                                     "in lock lengths)") from None
     nm = spec.numerics
     K = np.asarray(earth_pressure_coefficient(out["phi_deg"], out["delta_deg"], nm.K_mode, nm.K,
                                               warn=False), dtype=float) * np.ones(members.size)
@@ -215,11 +224,12 @@ class SolveInputs:
     rheology: Rheology
     closure: ClosureParameters | None
     bed: BedFriction | None
+    initial: dict | None = None  # initial_depth, initial_discharge, initial_deposit; None: the lock
 
     def kwargs(self) -> dict:
-        """The closure keyword arguments of ``solve`` (none for the paper's model, so an
-        ensemble without closures runs exactly as before)."""
-        out = {}
+        """The closure and initial-state keyword arguments of ``solve`` (none for the paper's
+        model released from the lock, so such an ensemble runs exactly as before)."""
+        out = dict(self.initial or {})
         if self.rheology != Rheology():
             out["rheology"] = self.rheology
         if self.closure is not None:
@@ -230,13 +240,39 @@ class SolveInputs:
 
 
 def solve_group_keys(spec: EnsembleSpec, inputs: dict) -> np.ndarray:
-    """Per member, the key (variant * (covariances + 1) + bed covariance code + 1, 0: no bed)
-    of the solve that runs it: one solve shares one Rheology and one field covariance."""
+    """Per member, the key 2 (variant * (covariances + 1) + bed covariance code + 1, 0: no
+    bed) + (1 if its case starts from another state than the lock) of the solve that runs it:
+    one solve shares one Rheology and one field covariance, and members released from the
+    lock are solved from the solver's own lock (a collapse source may feed it)."""
     case = np.asarray(inputs["case_index"], dtype=np.int64)
     variant = np.asarray(inputs["variant"], dtype=np.int64) if "variant" in inputs else np.zeros_like(case)
     codes = np.array([0 if c.bed is None else FIELD_COVARIANCE_CODES[c.bed.covariance] + 1
                       for c in spec.cases], dtype=np.int64)
-    return variant * (len(FIELD_COVARIANCE_CODES) + 1) + codes[case]
+    other_start = np.array([not c.is_lock_release for c in spec.cases], dtype=np.int64)
+    return 2 * (variant * (len(FIELD_COVARIANCE_CODES) + 1) + codes[case]) + other_start[case]
+
+
+def initial_arguments(spec: EnsembleSpec, case: np.ndarray, members: MemberParameters) -> dict | None:
+    """The solver's initial_depth, initial_discharge and initial_deposit for members of cases
+    ``case`` (their case indices) that do not start from the lock, each built from its case's
+    description on its own grid; None where every member starts from the lock."""
+    if all(spec.cases[int(c)].is_lock_release for c in np.unique(case)):
+        return None
+    cells_per_lock = spec.numerics.numerics.cells_per_lock
+    n_cells = grid_cells(members.domain_length, cells_per_lock)
+    n_max = int(n_cells.max())
+    h = np.zeros((case.size, n_max))
+    q = np.zeros((case.size, n_max))
+    deposit = np.zeros(case.size, dtype=bool)
+    for c in np.unique(case):
+        rows = np.flatnonzero(case == c)
+        initial = spec.cases[int(c)].initial
+        try:
+            h[rows], q[rows] = build_layer(initial, n_cells[rows], cells_per_lock, n_max)
+        except ParameterError as err:
+            raise ParameterError(f"case {spec.cases[int(c)].name!r}: initial.{err}") from None
+        deposit[rows] = initial.at_rest
+    return {"initial_depth": h, "initial_discharge": q, "initial_deposit": deposit}
 
 
 def solve_inputs(spec: EnsembleSpec, inputs: dict, member_index, t_max=None) -> SolveInputs:
@@ -305,4 +341,5 @@ def solve_inputs(spec: EnsembleSpec, inputs: dict, member_index, t_max=None) -> 
                           smallest_scale=smallest / x0,
                           delta_mean_deg=base, scale=S, covariance=covariance, seed=int(spec.seed),
                           member_index=np.asarray(member_index, dtype=np.int64), **slips)
-    return SolveInputs(members=members, rheology=variant.rheology, closure=closure, bed=bed)
+    return SolveInputs(members=members, rheology=variant.rheology, closure=closure, bed=bed,
+                       initial=initial_arguments(spec, case, members))

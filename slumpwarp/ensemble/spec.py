@@ -13,12 +13,14 @@ from __future__ import annotations
 
 import hashlib
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
 import numpy as np
 
+from ..core.initial_states import InitialCondition, LockRelease
+from ..core.initial_states import from_table as _initial_from_table
 from ..core.parameters import CHUTE_LENGTH, MATERIALS, EarthPressureMode, Numerics, ParameterError
 from .bed_spec import BED_INPUTS, BED_SLIP_KEYS, BedSpec, _parse_bed
 from .closure_spec import CLOSURE_INPUTS, _check_closure_placement, _parse_closure
@@ -39,6 +41,9 @@ class CaseSpec:
 
     The lock is given either as (lock_length x0 [m], lock_height h0 [m]) or as
     (area = x0 h0 per unit width [m^2], aspect_ratio a = h0/x0); ``lock`` says which.
+    ``initial``: the initial state (core.initial_states), in lock units x0, h0: the lock
+    released from rest (the default), a uniform layer or a profile. x0 and h0 stay the
+    units of every result either way.
     """
 
     name: str
@@ -53,6 +58,12 @@ class CaseSpec:
     phi_deg: Distribution
     closure: dict = None  # CLOSURE_INPUTS key -> Distribution (set by the case or defaults)
     bed: BedSpec | None = None
+    initial: InitialCondition = LockRelease()
+
+    @property
+    def is_lock_release(self) -> bool:
+        """Does the case start from the lock (what the paper's theory describes)?"""
+        return isinstance(self.initial, LockRelease)
 
     def distributions(self) -> dict[str, Distribution]:
         first, second = ("lock_length", "lock_height") if self.lock == "lengths" else ("area", "aspect_ratio")
@@ -100,6 +111,13 @@ class EnsembleSpec:
     snapshots: SnapshotSpec | None = None
     variants: tuple[VariantSpec, ...] = (DEFAULT_VARIANT,)
     has_variants: bool = False  # the file has [[variant]] tables (members store their variant)
+    # where relative profile files (case initial.file) are found: the ensemble file's folder
+    base_dir: str | None = field(default=None, compare=False)
+
+    @property
+    def lock_releases_only(self) -> bool:
+        """Does every case start from the lock (so the paper's theory applies to all)?"""
+        return all(c.is_lock_release for c in self.cases)
 
     @property
     def n_variants(self) -> int:
@@ -193,7 +211,7 @@ AUTO_BATCH = 0  # EnsembleSpec.batch_size before the runner resolves batch_size 
 TOP_KEYS = ("name", "description", "seed", "members", "batch_size", "numerics", "output",
             "defaults", "case", "variant")
 CASE_KEYS = ("name", "material", "members", "slope_deg", "lock_length", "lock_height", "area",
-             "aspect_ratio", "chute_length", "delta_deg", "phi_deg", "bed") + tuple(CLOSURE_INPUTS)
+             "aspect_ratio", "chute_length", "delta_deg", "phi_deg", "bed", "initial") + tuple(CLOSURE_INPUTS)
 NUMERICS_KEYS = ("cells_per_lock", "cfl", "precision", "K_mode", "K", "runout_threshold", "h_dry",
                  "max_steps", "t_max", "steps_per_sync", "kernel_shape")
 OUTPUT_KEYS = ("deposit", "snapshots")
@@ -209,11 +227,13 @@ def load_spec(path: str | Path) -> EnsembleSpec:
         raise ParameterError(f"ensemble file {str(path)!r} cannot be read: {err.strerror}") from None
     except UnicodeDecodeError as err:
         raise ParameterError(f"ensemble file {str(path)!r} is not UTF-8 text (byte {err.start})") from None
-    return parse_spec(text, source=str(path))
+    return parse_spec(text, source=str(path), base_dir=path.resolve().parent)
 
 
-def parse_spec(text: str, source: str = "<string>") -> EnsembleSpec:
-    """Validate an ensemble file's text; every problem is a one-line ParameterError."""
+def parse_spec(text: str, source: str = "<string>", base_dir: str | Path | None = None) -> EnsembleSpec:
+    """Validate an ensemble file's text; every problem is a one-line ParameterError.
+    ``base_dir``: where relative profile files (``initial.file``) are (default: the working
+    directory)."""
     try:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
@@ -244,7 +264,8 @@ def parse_spec(text: str, source: str = "<string>") -> EnsembleSpec:
     raw_cases = doc["case"]
     if not isinstance(raw_cases, list) or not raw_cases:
         raise ParameterError("case must be one or more [[case]] tables")
-    cases = tuple(_parse_case(i, {**defaults, **c} if isinstance(c, dict) else c)
+    base = None if base_dir is None else Path(base_dir)
+    cases = tuple(_parse_case(i, {**defaults, **c} if isinstance(c, dict) else c, base)
                   for i, c in enumerate(raw_cases))
     names = [c.name for c in cases]
     for n in names:
@@ -256,12 +277,14 @@ def parse_spec(text: str, source: str = "<string>") -> EnsembleSpec:
     has_variants = "variant" in doc
     variants = _parse_variants(doc["variant"]) if has_variants else (DEFAULT_VARIANT,)
     _check_closure_placement(cases, variants)
+    _check_initial_collapse(cases, variants)
     if any(c.bed is not None for c in cases) and seed >= 2**31:
         raise ParameterError(f"seed = {seed} must be below 2^31 when a case has a bed table "
                              "(the bed fields are drawn from it on the device)")
     spec = EnsembleSpec(name=name, seed=seed, batch_size=batch_size, cases=cases, numerics=numerics,
                         store_deposit=store_deposit, description=description, text=text,
-                        snapshots=snapshots, variants=variants, has_variants=has_variants)
+                        snapshots=snapshots, variants=variants, has_variants=has_variants,
+                        base_dir=None if base is None else str(base))
     if "members" in doc:
         total = _integer("members", doc["members"], 1)
         if total != spec.n_members:
@@ -329,7 +352,16 @@ def _parse_numerics(table) -> NumericsSpec:
     return NumericsSpec(numerics=numerics, K_mode=K_mode, K=None if K is None else float(K))
 
 
-def _parse_case(index: int, table) -> CaseSpec:
+def _check_initial_collapse(cases, variants) -> None:
+    """collapse_factor models the lock's collapse: refused for a case with another initial state."""
+    in_variants = any("collapse_factor" in v.closure for v in variants)
+    for i, c in enumerate(cases):
+        if not c.is_lock_release and (in_variants or "collapse_factor" in c.closure):
+            raise ParameterError(f"case[{i}].collapse_factor models the collapse of the lock; case "
+                                 f"{c.name!r} starts from initial.kind = {c.initial.kind!r}: leave one out")
+
+
+def _parse_case(index: int, table, base_dir: Path | None = None) -> CaseSpec:
     where = f"case[{index}]."
     if not isinstance(table, dict):
         raise ParameterError(f"case[{index}] must be a table")
@@ -357,6 +389,8 @@ def _parse_case(index: int, table) -> CaseSpec:
     return CaseSpec(
         closure=_parse_closure(where, table),
         bed=_parse_bed(where, table["bed"]) if "bed" in table else None,
+        initial=_initial_from_table(table["initial"], f"{where}initial.", base_dir) if "initial" in table
+        else LockRelease(),
         name=name, material=material, members=members, slope_deg=slope, lock=lock,
         lock_first=dist(first), lock_second=dist(second),
         chute_length=dist("chute_length") if "chute_length" in table else Fixed(CHUTE_LENGTH),

@@ -42,6 +42,7 @@ import zarr
 from ..core.contract import (CF_UNITS, ENSEMBLE_SCHEMA, INPUTS, PAPER_UNITS, POSTERIOR_KIND,  # noqa: F401
                              RESULTS, SCALES, SNAPSHOT_POSITIONS, SNAPSHOT_PROFILES, TIME_UNITS,
                              unit_attrs)
+from ..core.initial_states import describe as describe_initial
 from ..core.parameters import ParameterError
 from ..core.solver import Reason, SolveResult, Status
 from .bed_spec import BED_INPUTS
@@ -162,6 +163,11 @@ def provenance(spec: EnsembleSpec, device: str) -> dict:
         "ensemble_text": spec.text, "ensemble_sha256": spec.fingerprint, "seed": spec.seed,
         "n_members": spec.n_members, "batch_size": spec.batch_size, "n_batches": spec.n_batches,
         "case_names": [c.name for c in spec.cases],
+        # the initial state of each case ("lock": the paper's lock release, which the theory
+        # comparisons of the summary and figures assume) and where relative profile files are
+        "case_initial_states": [describe_initial(c.initial) for c in spec.cases],
+        "lock_releases_only": spec.lock_releases_only,
+        "ensemble_dir": spec.base_dir,
         "precision": spec.numerics.numerics.precision,
         "cells_per_lock": spec.numerics.numerics.cells_per_lock,
         "K_mode": spec.numerics.K_mode,
@@ -436,7 +442,7 @@ def ensemble_differences(root: zarr.Group, spec: EnsembleSpec) -> list[str]:
         stored = spec_of(root)
     except ParameterError as err:
         return [f"the stored ensemble text ({err})"]
-    return spec_differences(stored, parse_spec(spec.text, source="the ensemble file"))
+    return spec_differences(stored, parse_spec(spec.text, source="the ensemble file", base_dir=spec.base_dir))
 
 
 def open_store(path: str | Path, spec: EnsembleSpec, samples_factory, device: str,
@@ -743,4 +749,4 @@ def reopen(path: str | Path) -> zarr.Group:
 
 
 def spec_of(root: zarr.Group) -> EnsembleSpec:
-    return parse_spec(root.attrs["ensemble_text"], source="store attrs")
+    return parse_spec(root.attrs["ensemble_text"], source="store attrs", base_dir=root.attrs.get("ensemble_dir"))

@@ -19,7 +19,8 @@ H_DRY = 1e-10
 
 @wp.kernel
 def _face_kernel(state: wp.array2d(dtype=wp.float64), out: wp.array2d(dtype=wp.float64)):
-    """face_flux of (h_b, q_b, h_c, q_c, limited slopes s_h_b, s_u_b, s_h_c, s_u_c) rows."""
+    """face_flux of (h_b, q_b, h_c, q_c, limited slopes s_h_b, s_u_b, s_h_c, s_u_c[, crossed])
+    rows; crossed (both cells' crossed_by flag) is 1 where a row has no ninth column."""
     k = wp.tid()
     h_b = state[k, 0]
     q_b = state[k, 1]
@@ -29,13 +30,16 @@ def _face_kernel(state: wp.array2d(dtype=wp.float64), out: wp.array2d(dtype=wp.f
     u_c = q_c / h_c
     f_mass, f_mom_b, f_mom_c = kernels.face_flux(h_b, q_b, h_c, q_c, u_b, u_c, state[k, 4],
                                                  state[k, 5], state[k, 6], state[k, 7],
-                                                 wp.float64(H_DRY), wp.float64(1.0))
+                                                 wp.float64(H_DRY), wp.float64(1.0),
+                                                 int(state[k, 8]), int(state[k, 8]))
     out[k, 0] = f_mass
     out[k, 1] = f_mom_b
     out[k, 2] = f_mom_c
 
 
 def face_fluxes(rows: np.ndarray) -> np.ndarray:
+    if rows.shape[1] == 8:
+        rows = np.hstack([rows, np.ones((rows.shape[0], 1))])
     out = wp.zeros((rows.shape[0], 3), dtype=wp.float64, device="cpu")
     wp.launch(_face_kernel, dim=rows.shape[0], inputs=[wp.array(rows, dtype=wp.float64, device="cpu"), out],
               device="cpu")
@@ -136,13 +140,33 @@ def failure_boundary(cells_per_lock: int, gap: float, t_end: float) -> float:
     return moving[0] / cells_per_lock - (4.0 - solver.member_state.t.numpy()[0])
 
 
-@pytest.mark.xfail(strict=True, reason="issue 24 item 3(b): the numerical failure front runs "
-                   "ahead of the characteristic (0.45 lock lengths at t = 1 at 20 and 40 cells "
-                   "per lock, static gap 0.05): the rarefaction's numerical precursor mobilises "
-                   "resting cells")
-def test_a_retrogressive_failure_never_outruns_the_characteristic():
+def test_a_resting_cell_feels_its_own_pressure_until_the_neighbours_motion_has_crossed_it():
+    """Causality at a resting/moving face: before the moving cell's motion has crossed it
+    (crossed = 0) the resting cell feels h_rest^2 / 2 through the face, as if nothing had
+    reached it; the moving cell's force and the mass flux are those of the crossed face."""
+    for h_rest, h_moving, u in ((1.0, 0.97, 0.05), (0.6, 0.8, -0.2), (0.3, 0.31, 0.4)):
+        for b_rests in (True, False):
+            cells = [h_rest, 0.0, h_moving, u * h_moving] if b_rests else \
+                [h_moving, u * h_moving, h_rest, 0.0]
+            crossed, shielded = face_fluxes(np.array([cells + [0.0] * 4 + [1.0],
+                                                      cells + [0.0] * 4 + [0.0]]))
+            rest_side, moving_side = (1, 2) if b_rests else (2, 1)
+            advected = crossed[0] * u  # beta f_mass u of the moving cell (u to an ulp)
+            assert shielded[0] == crossed[0]
+            assert shielded[moving_side] == crossed[moving_side]
+            assert shielded[rest_side] == pytest.approx(advected + 0.5 * h_rest * h_rest,
+                                                        rel=1e-14, abs=1e-16)
+            assert crossed[rest_side] != shielded[rest_side]
+
+
+@pytest.mark.parametrize("gap", [0.001, 0.05, 0.3])
+def test_a_retrogressive_failure_never_outruns_the_characteristic(gap):
     """Ahead of the resting layer's characteristic x = 4 - sqrt(h0) t nothing has reached the
-    resting material, so no cell there may move: the boundary stays behind it, to within two
-    cells, and comes closer on refinement."""
-    lead = [failure_boundary(n, 0.05, 1.0) for n in (20, 40)]
-    assert lead[0] >= -2 / 20 and lead[1] >= -2 / 40
+    resting material, so no cell there may move: the boundary stays behind it to within two
+    cells (the first moving cell is counted from its upslope face) and comes closer on
+    refinement. Before the causality rule the boundary ran ahead at a speed fixed by the gap
+    (gap 0.05: 1.5 sqrt(h0), 0.45 lock lengths ahead at t = 1 on every grid; docs/numerics.md)."""
+    lead = {n: failure_boundary(n, gap, 1.0) for n in (20, 40, 80)}
+    for n, value in lead.items():
+        assert value >= -2 / n, (n, value)
+    assert abs(lead[80]) < 0.5 * abs(lead[20])

@@ -29,6 +29,8 @@ def available() -> bool:
 
 
 _COMPILED = {}
+NOT_MOVING = 1.0e30  # numpy_baseline's (kernels.codes')
+MOVING_BEFORE_START = -1.0e30
 
 
 def _build():
@@ -80,7 +82,8 @@ def _build():
         return seen(h_mean, hb, half, two), seen(h_mean, hc, half, two)
 
     @njit
-    def face(ha, hb, hc, hd, qb, qc, ua, ub, uc, ud, h_dry, theta, half, zero, one, two):
+    def face(ha, hb, hc, hd, qb, qc, ua, ub, uc, ud, crossed_b, crossed_c, h_dry, theta, half,
+             zero, one, two):
         """(mass, momentum flux felt by b, by c) through the face between b and c."""
         if qb == zero and qc == zero:
             pb, pc = resting_pressures(hb, hc, half, two)
@@ -96,6 +99,10 @@ def _build():
                 fm = hb * ub
             advected = fm * u_moving
             pb, pc = resting_pressures(hb, hc, half, two)
+            if qb == zero and not crossed_c:  # causality: the mover has not crossed yet
+                pb = half * hb * hb
+            if qb != zero and not crossed_b:
+                pc = half * hc * hc
             return fm, advected + pb, advected + pc
         hl = hb + half * slope(hb - ha, hc - hb, theta, half, zero)
         ul = ub + half * slope(ub - ua, uc - ub, theta, half, zero)
@@ -137,9 +144,23 @@ def _build():
         return q_driven + impulse
 
     @njit
+    def crossed(crossing, i, n, t_end):
+        """scheme.crossed_by of cell i (a ghost: crossed)."""
+        if i < 0 or i >= n:
+            return True
+        return crossing[i] <= t_end
+
+    @njit
+    def neighbour_crossing(crossing, i, n):
+        if i < 0 or i >= n:
+            return MOVING_BEFORE_START
+        return crossing[i]
+
+    @njit
     def stage(h, q, h_src, q_src, out_h, out_q, drive, first, G, F, dt, ratio, h_dry, theta,
-              consts):
-        """One Heun stage of one member, fluxes from (h_src, q_src)."""
+              consts, crossing, moving_since, t, t_end):
+        """One Heun stage of one member, fluxes from (h_src, q_src); ``crossing``: the cells'
+        crossing times at the step's start (numpy_baseline.crossing_times)."""
         half, zero, one, two = consts
         n = h.shape[0]
         h_a, q_a = cell(h_src, q_src, -2, n, h_dry, zero, one, two)
@@ -151,6 +172,8 @@ def _build():
         h_d, q_d = cell(h_src, q_src, 1, n, h_dry, zero, one, two)
         u_d = velocity(h_d, q_d, h_dry, zero)
         fm_left, fq_ghost, fq_left = face(h_a, h_b, h_c, h_d, q_b, q_c, u_a, u_b, u_c, u_d,
+                                          crossed(crossing, -1, n, t_end),
+                                          crossed(crossing, 0, n, t_end),
                                           h_dry, theta, half, zero, one, two)
         fm_left = zero  # the back wall
         i = 0
@@ -158,6 +181,8 @@ def _build():
             h_e, q_e = cell(h_src, q_src, i + 2, n, h_dry, zero, one, two)
             u_e = velocity(h_e, q_e, h_dry, zero)
             fm_right, fq_right, fq_next = face(h_b, h_c, h_d, h_e, q_c, q_d, u_b, u_c, u_d, u_e,
+                                               crossed(crossing, i, n, t_end),
+                                               crossed(crossing, i + 1, n, t_end),
                                                h_dry, theta, half, zero, one, two)
             h_old = h[i]  # stage two writes (h, q) in place
             if first:
@@ -174,6 +199,16 @@ def _build():
                                  zero)
             if h_new <= h_dry:
                 q_new = zero
+            if not first:  # scheme.record_moving_since
+                if q_new == zero:
+                    moving_since[i] = NOT_MOVING
+                elif q[i] == zero:
+                    start = t
+                    for c_n in (neighbour_crossing(crossing, i - 1, n),
+                                neighbour_crossing(crossing, i + 1, n)):
+                        if c_n <= t_end and c_n > start:
+                            start = c_n
+                    moving_since[i] = start
             out_h[i] = h_new
             out_q[i] = q_new
             fm_left, fq_left = fm_right, fq_next
@@ -191,9 +226,13 @@ def _build():
         q1 = np.empty(n, dtype=h.dtype)
         drive = np.empty(n, dtype=h.dtype)
         dt_cast = np.empty(1, dtype=h.dtype)  # float64 -> the state's dtype, as NumPy casts
+        crossing = np.empty(n)
+        moving_since = np.empty(n)
         for m in range(n_members):
             hm = h[m]
             qm = q[m]
+            for i in range(n):
+                moving_since[i] = NOT_MOVING if qm[i] == zero else MOVING_BEFORE_START
             for _ in range(n_steps):
                 speed = zero
                 for i in range(n):
@@ -204,10 +243,17 @@ def _build():
                 dt_cast[0] = dt64
                 dt = dt_cast[0]
                 ratio = dt / dx_d
+                t_end = t[m] + dt64
+                for i in range(n):  # physics.motion_crossing_time
+                    if qm[i] == zero:
+                        crossing[i] = NOT_MOVING
+                    else:
+                        s = abs(velocity(hm[i], qm[i], h_dry, zero)) + np.sqrt(max(hm[i], zero))
+                        crossing[i] = moving_since[i] + dx / np.float64(s)
                 stage(hm, qm, hm, qm, h1, q1, drive, True, G[m], F[m], dt, ratio, h_dry, theta,
-                      consts)
+                      consts, crossing, moving_since, t[m], t_end)
                 stage(hm, qm, h1, q1, hm, qm, drive, False, G[m], F[m], dt, ratio, h_dry, theta,
-                      consts)
+                      consts, crossing, moving_since, t[m], t_end)
                 t[m] += dt64
 
     return advance

@@ -10,6 +10,7 @@ import sys
 import numpy as np
 
 from ..api import member_records
+from ..core import initial_states
 from ..core.parameters import ParameterError
 from ..theory import theory_curves as tc
 from .options import add_json, add_output
@@ -87,6 +88,8 @@ def run_curve(args) -> int:
         evolution.h_inf_curve_figure(curve, tc.H_INF_COEFFICIENT, tc.T_S,
                                      paper=(tc.PAPER_H_INF_COEFFICIENT, tc.PAPER_T_S)).savefig(args.plot, dpi=150)
     records = member_records(result, include_deposit=not args.no_deposit)
+    for rec in records:  # the records of `solve --json`, which names the initial state
+        rec["initial_state"] = initial_states.describe(initial_states.LockRelease())
     if args.json:
         json.dump({"units": "dimensionless", "precision": result.precision, "device": result.device,
                    "geometry": result.geometry, "cells_per_lock": curve.cells_per_lock,

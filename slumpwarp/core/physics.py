@@ -101,9 +101,11 @@ def rest_flux(h_cell_left: Any, h_cell_right: Any):
 
 
 @wp.func
-def resting_face_flux(q_b: Any, h_b: Any, u_b: Any, h_c: Any, u_c: Any, beta: Any):
+def resting_face_flux(q_b: Any, h_b: Any, u_b: Any, h_c: Any, u_c: Any, beta: Any,
+                      crossed_b: int, crossed_c: int):
     """Flux between a resting cell and a moving one (exactly one of q_b, q_c is 0, both wet);
-    returns (mass, momentum flux felt by b, by c).
+    returns (mass, momentum flux felt by b, by c). ``crossed_*``: whether that cell's motion
+    has crossed it by the step's end (motion_crossing_time; read for the moving cell only).
 
     No mass leaves the resting cell: the mass flux is the moving cell's own h u where it
     points into the resting cell, else 0 (HLL's upwind term would drain the resting cell
@@ -111,8 +113,15 @@ def resting_face_flux(q_b: Any, h_b: Any, u_b: Any, h_c: Any, u_c: Any, beta: An
     (first-order upwind of cell values, so that what leaves a thin cell cannot leave it
     faster than its momentum). The pressure is rest_flux's: as the moving cell slows to rest
     the flux tends continuously to rest_flux, so the force on both cells is continuous
-    through the arrest of the second one."""
+    through the arrest of the second one.
+
+    Causality: until the moving cell's motion has crossed it (at its fastest wave speed), the
+    resting cell feels its own depth's pressure through the face, as if the disturbance had
+    not reached it; else a failure front could outrun the characteristic (a supersonic ramp
+    that solves the moving layer's equations and fails each resting cell by its neighbour's
+    drop: docs/numerics.md, retrogressive failure)."""
     zero = type(h_b)(0.0)
+    half = type(h_b)(0.5)
     f_mass = zero
     u_moving = u_b
     if q_b == zero:  # b rests, c moves: mass may only enter b, leftwards
@@ -123,7 +132,22 @@ def resting_face_flux(q_b: Any, h_b: Any, u_b: Any, h_c: Any, u_c: Any, beta: An
         f_mass = h_b * u_b
     advected = beta * f_mass * u_moving
     p_b, p_c = resting_pressures(h_b, h_c)
+    if q_b == zero and crossed_c == 0:
+        p_b = half * h_b * h_b
+    if q_b != zero and crossed_b == 0:
+        p_c = half * h_c * h_c
     return f_mass, advected + p_b, advected + p_c
+
+
+@wp.func
+def motion_crossing_time(moving_since: wp.float64, h: Any, q: Any, dx: wp.float64, h_dry: Any,
+                         beta: Any):
+    """When the motion of a moving cell, begun at ``moving_since``, has crossed the cell at its
+    fastest wave speed (far in the future for a resting cell): from then on it may set a
+    resting neighbour moving (resting_face_flux)."""
+    if q == type(q)(0.0):
+        return wp.float64(1.0e30)
+    return moving_since + dx / wp.float64(shaped_wave_speed(h, q, h_dry, beta))
 
 
 @wp.func

@@ -197,11 +197,11 @@ class SlumpSolver:
             wp.launch(kernels.finish_step_kernel, dim=n, inputs=[rows, ms, c], device=d)
             self._launch_snapshot_copy(kernels.snapshot_kernel)
             return
-        for h, q in ((self.h, self.q), (self.h_stage, self.q_stage)):
+        for stage, h, q in ((1, self.h, self.q), (2, self.h_stage, self.q_stage)):
             wp.launch(kernels.interface_flux_kernel, dim=(n, n_max + 1),
-                      inputs=[rows, h, q, self.f_mass, self.f_mom_left_cell, self.f_mom, ms, c],
-                      device=d)
-            if h is self.h:
+                      inputs=[rows, h, q, self.f_mass, self.f_mom_left_cell, self.f_mom, ms, c,
+                              stage], device=d)
+            if stage == 1:
                 wp.launch(kernels.stage_one_kernel, dim=(n, n_max),
                           inputs=[rows, self.h, self.q, self.f_mass, self.f_mom_left_cell, self.f_mom,
                                   self.h_stage,

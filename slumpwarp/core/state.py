@@ -131,7 +131,10 @@ def member_fields(members: MemberParameters, numerics: Numerics, closure: Closur
         wall_moving=i32(q0[:, 0] != 0), wall_changed=i32(zeros),
         t_wall_arrest=f64(np.full(n, np.nan)), t_stop=f64(np.full(n, np.nan)),
         depth_changed=i32(zeros), depth_steady_since=f64(zeros),
-        speed_next=f64(zeros), q_abs_max=f64(zeros), h_min=f64(zeros), wet_next=i32(zeros))
+        speed_next=f64(zeros), q_abs_max=f64(zeros), h_min=f64(zeros), wet_next=i32(zeros),
+        moving_since=f64(np.where(q0 != 0, kernels.MOVING_BEFORE_START.value,
+                                  kernels.NOT_MOVING.value)),
+        crossing_time=f64(np.zeros(q0.shape)))
     part.update({name: f64(getattr(closure, name)) for name in CLOSURE_FIELDS})
     return part
 

@@ -54,7 +54,8 @@ from .closures import (cell_at_rest, cell_friction_term, collapse_source, slip_d
                        stage_two_friction_term)
 from .codes import (ARRESTED, CELL_DEPOSITED, CELL_FLOWING, CELL_REMOBILISED, CELL_UNTOUCHED,
                     FAILED, LAW_COULOMB, LAW_HYSTERESIS, LAW_MU_I, LAW_POULIQUEN,
-                    LAW_STATIC_DYNAMIC, LEFT_CHUTE, LIMIT_REACHED, NO_CELL, NO_EVENT,
+                    LAW_STATIC_DYNAMIC, LEFT_CHUTE, LIMIT_REACHED, MOVING_BEFORE_START,
+                    NO_CELL, NO_EVENT, NOT_MOVING,
                     REASON_ALL_MASS_LEFT, REASON_NEGATIVE_DEPTH, REASON_NO_MASS_MOVING,
                     REASON_NONE, REASON_NOT_FINITE, REASON_PART_OF_MASS_LEFT, REASON_STEP_LIMIT,
                     REASON_TIME_LIMIT, REASON_VELOCITY_BLOWUP, REFAILURE_EVENT, RUNNING,
@@ -63,8 +64,9 @@ from .member import (advance_members_serial, lock_source, serial_stage_one, seri
                      slide_window, window_at_wall)
 from .overloads import overload_kernels
 from .refailure import finish_refailure_step, record_refailure_cell
-from .scheme import (cell_geometry, conservative_increments, face_flux, interface_flux,
-                     load_cell, outlet_area, stage_one_update, stage_two_update, wall_ghost)
+from .scheme import (cell_geometry, conservative_increments, crossed_by, crossing_time,
+                     face_flux, interface_flux, load_cell, outlet_area, record_moving_since,
+                     stage_one_update, stage_two_update, wall_ghost)
 from .structs import Members, StepConstants
 
 

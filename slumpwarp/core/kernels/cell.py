@@ -20,13 +20,29 @@ from .bookkeeping import (active_cells, blend_snapshot_cell, finish_member_step,
                           save_snapshot_start_cell)
 from .closures import cell_at_rest, cell_friction_term, collapse_source, stage_two_friction_term
 from .codes import RUNNING
-from .scheme import interface_flux, outlet_area, stage_one_update, stage_two_update
+from ..physics import motion_crossing_time
+from .scheme import (crossing_time, interface_flux, outlet_area, record_moving_since,
+                     stage_one_update, stage_two_update)
 from .structs import Members, StepConstants
 
 
 @wp.func
 def cell_is_idle(members: Members, c: StepConstants, m: int, i: int):
     return members.status[m] != RUNNING or i >= active_cells(members, m, c)
+
+
+@wp.func
+def store_crossing_time(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), members: Members,
+                        c: StepConstants, m: int, i: int):
+    """Stage one: cell i's motion_crossing_time from the step's start state, for stage two
+    (which must not read moving_since while it writes it). Every cell of a running member,
+    idle ones too: stage two reads the first idle cell's as a neighbour's."""
+    if members.status[m] != RUNNING or i >= members.n_cells[m]:
+        return
+    zero = h[m, i] - h[m, i]
+    members.crossing_time[m, i] = motion_crossing_time(members.moving_since[m, i], h[m, i],
+                                                       q[m, i], c.dx, type(zero)(c.h_dry),
+                                                       type(zero)(c.shape_factor))
 
 
 @wp.func
@@ -74,23 +90,32 @@ def stage_two_cell(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
         outflow = type(zero)(0.5) * dt * (type(zero)(members.outflow_step[m]) + f_mass_right) \
             * outlet_area(n, dx, c.axisymmetric)
     record_cell_update(members, c, m, i, n, h[m, i], h_new, q_new, h_dry, outflow)
+    beta = type(zero)(c.shape_factor)
+    record_moving_since(members.moving_since, m, i, q[m, i], q_new, members.t[m],
+                        members.t[m] + members.dt[m],
+                        crossing_time(members.moving_since, members.crossing_time, m, i - 1, n,
+                                      zero, zero, c.dx, h_dry, beta, 2),
+                        crossing_time(members.moving_since, members.crossing_time, m, i + 1, n,
+                                      zero, zero, c.dx, h_dry, beta, 2))
     h[m, i] = h_new
     q[m, i] = q_new
 
 
 @wp.func
 def cell_fluxes(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), members: Members,
-                c: StepConstants, m: int, i: int):
+                c: StepConstants, m: int, i: int, stage: int):
     """Fluxes (mass, momentum as cell i feels it) through cell i's left and right interfaces,
-    from the state (h, q)."""
+    from the state (h, q) of Heun stage ``stage``."""
     h_dry = type(h[m, i])(c.h_dry)
     beta = type(h[m, i])(c.shape_factor)
     theta = type(h[m, i])(c.limiter_theta)
     n = members.n_cells[m]
-    f_mass_left, f_mom_of_left_cell, f_mom_left = interface_flux(h, q, m, i, n, h_dry, beta,
-                                                                 theta, c.axisymmetric)
-    f_mass_right, f_mom_right, f_mom_of_right_cell = interface_flux(h, q, m, i + 1, n, h_dry,
-                                                                    beta, theta, c.axisymmetric)
+    f_mass_left, f_mom_of_left_cell, f_mom_left = interface_flux(
+        h, q, m, i, n, h_dry, beta, theta, c.axisymmetric, members.moving_since,
+        members.crossing_time, members.t[m] + members.dt[m], c.dx, stage)
+    f_mass_right, f_mom_right, f_mom_of_right_cell = interface_flux(
+        h, q, m, i + 1, n, h_dry, beta, theta, c.axisymmetric, members.moving_since,
+        members.crossing_time, members.t[m] + members.dt[m], c.dx, stage)
     return f_mass_left, f_mom_left, f_mass_right, f_mom_right
 
 
@@ -101,15 +126,17 @@ def fused_cell_stage(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
                      m: int, i: int, stage: int):
     """Heun stage ``stage`` (1 or 2, a literal in each kernel) of cell i, computing its own two
     interface fluxes from that stage's input state."""
+    if stage == 1:
+        store_crossing_time(h, q, members, c, m, i)
     if cell_is_idle(members, c, m, i):
         return
     if stage == 1:
-        f_mass_left, f_mom_left, f_mass_right, f_mom_right = cell_fluxes(h, q, members, c, m, i)
+        f_mass_left, f_mom_left, f_mass_right, f_mom_right = cell_fluxes(h, q, members, c, m, i, 1)
         stage_one_cell(h, q, h_stage, q_stage, drive_stage, members, c, m, i,
                        f_mass_left, f_mom_left, f_mass_right, f_mom_right)
     else:
         f_mass_left, f_mom_left, f_mass_right, f_mom_right = cell_fluxes(h_stage, q_stage, members,
-                                                                         c, m, i)
+                                                                         c, m, i, 2)
         stage_two_cell(h, q, h_stage, q_stage, drive_stage, members, c, m, i,
                        f_mass_left, f_mom_left, f_mass_right, f_mom_right)
 

@@ -35,6 +35,11 @@ SURGE_EVENT = wp.constant(2)
 # Values per slip event in Members.slip_events: start, end, x_low, x_high, friction drop.
 SLIP_VALUES = wp.constant(5)
 
+# Members.moving_since of a cell at rest or dry (also its crossing time: never), and of one
+# moving since before the start (also a ghost cell's crossing time: long ago).
+NOT_MOVING = wp.constant(wp.float64(1.0e30))
+MOVING_BEFORE_START = wp.constant(wp.float64(-1.0e30))
+
 # Cells a step can wet beyond the last wet one: one per Heun stage (CFL < 1),
 # plus the cell whose flux reads it.
 WET_MARGIN = 3

@@ -25,7 +25,8 @@ def overload_kernels() -> None:
                                 "drive_stage": a2, "members": Members, "c": StepConstants})
         fluxes = {"f_mass": a2, "f_mom_left_cell": a2, "f_mom": a2}
         wp.overload(interface_flux_kernel, {"active": rows, "h": a2, "q": a2, **fluxes,
-                                            "members": Members, "c": StepConstants})
+                                            "members": Members, "c": StepConstants,
+                                            "stage": int})
         wp.overload(stage_one_kernel, {"active": rows, "h": a2, "q": a2, **fluxes,
                                        "h_stage": a2, "q_stage": a2, "drive_stage": a2,
                                        "members": Members, "c": StepConstants})

@@ -3,7 +3,8 @@
 The solver keeps, per member, five (cell,) state arrays (h, q and the Heun
 stage's h, q and momentum impulse), two more flux arrays for the "cell_split"
 kernel shape, the refailure bookkeeping (a state and a rest-start time per
-cell, unless ``Rheology(track_refailure=False)``), an optional bed-friction
+cell, unless ``Rheology(track_refailure=False)``), the causality times at resting/moving
+faces (when each cell began to move and when that motion has crossed it), an optional bed-friction
 field, optional snapshot profiles (h and u at each requested time) and a few
 dozen per-member scalars.
 """
@@ -22,6 +23,7 @@ PER_MEMBER_SCALARS = 40  # the Members struct, 4 or 8 bytes each (8 counted)
 
 REFAILURE_BYTES_PER_CELL = 4 + 8  # cell state (int32) and rest start time (float64)
 FRICTION_FIELD_BYTES_PER_CELL = 8  # a bed-friction field (float64), when one is used
+CAUSALITY_BYTES_PER_CELL = 8 + 8  # Members.moving_since and crossing_time (float64)
 
 
 def bytes_per_member(n_cells: int, precision: str = "float32", n_snapshots: int = 0,
@@ -31,7 +33,7 @@ def bytes_per_member(n_cells: int, precision: str = "float32", n_snapshots: int 
     itemsize = 4 if precision == "float32" else 8
     arrays = STATE_ARRAYS + (FLUX_ARRAYS if kernel_shape == "cell_split" else 0)
     per_cell = itemsize * (arrays + 2 * n_snapshots) + REFAILURE_BYTES_PER_CELL * track_refailure \
-        + FRICTION_FIELD_BYTES_PER_CELL * friction_field
+        + FRICTION_FIELD_BYTES_PER_CELL * friction_field + CAUSALITY_BYTES_PER_CELL
     return int(per_cell * n_cells + 8 * PER_MEMBER_SCALARS)
 
 

@@ -18,8 +18,7 @@ from .bookkeeping import (active_cells, blend_snapshot_cell, finish_member_step,
                           wall_cell_changed)
 from .refailure import record_refailure_cell
 from .closures import cell_at_rest, cell_friction_term, collapse_source, stage_two_friction_term
-from .codes import LAW_COULOMB, RUNNING
-from .codes import MOVING_BEFORE_START
+from .codes import LAW_COULOMB, MOVING_BEFORE_START, RUNNING
 from .scheme import (crossed_by, crossing_time, face_flux, load_cell, outlet_area,
                      record_moving_since, stage_one_update, stage_two_update)
 from .structs import Members, StepConstants
@@ -32,8 +31,9 @@ def window_at_wall(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), m: int, n
                    crossing: wp.array2d(dtype=wp.float64), t_end: wp.float64, dx: wp.float64,
                    stage: int):
     """The sliding window at the back wall: cells 0 (c) and 1 (d) with their velocities and
-    crossing times (scheme.crossing_time), cell 0's limited slopes, the differences d - c, and the flux through the
-    wall face (the same operations as interface_flux at i = 0: no mass crosses it, exactly)."""
+    crossing times (scheme.crossing_time), cell 0's limited slopes, the differences d - c, and
+    the flux through the wall face (the same operations as interface_flux at i = 0: no mass
+    crosses it, exactly)."""
     h_a, q_a = load_cell(h, q, m, -2, n, h_dry, axisymmetric)
     h_b, q_b = load_cell(h, q, m, -1, n, h_dry, axisymmetric)
     h_c, q_c = load_cell(h, q, m, 0, n, h_dry, axisymmetric)

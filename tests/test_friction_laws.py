@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import warp as wp
 
-from slumpwarp import MemberParameters, Numerics, SlumpCase, Status, solve
+from slumpwarp import MemberParameters, Numerics, Reason, SlumpCase, Status, solve
 from slumpwarp.core import physics
 from slumpwarp.core.parameters import ParameterError
 from slumpwarp.core.rheology import (ClosureParameters, Rheology, collapse_time_free_fall, h_stop)
@@ -119,8 +119,15 @@ def test_kernel_shapes_agree_exactly_for_every_closure(rheology, closure):
     for other in out[1:]:
         assert_same(out[0], other)
     # beta > 1: a thin fast sheet runs ahead of the front (the front needs a shock there,
-    # Hogg & Pritchard 2004) and some of it may pass the chute end
-    assert np.all(np.isin(out[0].status, (Status.ARRESTED, Status.LEFT_CHUTE))), out[0].status_names()
+    # Hogg & Pritchard 2004) and some of it may pass the chute end. mu(I) on the horizontal
+    # bed: the deposit's front sits at its friction slope and freezes into a creep (three cells
+    # at u ~ 1e-3 whose depths no longer change, the last one flickering); only the
+    # no_mass_moving diagnostic ended it, when the flicker was exactly periodic, which it is
+    # not since the causality rule (issue 24): it ends at the time limit, and says so.
+    stopped = np.isin(out[0].status, (Status.ARRESTED, Status.LEFT_CHUTE))
+    if rheology.law == "mu_i":
+        stopped |= out[0].reason == Reason.TIME_LIMIT
+    assert np.all(stopped), out[0].status_names()
     assert np.max(np.abs(out[0].mass_error)) < 1e-12
     assert np.nanmin(out[0].deposit) >= 0.0
 

@@ -19,8 +19,8 @@ H_DRY = 1e-10
 
 @wp.kernel
 def _face_kernel(state: wp.array2d(dtype=wp.float64), out: wp.array2d(dtype=wp.float64)):
-    """face_flux of (h_b, q_b, h_c, q_c, limited slopes s_h_b, s_u_b, s_h_c, s_u_c[, crossed])
-    rows; crossed (both cells' crossed_by flag) is 1 where a row has no ninth column."""
+    """face_flux of (h_b, q_b, h_c, q_c, limited slopes s_h_b, s_u_b, s_h_c, s_u_c, crossed,
+    h_before_b, h_before_c) rows (crossed: both cells' crossed_by flag)."""
     k = wp.tid()
     h_b = state[k, 0]
     q_b = state[k, 1]
@@ -31,15 +31,18 @@ def _face_kernel(state: wp.array2d(dtype=wp.float64), out: wp.array2d(dtype=wp.f
     f_mass, f_mom_b, f_mom_c = kernels.face_flux(h_b, q_b, h_c, q_c, u_b, u_c, state[k, 4],
                                                  state[k, 5], state[k, 6], state[k, 7],
                                                  wp.float64(H_DRY), wp.float64(1.0),
-                                                 int(state[k, 8]), int(state[k, 8]))
+                                                 int(state[k, 8]), int(state[k, 8]), state[k, 9],
+                                                 state[k, 10])
     out[k, 0] = f_mass
     out[k, 1] = f_mom_b
     out[k, 2] = f_mom_c
 
 
 def face_fluxes(rows: np.ndarray) -> np.ndarray:
+    """Rows of 8 values are faces whose motion has crossed both cells (each cell's depth
+    before it moved: its own)."""
     if rows.shape[1] == 8:
-        rows = np.hstack([rows, np.ones((rows.shape[0], 1))])
+        rows = np.hstack([rows, np.ones((rows.shape[0], 1)), rows[:, [0, 2]]])
     out = wp.zeros((rows.shape[0], 3), dtype=wp.float64, device="cpu")
     wp.launch(_face_kernel, dim=rows.shape[0], inputs=[wp.array(rows, dtype=wp.float64, device="cpu"), out],
               device="cpu")
@@ -140,21 +143,25 @@ def failure_boundary(cells_per_lock: int, gap: float, t_end: float) -> float:
     return moving[0] / cells_per_lock - (4.0 - solver.member_state.t.numpy()[0])
 
 
-def test_a_resting_cell_feels_its_own_pressure_until_the_neighbours_motion_has_crossed_it():
+def test_a_resting_cell_feels_the_face_as_before_until_the_neighbours_motion_has_crossed_it():
     """Causality at a resting/moving face: before the moving cell's motion has crossed it
-    (crossed = 0) the resting cell feels h_rest^2 / 2 through the face, as if nothing had
-    reached it; the moving cell's force and the mass flux are those of the crossed face."""
-    for h_rest, h_moving, u in ((1.0, 0.97, 0.05), (0.6, 0.8, -0.2), (0.3, 0.31, 0.4)):
+    (crossed = 0) the resting cell feels the pressure of the face as it was before the moving
+    cell moved (the mean of its depth and the mover's depth then, h_before); the moving cell's
+    force and the mass flux are those of the crossed face."""
+    for h_rest, h_moving, h_before, u in ((1.0, 0.97, 1.0, 0.05), (0.6, 0.8, 0.75, -0.2),
+                                          (0.3, 0.31, 1e-9, 0.4)):
         for b_rests in (True, False):
             cells = [h_rest, 0.0, h_moving, u * h_moving] if b_rests else \
                 [h_moving, u * h_moving, h_rest, 0.0]
-            crossed, shielded = face_fluxes(np.array([cells + [0.0] * 4 + [1.0],
-                                                      cells + [0.0] * 4 + [0.0]]))
+            before = [h_rest, h_before] if b_rests else [h_before, h_rest]
+            crossed, shielded = face_fluxes(np.array([cells + [0.0] * 4 + [1.0] + before,
+                                                      cells + [0.0] * 4 + [0.0] + before]))
             rest_side, moving_side = (1, 2) if b_rests else (2, 1)
             advected = crossed[0] * u  # beta f_mass u of the moving cell (u to an ulp)
+            face_before = min(0.5 * (h_rest + h_before), 2 * h_rest)  # physics.pressure_seen
             assert shielded[0] == crossed[0]
             assert shielded[moving_side] == crossed[moving_side]
-            assert shielded[rest_side] == pytest.approx(advected + 0.5 * h_rest * h_rest,
+            assert shielded[rest_side] == pytest.approx(advected + 0.5 * face_before ** 2,
                                                         rel=1e-14, abs=1e-16)
             assert crossed[rest_side] != shielded[rest_side]
 

@@ -41,16 +41,16 @@ def advance_program(dx: float, cfl: float, h_dry: float, n_steps: int,
     jnp = jax.numpy
 
     def body(_, carry):
-        h, q, moving_since, t, G, F = carry
-        h, q, moving_since, dt = numpy_baseline.heun_step(h, q, moving_since, t, G, F, dx, cfl,
-                                                          h.dtype.type(h_dry), theta, jnp)
-        return h, q, moving_since, t + dt, G, F
+        h, q, motion, t, G, F = carry
+        h, q, motion, dt = numpy_baseline.heun_step(h, q, motion, t, G, F, dx, cfl,
+                                                    h.dtype.type(h_dry), theta, jnp)
+        return h, q, motion, t + dt, G, F
 
     @jax.jit
     def run(h, q, G, F):
         t = jnp.zeros(h.shape[0], dtype=jnp.float64)
-        moving_since = numpy_baseline.initial_moving_since(q, jnp)
-        h, q, _, t, _, _ = jax.lax.fori_loop(0, n_steps, body, (h, q, moving_since, t, G, F))
+        motion = numpy_baseline.initial_motion(h, q, jnp)
+        h, q, _, t, _, _ = jax.lax.fori_loop(0, n_steps, body, (h, q, motion, t, G, F))
         return h, q, t
 
     return run

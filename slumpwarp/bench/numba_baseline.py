@@ -82,8 +82,8 @@ def _build():
         return seen(h_mean, hb, half, two), seen(h_mean, hc, half, two)
 
     @njit
-    def face(ha, hb, hc, hd, qb, qc, ua, ub, uc, ud, crossed_b, crossed_c, h_dry, theta, half,
-             zero, one, two):
+    def face(ha, hb, hc, hd, qb, qc, ua, ub, uc, ud, crossed_b, crossed_c, before_b, before_c,
+             h_dry, theta, half, zero, one, two):
         """(mass, momentum flux felt by b, by c) through the face between b and c."""
         if qb == zero and qc == zero:
             pb, pc = resting_pressures(hb, hc, half, two)
@@ -99,10 +99,10 @@ def _build():
                 fm = hb * ub
             advected = fm * u_moving
             pb, pc = resting_pressures(hb, hc, half, two)
-            if qb == zero and not crossed_c:  # causality: the mover has not crossed yet
-                pb = half * hb * hb
+            if qb == zero and not crossed_c:  # causality: the face before the mover moved
+                pb = seen(half * (hb + before_c), hb, half, two)
             if qb != zero and not crossed_b:
-                pc = half * hc * hc
+                pc = seen(half * (before_b + hc), hc, half, two)
             return fm, advected + pb, advected + pc
         hl = hb + half * slope(hb - ha, hc - hb, theta, half, zero)
         ul = ub + half * slope(ub - ua, uc - ub, theta, half, zero)
@@ -151,6 +151,12 @@ def _build():
         return crossing[i] <= t_end
 
     @njit
+    def before(depth_before, i, n, zero):
+        if i < 0 or i >= n:
+            return zero
+        return depth_before[i]
+
+    @njit
     def neighbour_crossing(crossing, i, n):
         if i < 0 or i >= n:
             return MOVING_BEFORE_START
@@ -158,7 +164,7 @@ def _build():
 
     @njit
     def stage(h, q, h_src, q_src, out_h, out_q, drive, first, G, F, dt, ratio, h_dry, theta,
-              consts, crossing, moving_since, t, t_end):
+              consts, crossing, depth_before, moving_since, start_depth, t, t_end):
         """One Heun stage of one member, fluxes from (h_src, q_src); ``crossing``: the cells'
         crossing times at the step's start (numpy_baseline.crossing_times)."""
         half, zero, one, two = consts
@@ -174,6 +180,8 @@ def _build():
         fm_left, fq_ghost, fq_left = face(h_a, h_b, h_c, h_d, q_b, q_c, u_a, u_b, u_c, u_d,
                                           crossed(crossing, -1, n, t_end),
                                           crossed(crossing, 0, n, t_end),
+                                          before(depth_before, -1, n, zero),
+                                          before(depth_before, 0, n, zero),
                                           h_dry, theta, half, zero, one, two)
         fm_left = zero  # the back wall
         i = 0
@@ -183,6 +191,8 @@ def _build():
             fm_right, fq_right, fq_next = face(h_b, h_c, h_d, h_e, q_c, q_d, u_b, u_c, u_d, u_e,
                                                crossed(crossing, i, n, t_end),
                                                crossed(crossing, i + 1, n, t_end),
+                                               before(depth_before, i, n, zero),
+                                               before(depth_before, i + 1, n, zero),
                                                h_dry, theta, half, zero, one, two)
             h_old = h[i]  # stage two writes (h, q) in place
             if first:
@@ -209,6 +219,7 @@ def _build():
                         if c_n <= t_end and c_n > start:
                             start = c_n
                     moving_since[i] = start
+                    start_depth[i] = h_old
             out_h[i] = h_new
             out_q[i] = q_new
             fm_left, fq_left = fm_right, fq_next
@@ -227,12 +238,15 @@ def _build():
         drive = np.empty(n, dtype=h.dtype)
         dt_cast = np.empty(1, dtype=h.dtype)  # float64 -> the state's dtype, as NumPy casts
         crossing = np.empty(n)
+        depth_before = np.empty(n, dtype=h.dtype)
         moving_since = np.empty(n)
+        start_depth = np.empty(n)
         for m in range(n_members):
             hm = h[m]
             qm = q[m]
             for i in range(n):
                 moving_since[i] = NOT_MOVING if qm[i] == zero else MOVING_BEFORE_START
+                start_depth[i] = hm[i]
             for _ in range(n_steps):
                 speed = zero
                 for i in range(n):
@@ -244,16 +258,18 @@ def _build():
                 dt = dt_cast[0]
                 ratio = dt / dx_d
                 t_end = t[m] + dt64
-                for i in range(n):  # physics.motion_crossing_time
+                for i in range(n):  # causality.disturbance
                     if qm[i] == zero:
                         crossing[i] = NOT_MOVING
+                        depth_before[i] = hm[i]
                     else:
                         s = abs(velocity(hm[i], qm[i], h_dry, zero)) + np.sqrt(max(hm[i], zero))
                         crossing[i] = moving_since[i] + dx / np.float64(s)
+                        depth_before[i] = start_depth[i]
                 stage(hm, qm, hm, qm, h1, q1, drive, True, G[m], F[m], dt, ratio, h_dry, theta,
-                      consts, crossing, moving_since, t[m], t_end)
+                      consts, crossing, depth_before, moving_since, start_depth, t[m], t_end)
                 stage(hm, qm, h1, q1, hm, qm, drive, False, G[m], F[m], dt, ratio, h_dry, theta,
-                      consts, crossing, moving_since, t[m], t_end)
+                      consts, crossing, depth_before, moving_since, start_depth, t[m], t_end)
                 t[m] += dt64
 
     return advance

@@ -4,8 +4,8 @@ Used only by the benchmark (``slumpwarp bench``) to time what slumpwarp is
 compared against and to check that both give the same numbers; the solver
 never calls it. Same scheme as slumpwarp.kernels: MUSCL (generalized minmod, theta) on h and u,
 HLL with dry-front speeds, a pressure-only flux between resting cells and no mass out of
-a resting cell beside a moving one (which feels its own depth's pressure there until the moving
-cell's motion has crossed it), Heun stages with Coulomb friction as a bounded impulse
+a resting cell beside a moving one (which feels the face as it was before the moving cell moved
+until that cell's motion has crossed it), Heun stages with Coulomb friction as a bounded impulse
 (a cell at rest at the step's start stays so through stage one), reflecting wall, open end.
 Every member takes its own CFL step; all cells are updated every step.
 
@@ -85,17 +85,20 @@ def _hll(hl, ul, hr, ur, h_dry, xp=np):
     return xp.where(dry, zero, fm), xp.where(dry, zero, fq)
 
 
-def initial_moving_since(q, xp=np):
-    """moving_since of a state: long ago where it moves, never where it rests."""
-    return xp.where(q != 0, MOVING_BEFORE_START, NOT_MOVING)
+def initial_motion(h, q, xp=np):
+    """(moving_since, start_depth) of an initial state: moving since long ago where it moves
+    (never where it rests), from its initial depth."""
+    return xp.where(q != 0, MOVING_BEFORE_START, NOT_MOVING), h.astype(xp.float64)
 
 
-def crossing_times(h, q, moving_since, dx, h_dry, xp=np):
-    """physics.motion_crossing_time of every cell: when its motion has crossed it at its
-    fastest wave speed (never for a resting cell)."""
+def disturbances(h, q, moving_since, start_depth, dx, h_dry, xp=np):
+    """causality.disturbance of every cell from the step's start state: (when its motion has
+    crossed it at its fastest wave speed, never for a resting cell; its depth before it moved,
+    the depth of a resting cell)."""
     speed = (xp.abs(_velocity(h, q, h_dry, xp)) + xp.sqrt(xp.maximum(h, 0))).astype(xp.float64)
     with np.errstate(divide="ignore"):
-        return xp.where(q != 0, moving_since + dx / speed, NOT_MOVING)
+        crossing = xp.where(q != 0, moving_since + dx / speed, NOT_MOVING)
+    return crossing, xp.where(q != 0, start_depth.astype(h.dtype), h)
 
 
 def _ghosted(a, value, xp=np):
@@ -104,13 +107,14 @@ def _ghosted(a, value, xp=np):
     return xp.concatenate([pad, a, pad], axis=1)
 
 
-def interface_fluxes(h, q, crossed, h_dry, theta=DEFAULT_LIMITER_THETA, xp=np):
+def interface_fluxes(h, q, crossed, depth_before, h_dry, theta=DEFAULT_LIMITER_THETA, xp=np):
     """Fluxes through the n + 1 interfaces of every member, (member, n + 1) each: mass, the
     momentum flux felt by the cell left of the interface, that felt by the cell right of it.
-    ``crossed``: (member, n) booleans, whether each cell's motion has crossed it by the step's
-    end (scheme.crossed_by; ghosts: crossed)."""
+    ``crossed``, ``depth_before``: (member, n), whether each cell's motion has crossed it by the
+    step's end and its depth before it moved (causality.disturbance; ghosts: crossed)."""
     h_g, q_g = _with_ghosts(h, q, h_dry, xp)
     crossed_g = _ghosted(crossed, True, xp)
+    before_g = _ghosted(depth_before, 0, xp)
     u_g = _velocity(h_g, q_g, h_dry, xp)
     half = h.dtype.type(0.5)
     zero = h.dtype.type(0)
@@ -120,6 +124,7 @@ def interface_fluxes(h, q, crossed, h_dry, theta=DEFAULT_LIMITER_THETA, xp=np):
     ua, ub, uc, ud = (u_g[:, k:k + n + 1] for k in range(4))
     qb, qc = q_g[:, 1:n + 2], q_g[:, 2:n + 3]
     crossed_b, crossed_c = crossed_g[:, 1:n + 2], crossed_g[:, 2:n + 3]
+    before_b, before_c = before_g[:, 1:n + 2], before_g[:, 2:n + 3]
     hl, ul = _wet_face(hb, ub, hb + half * _limited_slope(hb - ha, hc - hb, theta, xp),
                        ub + half * _limited_slope(ub - ua, uc - ub, theta, xp), h_dry, xp)
     hr, ur = _wet_face(hc, uc, hc - half * _limited_slope(hc - hb, hd - hc, theta, xp),
@@ -135,11 +140,10 @@ def interface_fluxes(h, q, crossed, h_dry, theta=DEFAULT_LIMITER_THETA, xp=np):
     mixed = ~rest & (b_rests | c_rests)
     fm_mixed = xp.where(b_rests, xp.where(uc < 0, hc * uc, zero), xp.where(ub > 0, hb * ub, zero))
     advected = fm_mixed * xp.where(b_rests, uc, ub)
-    # causality: the resting cell feels its own depth's pressure until the mover has crossed
-    own_b = b_rests & ~crossed_c
-    own_c = c_rests & ~crossed_b
-    mixed_b = xp.where(own_b, half * hb * hb, seen_b)
-    mixed_c = xp.where(own_c, half * hc * hc, seen_c)
+    # causality: until the mover's motion has crossed it, the resting cell feels the face as it
+    # was before the mover moved
+    mixed_b = xp.where(b_rests & ~crossed_c, _pressure_seen(half * (hb + before_c), hb, xp), seen_b)
+    mixed_c = xp.where(c_rests & ~crossed_b, _pressure_seen(half * (before_b + hc), hc, xp), seen_c)
     fm = xp.where(rest, zero, xp.where(mixed, fm_mixed, fm))
     fq_b = xp.where(rest, seen_b, xp.where(mixed, advected + mixed_b, fq))
     fq_c = xp.where(rest, seen_c, xp.where(mixed, advected + mixed_c, fq))
@@ -153,40 +157,46 @@ def _friction(q_driven, impulse, xp=np):
                     q_driven - xp.sign(q_driven) * impulse).astype(q_driven.dtype)
 
 
-def moving_since_after(q, q_new, moving_since, crossing, t, t_end, xp=np):
-    """scheme.record_moving_since for every cell: NOT_MOVING where the cell rests, and for a
-    cell set moving in the step the latest of t and its neighbours' crossing times inside it."""
+def motion_start_after(h, q, q_new, moving_since, start_depth, crossing, t, t_end, xp=np):
+    """causality.record_motion_start for every cell: (moving_since, start_depth) after the step.
+    moving_since is NOT_MOVING where the cell rests; a cell set moving in the step began at the
+    latest of t and its neighbours' crossing times inside it, from its depth at t."""
     crossing_g = _ghosted(crossing, MOVING_BEFORE_START, xp)
     start = xp.broadcast_to(t[:, None], q.shape)
     for neighbour in (crossing_g[:, 1:-3], crossing_g[:, 3:-1]):
         start = xp.where((neighbour <= t_end[:, None]) & (neighbour > start), neighbour, start)
-    return xp.where(q_new == 0, NOT_MOVING, xp.where(q == 0, start, moving_since))
+    starts = (q == 0) & (q_new != 0)
+    return (xp.where(q_new == 0, NOT_MOVING, xp.where(starts, start, moving_since)),
+            xp.where(starts, h.astype(xp.float64), start_depth))
 
 
-def heun_step(h, q, moving_since, t, G, F, dx, cfl, h_dry, theta=DEFAULT_LIMITER_THETA, xp=np):
-    """One Heun step of every member from time t: (h, q, moving_since, dt in float64).
-    G, F: (member, 1) in h's dtype."""
+def heun_step(h, q, motion, t, G, F, dx, cfl, h_dry, theta=DEFAULT_LIMITER_THETA, xp=np):
+    """One Heun step of every member from time t: (h, q, motion, dt in float64); ``motion``:
+    the pair (moving_since, start_depth), float64 (initial_motion). G, F: (member, 1) in h's
+    dtype."""
+    moving_since, start_depth = motion
     dtype = h.dtype.type
     half = dtype(0.5)
     speed = (xp.abs(_velocity(h, q, h_dry, xp)) + xp.sqrt(xp.maximum(h, 0))).max(axis=1).astype(xp.float64)
     dt64 = cfl * dx / speed
     t_end = t + dt64
-    crossing = crossing_times(h, q, moving_since, dx, h_dry, xp)
+    crossing, depth_before = disturbances(h, q, moving_since, start_depth, dx, h_dry, xp)
     crossed = crossing <= t_end[:, None]
     dt = dt64.astype(h.dtype)[:, None]
     ratio = dt / dtype(dx)
-    fm, fq_b, fq_c = interface_fluxes(h, q, crossed, h_dry, theta, xp)
+    fm, fq_b, fq_c = interface_fluxes(h, q, crossed, depth_before, h_dry, theta, xp)
     h1 = h - ratio * (fm[:, 1:] - fm[:, :-1])
     drive0 = -ratio * (fq_b[:, 1:] - fq_c[:, :-1]) + dt * G * h
     q1 = _friction(q + drive0, dt * F * h, xp)
     held = (q == 0) & (h > h_dry)  # at rest at the step's start: at rest through stage one
     q1 = xp.where((h1 <= h_dry) | held, 0, q1).astype(h.dtype)
-    fm, fq_b, fq_c = interface_fluxes(h1, q1, crossed, h_dry, theta, xp)
+    fm, fq_b, fq_c = interface_fluxes(h1, q1, crossed, depth_before, h_dry, theta, xp)
     h_new = half * (h + h1 - ratio * (fm[:, 1:] - fm[:, :-1]))
     drive1 = -ratio * (fq_b[:, 1:] - fq_c[:, :-1]) + dt * G * h1
     q_new = _friction(q + half * (drive0 + drive1), dt * F * (half * (h + h1)), xp)
     q_new = xp.where(h_new <= h_dry, 0, q_new).astype(h.dtype)
-    return h_new, q_new, moving_since_after(q, q_new, moving_since, crossing, t, t_end, xp), dt64
+    motion = motion_start_after(h, q, q_new, moving_since, start_depth, crossing, t, t_end, xp)
+    return h_new, q_new, motion, dt64
 
 
 def advance(h, q, gravity_term, friction_term, dx, cfl, h_dry, n_steps,
@@ -195,10 +205,9 @@ def advance(h, q, gravity_term, friction_term, dx, cfl, h_dry, n_steps,
     G = gravity_term.astype(h.dtype)[:, None]
     F = friction_term.astype(h.dtype)[:, None]
     t = np.zeros(h.shape[0])
-    moving_since = initial_moving_since(q)
+    motion = initial_motion(h, q)
     for _ in range(n_steps):
-        h_new, q_new, moving_since, dt64 = heun_step(h, q, moving_since, t, G, F, dx, cfl,
-                                                     h_dry, theta)
+        h_new, q_new, motion, dt64 = heun_step(h, q, motion, t, G, F, dx, cfl, h_dry, theta)
         h[:], q[:] = h_new, q_new
         t += dt64
     return t

@@ -4,7 +4,7 @@ The solver keeps, per member, five (cell,) state arrays (h, q and the Heun
 stage's h, q and momentum impulse), two more flux arrays for the "cell_split"
 kernel shape, the refailure bookkeeping (a state and a rest-start time per
 cell, unless ``Rheology(track_refailure=False)``), the causality times at resting/moving
-faces (when each cell began to move and when that motion has crossed it), an optional bed-friction
+faces (when and from what depth each cell began to move, and the step's copy), an optional bed-friction
 field, optional snapshot profiles (h and u at each requested time) and a few
 dozen per-member scalars.
 """
@@ -23,7 +23,7 @@ PER_MEMBER_SCALARS = 40  # the Members struct, 4 or 8 bytes each (8 counted)
 
 REFAILURE_BYTES_PER_CELL = 4 + 8  # cell state (int32) and rest start time (float64)
 FRICTION_FIELD_BYTES_PER_CELL = 8  # a bed-friction field (float64), when one is used
-CAUSALITY_BYTES_PER_CELL = 8 + 8  # Members.moving_since and crossing_time (float64)
+CAUSALITY_BYTES_PER_CELL = 4 * 8  # Members.moving_since, start_depth, crossing_time, depth_before
 
 
 def bytes_per_member(n_cells: int, precision: str = "float32", n_snapshots: int = 0,

@@ -102,10 +102,11 @@ def rest_flux(h_cell_left: Any, h_cell_right: Any):
 
 @wp.func
 def resting_face_flux(q_b: Any, h_b: Any, u_b: Any, h_c: Any, u_c: Any, beta: Any,
-                      crossed_b: int, crossed_c: int):
+                      crossed_b: int, crossed_c: int, h_before_b: Any, h_before_c: Any):
     """Flux between a resting cell and a moving one (exactly one of q_b, q_c is 0, both wet);
-    returns (mass, momentum flux felt by b, by c). ``crossed_*``: whether that cell's motion
-    has crossed it by the step's end (motion_crossing_time; read for the moving cell only).
+    returns (mass, momentum flux felt by b, by c). For the moving cell: ``crossed_*``, whether
+    its motion has crossed it by the step's end (motion_crossing_time), and ``h_before_*``, its
+    depth when it began to move.
 
     No mass leaves the resting cell: the mass flux is the moving cell's own h u where it
     points into the resting cell, else 0 (HLL's upwind term would drain the resting cell
@@ -115,11 +116,11 @@ def resting_face_flux(q_b: Any, h_b: Any, u_b: Any, h_c: Any, u_c: Any, beta: An
     the flux tends continuously to rest_flux, so the force on both cells is continuous
     through the arrest of the second one.
 
-    Causality: until the moving cell's motion has crossed it (at its fastest wave speed), the
-    resting cell feels its own depth's pressure through the face, as if the disturbance had
-    not reached it; else a failure front could outrun the characteristic (a supersonic ramp
-    that solves the moving layer's equations and fails each resting cell by its neighbour's
-    drop: docs/numerics.md, retrogressive failure)."""
+    Causality: until the moving cell's motion has crossed it, the resting cell feels the face
+    as it was before the moving cell moved (rest_flux's pressure with the moving cell's depth
+    then): the disturbance has not reached it. Else a failure front could outrun the
+    characteristic (a supersonic ramp that solves the moving layer's equations and fails each
+    resting cell by its neighbour's drop: docs/numerics.md, retrogressive failure)."""
     zero = type(h_b)(0.0)
     half = type(h_b)(0.5)
     f_mass = zero
@@ -133,9 +134,9 @@ def resting_face_flux(q_b: Any, h_b: Any, u_b: Any, h_c: Any, u_c: Any, beta: An
     advected = beta * f_mass * u_moving
     p_b, p_c = resting_pressures(h_b, h_c)
     if q_b == zero and crossed_c == 0:
-        p_b = half * h_b * h_b
+        p_b = pressure_seen(half * (h_b + h_before_c), h_b)
     if q_b != zero and crossed_b == 0:
-        p_c = half * h_c * h_c
+        p_c = pressure_seen(half * (h_before_b + h_c), h_c)
     return f_mass, advected + p_b, advected + p_c
 
 

@@ -134,7 +134,8 @@ def member_fields(members: MemberParameters, numerics: Numerics, closure: Closur
         speed_next=f64(zeros), q_abs_max=f64(zeros), h_min=f64(zeros), wet_next=i32(zeros),
         moving_since=f64(np.where(q0 != 0, kernels.MOVING_BEFORE_START.value,
                                   kernels.NOT_MOVING.value)),
-        crossing_time=f64(np.zeros(q0.shape)))
+        start_depth=f64(state.h0), crossing_time=f64(np.zeros(q0.shape)),
+        depth_before=f64(np.zeros(q0.shape)))
     part.update({name: f64(getattr(closure, name)) for name in CLOSURE_FIELDS})
     return part
 

@@ -46,6 +46,7 @@ from .bookkeeping import (active_cells, advance_member_clock, blend_snapshot_cel
                           fault_or_limit_status, finish_member_step, next_time_step,
                           record_cell_update, record_wall_arrest, reset_member_reductions,
                           rest_status, save_snapshot_start_cell, wall_cell_changed)
+from .causality import crossed_by, disturbance, record_motion_start, store_disturbance
 from .cell import (cell_fluxes, cell_is_idle, finish_step_kernel, fused_stage_one_kernel,
                    fused_stage_two_kernel, snapshot_kernel, snapshot_start_kernel,
                    stage_one_cell, stage_two_cell)
@@ -64,9 +65,8 @@ from .member import (advance_members_serial, lock_source, serial_stage_one, seri
                      slide_window, window_at_wall)
 from .overloads import overload_kernels
 from .refailure import finish_refailure_step, record_refailure_cell
-from .scheme import (cell_geometry, conservative_increments, crossed_by, crossing_time,
-                     face_flux, interface_flux, load_cell, outlet_area, record_moving_since,
-                     stage_one_update, stage_two_update, wall_ghost)
+from .scheme import (cell_geometry, conservative_increments, face_flux, interface_flux,
+                     load_cell, outlet_area, stage_one_update, stage_two_update, wall_ghost)
 from .structs import Members, StepConstants
 
 

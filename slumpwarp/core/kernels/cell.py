@@ -20,9 +20,8 @@ from .bookkeeping import (active_cells, blend_snapshot_cell, finish_member_step,
                           save_snapshot_start_cell)
 from .closures import cell_at_rest, cell_friction_term, collapse_source, stage_two_friction_term
 from .codes import RUNNING
-from ..physics import motion_crossing_time
-from .scheme import (crossing_time, interface_flux, outlet_area, record_moving_since,
-                     stage_one_update, stage_two_update)
+from .causality import disturbance, record_motion_start, store_disturbance
+from .scheme import interface_flux, outlet_area, stage_one_update, stage_two_update
 from .structs import Members, StepConstants
 
 
@@ -32,17 +31,16 @@ def cell_is_idle(members: Members, c: StepConstants, m: int, i: int):
 
 
 @wp.func
-def store_crossing_time(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), members: Members,
-                        c: StepConstants, m: int, i: int):
-    """Stage one: cell i's motion_crossing_time from the step's start state, for stage two
-    (which must not read moving_since while it writes it). Every cell of a running member,
-    idle ones too: stage two reads the first idle cell's as a neighbour's."""
+def store_start_disturbance(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), members: Members,
+                            c: StepConstants, m: int, i: int):
+    """Stage one: causality.store_disturbance of cell i, for every cell of a running member,
+    idle ones too (stage two reads the first idle cell's as a neighbour's)."""
     if members.status[m] != RUNNING or i >= members.n_cells[m]:
         return
     zero = h[m, i] - h[m, i]
-    members.crossing_time[m, i] = motion_crossing_time(members.moving_since[m, i], h[m, i],
-                                                       q[m, i], c.dx, type(zero)(c.h_dry),
-                                                       type(zero)(c.shape_factor))
+    crossing, depth_before = disturbance(members, m, i, members.n_cells[m], h[m, i], q[m, i], c.dx,
+                                         type(zero)(c.h_dry), type(zero)(c.shape_factor), 1)
+    store_disturbance(members, m, i, crossing, depth_before)
 
 
 @wp.func
@@ -91,12 +89,11 @@ def stage_two_cell(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
             * outlet_area(n, dx, c.axisymmetric)
     record_cell_update(members, c, m, i, n, h[m, i], h_new, q_new, h_dry, outflow)
     beta = type(zero)(c.shape_factor)
-    record_moving_since(members.moving_since, m, i, q[m, i], q_new, members.t[m],
-                        members.t[m] + members.dt[m],
-                        crossing_time(members.moving_since, members.crossing_time, m, i - 1, n,
-                                      zero, zero, c.dx, h_dry, beta, 2),
-                        crossing_time(members.moving_since, members.crossing_time, m, i + 1, n,
-                                      zero, zero, c.dx, h_dry, beta, 2))
+    crossing_left, before_left = disturbance(members, m, i - 1, n, zero, zero, c.dx, h_dry, beta, 2)
+    crossing_right, before_right = disturbance(members, m, i + 1, n, zero, zero, c.dx, h_dry, beta,
+                                               2)
+    record_motion_start(members, m, i, h[m, i], q[m, i], q_new, members.t[m],
+                        members.t[m] + members.dt[m], crossing_left, crossing_right)
     h[m, i] = h_new
     q[m, i] = q_new
 
@@ -111,11 +108,11 @@ def cell_fluxes(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), members: Mem
     theta = type(h[m, i])(c.limiter_theta)
     n = members.n_cells[m]
     f_mass_left, f_mom_of_left_cell, f_mom_left = interface_flux(
-        h, q, m, i, n, h_dry, beta, theta, c.axisymmetric, members.moving_since,
-        members.crossing_time, members.t[m] + members.dt[m], c.dx, stage)
+        h, q, m, i, n, h_dry, beta, theta, c.axisymmetric, members, members.t[m] + members.dt[m],
+        c.dx, stage)
     f_mass_right, f_mom_right, f_mom_of_right_cell = interface_flux(
-        h, q, m, i + 1, n, h_dry, beta, theta, c.axisymmetric, members.moving_since,
-        members.crossing_time, members.t[m] + members.dt[m], c.dx, stage)
+        h, q, m, i + 1, n, h_dry, beta, theta, c.axisymmetric, members,
+        members.t[m] + members.dt[m], c.dx, stage)
     return f_mass_left, f_mom_left, f_mass_right, f_mom_right
 
 
@@ -127,7 +124,7 @@ def fused_cell_stage(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
     """Heun stage ``stage`` (1 or 2, a literal in each kernel) of cell i, computing its own two
     interface fluxes from that stage's input state."""
     if stage == 1:
-        store_crossing_time(h, q, members, c, m, i)
+        store_start_disturbance(h, q, members, c, m, i)
     if cell_is_idle(members, c, m, i):
         return
     if stage == 1:

@@ -10,7 +10,7 @@ from typing import Any
 import warp as wp
 
 from .bookkeeping import active_cells
-from .cell import cell_is_idle, stage_one_cell, stage_two_cell, store_crossing_time
+from .cell import cell_is_idle, stage_one_cell, stage_two_cell, store_start_disturbance
 from .codes import RUNNING
 from .scheme import interface_flux
 from .structs import Members, StepConstants
@@ -31,8 +31,7 @@ def interface_flux_kernel(active: wp.array(dtype=wp.int32), h: wp.array2d(dtype=
     fm, fq_left_cell, fq = interface_flux(h, q, m, i, members.n_cells[m], type(h[m, 0])(c.h_dry),
                                           type(h[m, 0])(c.shape_factor),
                                           type(h[m, 0])(c.limiter_theta), c.axisymmetric,
-                                          members.moving_since, members.crossing_time,
-                                          members.t[m] + members.dt[m], c.dx, stage)
+                                          members, members.t[m] + members.dt[m], c.dx, stage)
     f_mass[m, i] = fm
     f_mom_left_cell[m, i] = fq_left_cell
     f_mom[m, i] = fq
@@ -46,7 +45,7 @@ def stage_one_kernel(active: wp.array(dtype=wp.int32), h: wp.array2d(dtype=Any),
                      drive_stage: wp.array2d(dtype=Any), members: Members, c: StepConstants):
     k, i = wp.tid()
     m = active[k]
-    store_crossing_time(h, q, members, c, m, i)
+    store_start_disturbance(h, q, members, c, m, i)
     if cell_is_idle(members, c, m, i):
         return
     stage_one_cell(h, q, h_stage, q_stage, drive_stage, members, c, m, i,

@@ -18,22 +18,20 @@ from .bookkeeping import (active_cells, blend_snapshot_cell, finish_member_step,
                           wall_cell_changed)
 from .refailure import record_refailure_cell
 from .closures import cell_at_rest, cell_friction_term, collapse_source, stage_two_friction_term
+from .causality import crossed_by, disturbance, record_motion_start, store_disturbance
 from .codes import LAW_COULOMB, MOVING_BEFORE_START, RUNNING
-from .scheme import (crossed_by, crossing_time, face_flux, load_cell, outlet_area,
-                     record_moving_since, stage_one_update, stage_two_update)
+from .scheme import face_flux, load_cell, outlet_area, stage_one_update, stage_two_update
 from .structs import Members, StepConstants
 
 
 @wp.func
 def window_at_wall(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), m: int, n: int,
-                   h_dry: Any, beta: Any, theta: Any, axisymmetric: int,
-                   moving_since: wp.array2d(dtype=wp.float64),
-                   crossing: wp.array2d(dtype=wp.float64), t_end: wp.float64, dx: wp.float64,
-                   stage: int):
+                   h_dry: Any, beta: Any, theta: Any, axisymmetric: int, members: Members,
+                   t_end: wp.float64, dx: wp.float64, stage: int):
     """The sliding window at the back wall: cells 0 (c) and 1 (d) with their velocities and
-    crossing times (scheme.crossing_time), cell 0's limited slopes, the differences d - c, and
-    the flux through the wall face (the same operations as interface_flux at i = 0: no mass
-    crosses it, exactly)."""
+    disturbances (causality.disturbance: crossing time x, depth before moving), cell 0's
+    limited slopes, the differences d - c, and the flux through the wall face (the same
+    operations as interface_flux at i = 0: no mass crosses it, exactly)."""
     h_a, q_a = load_cell(h, q, m, -2, n, h_dry, axisymmetric)
     h_b, q_b = load_cell(h, q, m, -1, n, h_dry, axisymmetric)
     h_c, q_c = load_cell(h, q, m, 0, n, h_dry, axisymmetric)
@@ -50,40 +48,40 @@ def window_at_wall(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), m: int, n
     s_u_b = limited_slope(u_b - u_a, du_bc, theta)
     s_h_c = limited_slope(dh_bc, dh_cd, theta)
     s_u_c = limited_slope(du_bc, du_cd, theta)
-    x_b = crossing_time(moving_since, crossing, m, -1, n, h_b, q_b, dx, h_dry, beta, stage)
-    x_c = crossing_time(moving_since, crossing, m, 0, n, h_c, q_c, dx, h_dry, beta, stage)
-    x_d = crossing_time(moving_since, crossing, m, 1, n, h_d, q_d, dx, h_dry, beta, stage)
+    x_b, before_b = disturbance(members, m, -1, n, h_b, q_b, dx, h_dry, beta, stage)
+    x_c, before_c = disturbance(members, m, 0, n, h_c, q_c, dx, h_dry, beta, stage)
+    x_d, before_d = disturbance(members, m, 1, n, h_d, q_d, dx, h_dry, beta, stage)
     f_mass_wall, f_mom_ghost, f_mom_wall = face_flux(h_b, q_b, h_c, q_c, u_b, u_c, s_h_b,
                                                      s_u_b, s_h_c, s_u_c, h_dry, beta,
-                                                     crossed_by(x_b, t_end), crossed_by(x_c, t_end))
-    return (h_c, q_c, u_c, s_h_c, s_u_c, x_c, h_d, q_d, u_d, dh_cd, du_cd, x_d,
-            type(h_c)(0.0), f_mom_wall)
+                                                     crossed_by(x_b, t_end), crossed_by(x_c, t_end),
+                                                     before_b, before_c)
+    return (h_c, q_c, u_c, s_h_c, s_u_c, x_c, before_c, h_d, q_d, u_d, dh_cd, du_cd, x_d,
+            before_d, type(h_c)(0.0), f_mom_wall)
 
 
 @wp.func
 def slide_window(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), m: int, i: int, n: int,
-                 h_dry: Any, beta: Any, theta: Any, axisymmetric: int,
-                 moving_since: wp.array2d(dtype=wp.float64), crossing: wp.array2d(dtype=wp.float64),
+                 h_dry: Any, beta: Any, theta: Any, axisymmetric: int, members: Members,
                  t_end: wp.float64, dx: wp.float64, stage: int, h_c: Any, q_c: Any,
-                 u_c: Any, s_h_c: Any, s_u_c: Any, x_c: wp.float64, h_d: Any, q_d: Any, u_d: Any,
-                 dh_cd: Any, du_cd: Any, x_d: wp.float64):
+                 u_c: Any, s_h_c: Any, s_u_c: Any, x_c: wp.float64, before_c: Any, h_d: Any,
+                 q_d: Any, u_d: Any, dh_cd: Any, du_cd: Any, x_d: wp.float64, before_d: Any):
     """One cell of a sweep. The window holds cell i (c: values, velocity, limited slopes,
-    crossing time) and i + 1 (d: values, velocity, differences d - c, crossing time); this loads
+    disturbance) and i + 1 (d: values, velocity, differences d - c, disturbance); this loads
     i + 2 (e), completes d's slopes and returns the flux through the face between c and d
     (mass, momentum felt by c, by d), then the window moved on by one cell (d and e in the
     places of c and d)."""
     h_e, q_e = load_cell(h, q, m, i + 2, n, h_dry, axisymmetric)
     u_e = velocity(h_e, q_e, h_dry)
-    x_e = crossing_time(moving_since, crossing, m, i + 2, n, h_e, q_e, dx, h_dry, beta, stage)
+    x_e, before_e = disturbance(members, m, i + 2, n, h_e, q_e, dx, h_dry, beta, stage)
     dh_de = h_e - h_d
     du_de = u_e - u_d
     s_h_d = limited_slope(dh_cd, dh_de, theta)
     s_u_d = limited_slope(du_cd, du_de, theta)
     f_mass, f_mom_c, f_mom_d = face_flux(h_c, q_c, h_d, q_d, u_c, u_d, s_h_c, s_u_c, s_h_d,
                                          s_u_d, h_dry, beta, crossed_by(x_c, t_end),
-                                         crossed_by(x_d, t_end))
-    return (f_mass, f_mom_c, f_mom_d, h_d, q_d, u_d, s_h_d, s_u_d, x_d, h_e, q_e, u_e, dh_de,
-            du_de, x_e)
+                                         crossed_by(x_d, t_end), before_c, before_d)
+    return (f_mass, f_mom_c, f_mom_d, h_d, q_d, u_d, s_h_d, s_u_d, x_d, before_d, h_e, q_e, u_e,
+            dh_de, du_de, x_e, before_e)
 
 
 @wp.func
@@ -110,21 +108,20 @@ def serial_stage_one(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
     """Stage one of advance_members_serial: one sweep from (h, q) to (h_stage, q_stage);
     returns the stage-one mass flux through the chute end."""
     h_dry, beta, theta, gravity_term = sweep_scalars(members, c, m, dt)
-    ms, crossing = members.moving_since, members.crossing_time
     t_end = t + members.dt[m]
-    (h_c, q_c, u_c, s_h_c, s_u_c, x_c, h_d, q_d, u_d, dh_cd, du_cd, x_d, f_mass_left,
-     f_mom_left) = window_at_wall(h, q, m, n, h_dry, beta, theta, c.axisymmetric, ms, crossing,
-                                  t_end, c.dx, 1)
+    (h_c, q_c, u_c, s_h_c, s_u_c, x_c, before_c, h_d, q_d, u_d, dh_cd, du_cd, x_d, before_d,
+     f_mass_left, f_mom_left) = window_at_wall(h, q, m, n, h_dry, beta, theta, c.axisymmetric,
+                                               members, t_end, c.dx, 1)
     outflow = dt - dt
     i = int(0)
     while i < n_active:
         h_i = h_c
         q_i = q_c
-        crossing[m, i] = x_c  # for stage two, which must not read moving_since as it writes it
-        (f_mass_right, f_mom_right, f_mom_next, h_c, q_c, u_c, s_h_c, s_u_c, x_c, h_d, q_d, u_d,
-         dh_cd, du_cd, x_d) = slide_window(h, q, m, i, n, h_dry, beta, theta, c.axisymmetric,
-                                           ms, crossing, t_end, c.dx, 1, h_c, q_c, u_c, s_h_c,
-                                           s_u_c, x_c, h_d, q_d, u_d, dh_cd, du_cd, x_d)
+        store_disturbance(members, m, i, x_c, before_c)
+        (f_mass_right, f_mom_right, f_mom_next, h_c, q_c, u_c, s_h_c, s_u_c, x_c, before_c, h_d,
+         q_d, u_d, dh_cd, du_cd, x_d, before_d) = slide_window(
+            h, q, m, i, n, h_dry, beta, theta, c.axisymmetric, members, t_end, c.dx, 1, h_c, q_c,
+            u_c, s_h_c, s_u_c, x_c, before_c, h_d, q_d, u_d, dh_cd, du_cd, x_d, before_d)
         friction_term = friction_member
         if uniform_friction == 0:
             at_rest = cell_at_rest(h_i, q_i, h_dry)
@@ -143,9 +140,9 @@ def serial_stage_one(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
         i = i + 1
     # the two idle cells stage two's window reads (as the cell shapes store every cell's)
     if n_active < n:
-        crossing[m, n_active] = x_c
+        store_disturbance(members, m, n_active, x_c, before_c)
     if n_active + 1 < n:
-        crossing[m, n_active + 1] = x_d
+        store_disturbance(members, m, n_active + 1, x_d, before_d)
     return outflow
 
 
@@ -159,11 +156,10 @@ def serial_stage_two(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
     place and recorded (``outflow``: stage one's mass flux through the chute end)."""
     h_dry, beta, theta, gravity_term = sweep_scalars(members, c, m, dt)
     dx = type(dt)(c.dx)
-    ms, crossing = members.moving_since, members.crossing_time
     t_end = t + members.dt[m]
-    (h_c, q_c, u_c, s_h_c, s_u_c, x_c, h_d, q_d, u_d, dh_cd, du_cd, x_d, f_mass_left,
-     f_mom_left) = window_at_wall(h_stage, q_stage, m, n, h_dry, beta, theta, c.axisymmetric,
-                                  ms, crossing, t_end, c.dx, 2)
+    (h_c, q_c, u_c, s_h_c, s_u_c, x_c, before_c, h_d, q_d, u_d, dh_cd, du_cd, x_d, before_d,
+     f_mass_left, f_mom_left) = window_at_wall(h_stage, q_stage, m, n, h_dry, beta, theta,
+                                               c.axisymmetric, members, t_end, c.dx, 2)
     x_left = MOVING_BEFORE_START  # the wall ghost's crossing time
     # the step's reductions in the thread's registers, stored once after the sweep
     speed_max = members.speed_next[m]
@@ -177,11 +173,11 @@ def serial_stage_two(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
         q_i = q_c
         x_i = x_c
         x_right = x_d
-        (f_mass_right, f_mom_right, f_mom_next, h_c, q_c, u_c, s_h_c, s_u_c, x_c, h_d, q_d, u_d,
-         dh_cd, du_cd, x_d) = slide_window(h_stage, q_stage, m, i, n, h_dry, beta, theta,
-                                           c.axisymmetric, ms, crossing, t_end, c.dx, 2, h_c, q_c,
-                                           u_c, s_h_c, s_u_c, x_c, h_d, q_d, u_d, dh_cd, du_cd,
-                                           x_d)
+        (f_mass_right, f_mom_right, f_mom_next, h_c, q_c, u_c, s_h_c, s_u_c, x_c, before_c, h_d,
+         q_d, u_d, dh_cd, du_cd, x_d, before_d) = slide_window(
+            h_stage, q_stage, m, i, n, h_dry, beta, theta, c.axisymmetric, members, t_end, c.dx,
+            2, h_c, q_c, u_c, s_h_c, s_u_c, x_c, before_c, h_d, q_d, u_d, dh_cd, du_cd, x_d,
+            before_d)
         h_old = h[m, i]
         q_old = q[m, i]
         friction_term = friction_member
@@ -203,7 +199,7 @@ def serial_stage_two(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
                                       h_old, h_new, q_new, h_dry, beta)
         if c.track_refailure != 0:
             record_refailure_cell(members, c, m, i, h_new, q_new, h_dry)
-        record_moving_since(ms, m, i, q_old, q_new, t, t_end, x_left, x_right)
+        record_motion_start(members, m, i, h_old, q_old, q_new, t, t_end, x_left, x_right)
         x_left = x_i
         h[m, i] = h_new
         q[m, i] = q_new

@@ -9,8 +9,9 @@ from typing import Any
 import warp as wp
 
 from ..physics import (coulomb_friction, friction_threshold, gravity_impulse, hll_flux_shaped,
-                       limited_slope, motion_crossing_time, rest_flux, resting_face_flux, velocity)
-from .codes import MOVING_BEFORE_START, NOT_MOVING
+                       limited_slope, rest_flux, resting_face_flux, velocity)
+from .causality import crossed_by, disturbance
+from .structs import Members
 
 
 @wp.func
@@ -50,61 +51,12 @@ def load_cell(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), m: int, i: int
 
 
 @wp.func
-def crossing_time(moving_since: wp.array2d(dtype=wp.float64),
-                  crossing: wp.array2d(dtype=wp.float64), m: int, i: int, n: int, h_cell: Any,
-                  q_cell: Any, dx: wp.float64, h_dry: Any, beta: Any, stage: int):
-    """motion_crossing_time of cell i for the step in progress: in stage one from moving_since
-    and the step's start state (h_cell, q_cell; nothing writes moving_since in stage one), in
-    stage two the time stage one stored (stage two writes moving_since). A ghost cell: long
-    ago (its motion is its mirror's, and the only real cell it shares a face with is its
-    mirror)."""
-    if i < 0 or i >= n:
-        return MOVING_BEFORE_START
-    if stage == 1:
-        return motion_crossing_time(moving_since[m, i], h_cell, q_cell, dx, h_dry, beta)
-    return crossing[m, i]
-
-
-@wp.func
-def crossed_by(crossing: wp.float64, t_end: wp.float64):
-    """1 if a cell's motion has crossed it by the step's end t_end (resting_face_flux)."""
-    if crossing <= t_end:
-        return int(1)
-    return int(0)
-
-
-@wp.func
-def record_moving_since(moving_since: wp.array2d(dtype=wp.float64), m: int, i: int, q_old: Any,
-                        q_new: Any, t: wp.float64, t_end: wp.float64, crossing_left: wp.float64,
-                        crossing_right: wp.float64):
-    """After the step [t, t_end]: when the cell began to move, NOT_MOVING once it rests;
-    written only when that changes. A cell set moving in this step began at t, or later, at
-    the latest crossing time of a neighbour's motion that fell inside the step: the time the
-    disturbance reached it. Recording that time, not the step's start, keeps the step's
-    granularity from accumulating along a failure front (which would run at a fraction of the
-    wave speed that depends on the CFL number)."""
-    zero = type(q_old)(0.0)
-    if q_new == zero:
-        if q_old != zero:
-            moving_since[m, i] = NOT_MOVING
-    elif q_old == zero:
-        start = t
-        if crossing_left <= t_end and crossing_left > start:
-            start = crossing_left
-        if crossing_right <= t_end and crossing_right > start:
-            start = crossing_right
-        moving_since[m, i] = start
-
-
-@wp.func
 def interface_flux(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), m: int, i: int, n: int,
-                   h_dry: Any, beta: Any, theta: Any, axisymmetric: int,
-                   moving_since: wp.array2d(dtype=wp.float64),
-                   crossing: wp.array2d(dtype=wp.float64), t_end: wp.float64, dx: wp.float64,
-                   stage: int):
+                   h_dry: Any, beta: Any, theta: Any, axisymmetric: int, members: Members,
+                   t_end: wp.float64, dx: wp.float64, stage: int):
     """Numerical flux through interface i, between cells i-1 and i: (mass, momentum flux felt
-    by cell i-1, by cell i); see face_flux (``stage``, 1 or 2, for crossing_time; ``t_end``:
-    the step's end)."""
+    by cell i-1, by cell i); see face_flux (``stage``, 1 or 2, and ``t_end``, the step's end,
+    for the cells' disturbances: causality.disturbance)."""
     h_a, q_a = load_cell(h, q, m, i - 2, n, h_dry, axisymmetric)
     h_b, q_b = load_cell(h, q, m, i - 1, n, h_dry, axisymmetric)
     h_c, q_c = load_cell(h, q, m, i, n, h_dry, axisymmetric)
@@ -113,18 +65,15 @@ def interface_flux(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), m: int, i
     u_b = velocity(h_b, q_b, h_dry)
     u_c = velocity(h_c, q_c, h_dry)
     u_d = velocity(h_d, q_d, h_dry)
+    crossing_b, before_b = disturbance(members, m, i - 1, n, h_b, q_b, dx, h_dry, beta, stage)
+    crossing_c, before_c = disturbance(members, m, i, n, h_c, q_c, dx, h_dry, beta, stage)
     f_mass, f_mom_b, f_mom_c = face_flux(h_b, q_b, h_c, q_c, u_b, u_c,
                                          limited_slope(h_b - h_a, h_c - h_b, theta),
                                          limited_slope(u_b - u_a, u_c - u_b, theta),
                                          limited_slope(h_c - h_b, h_d - h_c, theta),
                                          limited_slope(u_c - u_b, u_d - u_c, theta),
-                                         h_dry, beta,
-                                         crossed_by(crossing_time(moving_since, crossing, m, i - 1,
-                                                                  n, h_b, q_b, dx, h_dry, beta,
-                                                                  stage), t_end),
-                                         crossed_by(crossing_time(moving_since, crossing, m, i, n,
-                                                                  h_c, q_c, dx, h_dry, beta,
-                                                                  stage), t_end))
+                                         h_dry, beta, crossed_by(crossing_b, t_end),
+                                         crossed_by(crossing_c, t_end), before_b, before_c)
     if i == 0:
         f_mass = type(h_a)(0.0)  # the back wall: no mass crosses it, exactly
     return f_mass, f_mom_b, f_mom_c
@@ -133,11 +82,12 @@ def interface_flux(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), m: int, i
 @wp.func
 def face_flux(h_b: Any, q_b: Any, h_c: Any, q_c: Any, u_b: Any, u_c: Any, s_h_b: Any,
               s_u_b: Any, s_h_c: Any, s_u_c: Any, h_dry: Any, beta: Any, crossed_b: int,
-              crossed_c: int):
+              crossed_c: int, h_before_b: Any, h_before_c: Any):
     """Flux between cells b and c from their values and limited slopes s_*: (mass, momentum
     flux felt by b, by c). Between two resting cells (q = 0; a dry cell has q = 0) pressure
     only (rest_flux); between a resting wet cell and a moving one, no mass out of the
-    resting cell (resting_face_flux; ``crossed_*``: crossed_by of each cell); else HLL of
+    resting cell (resting_face_flux; ``crossed_*``, ``h_before_*``: each cell's disturbance,
+    causality.disturbance); else HLL of
     the reconstructed face states, the same momentum flux on both sides. interface_flux loads
     the cells for it; advance_members_serial carries the values and slopes in a sliding
     window, so both give the same bits."""
@@ -146,7 +96,8 @@ def face_flux(h_b: Any, q_b: Any, h_c: Any, q_c: Any, u_b: Any, u_c: Any, s_h_b:
     if q_b == zero and q_c == zero:
         return rest_flux(h_b, h_c)
     if (q_b == zero and h_b > h_dry) or (q_c == zero and h_c > h_dry):
-        return resting_face_flux(q_b, h_b, u_b, h_c, u_c, beta, crossed_b, crossed_c)
+        return resting_face_flux(q_b, h_b, u_b, h_c, u_c, beta, crossed_b, crossed_c, h_before_b,
+                                 h_before_c)
     h_face_b, u_face_b = wet_face_state(h_b, u_b, h_b + half * s_h_b, u_b + half * s_u_b, h_dry)
     h_face_c, u_face_c = wet_face_state(h_c, u_c, h_c - half * s_h_c, u_c - half * s_u_c, h_dry)
     f_mass, f_mom = hll_flux_shaped(h_face_b, u_face_b, h_face_c, u_face_c, h_dry, beta)

@@ -59,9 +59,11 @@ class Members:
     # StepConstants.has_field == 0) and slip events
     friction_field: wp.array2d(dtype=wp.float64)  # (member, cell) or (member, 1)
     slip_events: wp.array2d(dtype=wp.float64)  # (member, SLIP_VALUES * events)
-    # causality at resting/moving faces (physics.resting_face_flux); cell arrays (member, cell)
+    # causality at resting/moving faces (kernels.causality); cell arrays (member, cell)
     moving_since: wp.array2d(dtype=wp.float64)  # start of the cell's motion (NOT_MOVING: none)
-    crossing_time: wp.array2d(dtype=wp.float64)  # per step: physics.motion_crossing_time
+    start_depth: wp.array2d(dtype=wp.float64)  # the cell's depth at that start
+    crossing_time: wp.array2d(dtype=wp.float64)  # per step (stage one): when it has crossed
+    depth_before: wp.array2d(dtype=wp.float64)  # per step (stage one): start_depth or the depth
     # refailure bookkeeping (StepConstants.track_refailure); cell arrays (member, cell)
     cell_state: wp.array2d(dtype=wp.int32)  # CELL_UNTOUCHED ... CELL_REMOBILISED
     rest_start: wp.array2d(dtype=wp.float64)  # when the cell last came to rest

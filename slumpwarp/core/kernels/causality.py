@@ -1,0 +1,75 @@
+"""Causality at resting/moving faces as Warp functions: what a resting cell may know of a moving
+neighbour (physics.resting_face_flux).
+
+A moving cell's motion began at ``Members.moving_since``, from the depth ``Members.start_depth``.
+Until that motion has crossed the cell at its fastest wave speed (its crossing time) a resting
+neighbour feels the face as it was before the cell moved; else a failure front could outrun the
+characteristic (docs/numerics.md, retrogressive failure). Stage two writes moving_since and
+start_depth, so stage one stores what stage two's fluxes read of them (``crossing_time`` and
+``depth_before``): no kernel reads what another of its threads writes."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import warp as wp
+
+from ..physics import motion_crossing_time
+from .codes import MOVING_BEFORE_START, NOT_MOVING
+from .structs import Members
+
+
+@wp.func
+def disturbance(members: Members, m: int, i: int, n: int, h_cell: Any, q_cell: Any,
+                dx: wp.float64, h_dry: Any, beta: Any, stage: int):
+    """(crossing time, depth before it moved) of cell i for the step in progress: in stage one
+    from the start state (h_cell, q_cell), in stage two what stage one stored. A resting cell:
+    never crossed, its own depth. A ghost cell: crossed long ago (its motion is its mirror's,
+    and the only real cell it shares a face with is its mirror)."""
+    if i < 0 or i >= n:
+        return MOVING_BEFORE_START, h_cell
+    if stage == 2:
+        return members.crossing_time[m, i], type(h_cell)(members.depth_before[m, i])
+    if q_cell == type(q_cell)(0.0):
+        return NOT_MOVING, h_cell
+    return (motion_crossing_time(members.moving_since[m, i], h_cell, q_cell, dx, h_dry, beta),
+            type(h_cell)(members.start_depth[m, i]))
+
+
+@wp.func
+def store_disturbance(members: Members, m: int, i: int, crossing: wp.float64, depth_before: Any):
+    """Stage one: cell i's disturbance (from the step's start state), for stage two."""
+    members.crossing_time[m, i] = crossing
+    members.depth_before[m, i] = wp.float64(depth_before)
+
+
+@wp.func
+def crossed_by(crossing: wp.float64, t_end: wp.float64):
+    """1 if a cell's motion has crossed it by the step's end t_end."""
+    if crossing <= t_end:
+        return int(1)
+    return int(0)
+
+
+@wp.func
+def record_motion_start(members: Members, m: int, i: int, h_old: Any, q_old: Any, q_new: Any,
+                        t: wp.float64, t_end: wp.float64, crossing_left: wp.float64,
+                        crossing_right: wp.float64):
+    """After the step [t, t_end]: when and from what depth (h_old) the cell began to move,
+    NOT_MOVING once it rests; written only when that changes. A cell set moving in this step
+    began at t, or later, at the latest crossing time of a neighbour's motion that fell inside
+    the step: the time the disturbance reached it. Recording that time, not the step's start,
+    keeps the step's granularity from accumulating along a failure front (which ran at about
+    0.92 of the wave speed, a fraction set by the CFL number)."""
+    zero = type(q_old)(0.0)
+    if q_new == zero:
+        if q_old != zero:
+            members.moving_since[m, i] = NOT_MOVING
+    elif q_old == zero:
+        start = t
+        if crossing_left <= t_end and crossing_left > start:
+            start = crossing_left
+        if crossing_right <= t_end and crossing_right > start:
+            start = crossing_right
+        members.moving_since[m, i] = start
+        members.start_depth[m, i] = wp.float64(h_old)

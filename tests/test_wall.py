@@ -21,9 +21,9 @@ def _slope_kernel(a: wp.array(dtype=wp.float64), b: wp.array(dtype=wp.float64), 
 
 @wp.kernel
 def _ghost_kernel(h: wp.array2d(dtype=wp.float64), q: wp.array2d(dtype=wp.float64),
-                  axisymmetric: int, out: wp.array2d(dtype=wp.float64)):
+                  c: kernels.StepConstants, out: wp.array2d(dtype=wp.float64)):
     k = wp.tid()  # cells -2 .. 1
-    hk, qk = kernels.load_cell(h, q, 0, k - 2, h.shape[1], wp.float64(1e-10), axisymmetric)
+    hk, qk = kernels.load_cell(h, q, 0, k - 2, h.shape[1], wp.float64(1e-10), c, c.left_boundary)
     out[k, 0] = hk
     out[k, 1] = qk
 
@@ -58,8 +58,11 @@ def test_wall_ghost_cells(axisymmetric):
         h = np.array([h_cells])
         q = np.array([[0.3, 0.6, 0.2]])
         out = wp.zeros((4, 2), dtype=wp.float64, device="cpu")
+        c = kernels.StepConstants()
+        c.axisymmetric = axisymmetric
+        c.left_boundary = kernels.BOUNDARY_WALL
         wp.launch(_ghost_kernel, dim=4, inputs=[wp.array(h, device="cpu"), wp.array(q, device="cpu"),
-                                                axisymmetric, out], device="cpu")
+                                                c, out], device="cpu")
         got = out.numpy()
         h0, h1 = h[0, 0], h[0, 1]
         u0, u1 = q[0, 0] / h0, q[0, 1] / h1

@@ -22,6 +22,8 @@ from typing import Literal
 
 import numpy as np
 
+from .boundaries import Boundaries
+from .errors import ParameterError
 from .materials import MATERIALS, Material, get_material  # noqa: F401 (Table I, core/materials.py)
 
 log = logging.getLogger(__name__)
@@ -34,9 +36,6 @@ Precision = Literal["float32", "float64"]
 KernelShape = Literal["auto", "member", "cell", "cell_split"]
 Geometry = Literal["planar", "axisymmetric"]
 
-
-class ParameterError(ValueError):
-    """Invalid input. The message names the parameter and its allowed range."""
 
 
 def check_range(name: str, value, low: float | None = None, high: float | None = None,
@@ -235,6 +234,9 @@ class Numerics:
     # Generalized minmod limiter parameter (physics.limited_slope): 1 is minmod; 1.3 halves
     # minmod's error at the rarefaction's kink (docs/numerics.md); h >= 0 needs it <= 2.
     limiter_theta: float = DEFAULT_LIMITER_THETA
+    # What lies behind x = 0 and beyond the chute end (core/boundaries.py); the default is the
+    # paper's chute: a wall at the back, an open end.
+    boundaries: Boundaries = Boundaries()
 
     def __post_init__(self):
         if not isinstance(self.cells_per_lock, (int, np.integer)):
@@ -257,6 +259,10 @@ class Numerics:
         if self.h_dry is not None:
             check_range("h_dry", self.h_dry, 0.0, 1e-2)
         check_range("limiter_theta", self.limiter_theta, 1.0, 2.0, low_open=False)
+        if not isinstance(self.boundaries, Boundaries):
+            raise ParameterError(f"boundaries = {self.boundaries!r} must be a Boundaries "
+                                 "(slumpwarp.core.boundaries)")
+        self.boundaries.check_geometry(self.geometry)
 
     @property
     def dx(self) -> float:

@@ -27,8 +27,10 @@ class SolveResult:
     * ``t_wall_arrest``: the end of the last step that changed the back-wall cell's
       depth or velocity (NaN if none did);
     * ``t_stop``: time the whole layer came to rest (NaN if it did not);
-    * ``mass_error``: (mass in chute + mass out - initial) / initial;
-    * ``mass_left``: fraction of the mass that passed the chute end.
+    * ``mass_error``: (mass in chute + mass out - supplied) / supplied, supplied = the
+      initial mass plus what an inflow boundary brought;
+    * ``mass_left``: fraction of the supplied mass that passed the open ends (the chute end,
+      an open back).
 
     Refailure fields (``Rheology.track_refailure``; NaN where the event did not happen):
 
@@ -252,11 +254,12 @@ def assemble_result(solver, rows: slice | None = None) -> SolveResult:
     status = _host(ms.status, rows)
     reason = _host(ms.reason, rows)
     mass_out = _host(ms.mass_out, rows)
-    lock_mass = solver.lock_mass[rows]
+    # the mass the chute was given: the initial layer's and what an inflow has brought since
+    supplied = solver.lock_mass[rows] + _host(ms.mass_inflow, rows)
     inside = np.arange(h.shape[1])[None, :] < solver.n_cells[rows, None]
     h_inside = np.where(inside, h, 0.0)
-    mass_in = layer_mass(h_inside, solver.cell_volume, dx)
-    mass_left = mass_out / lock_mass
+    mass_in_chute = layer_mass(h_inside, solver.cell_volume, dx)
+    mass_left = mass_out / supplied
     partly = (status == Status.ARRESTED) & (mass_left > 1e-9)
     status[partly] = Status.LEFT_CHUTE
     # a member whose rest was only diagnosed (no_mass_moving) keeps that reason visible
@@ -271,7 +274,7 @@ def assemble_result(solver, rows: slice | None = None) -> SolveResult:
         runout_mass99=mass_quantile_position(h_inside * solver.cell_volume, dx, 0.99),
         t_wall_arrest=t_wall_arrest,
         t_stop=_host(ms.t_stop, rows),
-        mass_error=(mass_in + mass_out - lock_mass) / lock_mass,
+        mass_error=(mass_in_chute + mass_out - supplied) / supplied,
         mass_left=mass_left,
         steps=_host(ms.step, rows),
         status=status,

@@ -15,6 +15,7 @@ import numpy as np
 import warp as wp
 
 from . import friction_fields, kernels
+from .boundaries import BOUNDARY_CODES
 from .initial_states import grid_cells, lock_depth
 from .parameters import MemberParameters, Numerics, ParameterError
 from .rheology import _CLOSURE_FIELDS as CLOSURE_FIELDS
@@ -103,9 +104,16 @@ def layer_mass(h: np.ndarray, cell_volume: np.ndarray, dx: float) -> np.ndarray:
 def first_time_step(members: MemberParameters, numerics: Numerics, state: InitialState,
                     collapsing) -> np.ndarray:
     """Each member's first dt: the CFL step of the initial state, not past t_max (and bounded
-    by the full lock's speed while a collapse source feeds it)."""
+    by the full lock's speed while a collapse source feeds it; by the inflow's speed, and not
+    past the time it shuts off, while an inflow feeds the chute: as next_time_step)."""
+    boundaries = numerics.boundaries
+    speed0 = state.speed0
+    if boundaries.inflow_on(0.0):
+        speed0 = np.maximum(speed0, boundaries.inflow_speed)
     with np.errstate(divide="ignore"):
-        dt0 = np.minimum(numerics.cfl * numerics.dx / state.speed0, members.t_max)
+        dt0 = np.minimum(numerics.cfl * numerics.dx / speed0, members.t_max)
+    if boundaries.inflow_on(0.0):
+        dt0 = np.minimum(dt0, boundaries.inflow_until)
     return np.where(collapsing, np.minimum(dt0, numerics.cfl * numerics.dx / 3.0), dt0)
 
 
@@ -126,7 +134,8 @@ def member_fields(members: MemberParameters, numerics: Numerics, closure: Closur
         n_cells=i32(state.n_cells), t_max=f64(members.t_max), lock_mass=f64(state.lock_mass),
         t=f64(zeros), dt=f64(first_time_step(members, numerics, state, collapsing)),
         step=i32(zeros), status=i32(zeros), reason=i32(zeros), wet_end=i32(wet_end),
-        mass_out=f64(zeros), outflow_step=f64(zeros),
+        mass_out=f64(zeros), outflow_step=f64(zeros), outflow_back_step=f64(zeros),
+        mass_inflow=f64(zeros),
         was_at_rest=i32(np.all(q0 == 0, axis=1)), rest_since=f64(zeros),
         wall_moving=i32(q0[:, 0] != 0), wall_changed=i32(zeros),
         t_wall_arrest=f64(np.full(n, np.nan)), t_stop=f64(np.full(n, np.nan)),
@@ -312,5 +321,11 @@ def build_step_constants(numerics: Numerics, rheology: Rheology, bed: BedFrictio
     c.collapse_cells = int(numerics.cells_per_lock)
     c.mu_i_cutoff = float(rheology.mu_i_cutoff)
     c.steady_depth_time = float(rheology.steady_depth_time)
+    boundaries = numerics.boundaries
+    c.left_boundary = BOUNDARY_CODES[boundaries.left]
+    c.right_boundary = BOUNDARY_CODES[boundaries.right]
+    c.inflow_depth = boundaries.inflow_depth
+    c.inflow_discharge = boundaries.inflow_discharge
+    c.inflow_until = boundaries.inflow_until
     return c
 

@@ -9,7 +9,10 @@ Modules, in the order they build on each other:
 
 * ``codes`` -- integer codes (status, reason and friction law derived from the Python
   enums; cell states, events); ``structs`` -- ``Members`` and ``StepConstants``;
-* ``scheme`` -- ghost cells, reconstruction, face fluxes, cell geometry, the stage updates;
+* ``boundaries`` -- the chute's ends: ghost cells of each boundary (wall, open, periodic,
+  inflow), the mass flux a boundary prescribes, whether an inflow feeds a step;
+* ``scheme`` -- cells with their ghosts, reconstruction, face fluxes, cell geometry, the stage
+  updates;
 * ``closures`` -- friction number per cell (laws, bed field, slip drops), collapse source;
 * ``refailure``, ``bookkeeping`` -- per-cell records and, after a step, the member's
   clock, status and next dt;
@@ -52,7 +55,8 @@ from .cell import (cell_fluxes, cell_is_idle, finish_step_kernel, fused_stage_on
 from .cell_split import interface_flux_kernel, stage_one_kernel, stage_two_kernel
 from .closures import (cell_at_rest, cell_friction_term, collapse_source, slip_drop,
                        stage_two_friction_term)
-from .codes import (ARRESTED, CELL_DEPOSITED, CELL_FLOWING, CELL_REMOBILISED, CELL_UNTOUCHED,
+from .codes import (ARRESTED, BOUNDARY_INFLOW, BOUNDARY_OPEN, BOUNDARY_PERIODIC, BOUNDARY_WALL,
+                    CELL_DEPOSITED, CELL_FLOWING, CELL_REMOBILISED, CELL_UNTOUCHED,
                     FAILED, LAW_COULOMB, LAW_HYSTERESIS, LAW_MU_I, LAW_POULIQUEN,
                     LAW_STATIC_DYNAMIC, LEFT_CHUTE, LIMIT_REACHED, MOVING_BEFORE_START,
                     NO_CELL, NO_EVENT, NOT_MOVING,
@@ -61,12 +65,15 @@ from .codes import (ARRESTED, CELL_DEPOSITED, CELL_FLOWING, CELL_REMOBILISED, CE
                     REASON_TIME_LIMIT, REASON_VELOCITY_BLOWUP, REFAILURE_EVENT, RUNNING,
                     SLIP_VALUES, SURGE_EVENT, WET_MARGIN)
 from .member import (advance_members_serial, lock_source, serial_stage_one, serial_stage_two,
-                     slide_window, window_at_wall)
+                     slide_window, window_at_back)
 from .overloads import overload_kernels
 from .refailure import finish_refailure_step, record_refailure_cell
+from .boundaries import (back_ghost, boundary_mass_flux, counts_outflow_at_end, end_ghost,
+                         end_wall_ghost, has_wall, inflow_on, is_periodic, left_in_effect,
+                         outflow_through_back, periodic_cell, wall_ghost)
 from .scheme import (cell_geometry, conservative_increments, crossed_by, crossing_time,
                      face_flux, interface_flux, load_cell, outlet_area, record_moving_since,
-                     stage_one_update, stage_two_update, wall_ghost)
+                     stage_one_update, stage_two_update)
 from .structs import Members, StepConstants
 
 

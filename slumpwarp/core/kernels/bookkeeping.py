@@ -10,10 +10,11 @@ from typing import Any
 import warp as wp
 
 from ..physics import shaped_wave_speed, wave_speed
-from .codes import (ARRESTED, FAILED, LEFT_CHUTE, LIMIT_REACHED, REASON_ALL_MASS_LEFT,
-                    REASON_NEGATIVE_DEPTH, REASON_NO_MASS_MOVING, REASON_NONE, REASON_NOT_FINITE,
-                    REASON_STEP_LIMIT, REASON_TIME_LIMIT, REASON_VELOCITY_BLOWUP, RUNNING,
-                    WET_MARGIN)
+from .boundaries import has_wall, inflow_on, is_periodic, left_in_effect
+from .codes import (ARRESTED, BOUNDARY_INFLOW, BOUNDARY_OPEN, FAILED, LEFT_CHUTE, LIMIT_REACHED,
+                    REASON_ALL_MASS_LEFT, REASON_NEGATIVE_DEPTH, REASON_NO_MASS_MOVING, REASON_NONE,
+                    REASON_NOT_FINITE, REASON_STEP_LIMIT, REASON_TIME_LIMIT, REASON_VELOCITY_BLOWUP,
+                    RUNNING, WET_MARGIN)
 from .refailure import finish_refailure_step, record_refailure_cell
 from .structs import Members, StepConstants
 
@@ -28,7 +29,10 @@ def wall_cell_changed(h_old: Any, h_new: Any, q_new: Any):
 @wp.func
 def active_cells(members: Members, m: int, c: StepConstants):
     """Cells this step can change: up to WET_MARGIN beyond the last wet cell (and the lock
-    while the collapse source feeds it)."""
+    while the collapse source feeds it); every cell of a periodic chute, whose wet end is
+    also behind its back. (An inflow wets cells from x = 0 on: within the same margin.)"""
+    if is_periodic(c):
+        return members.n_cells[m]
     n_active = wp.min(members.n_cells[m], members.wet_end[m] + WET_MARGIN)
     if members.t[m] < members.collapse_time[m]:
         n_active = wp.max(n_active, wp.min(members.n_cells[m], c.collapse_cells + WET_MARGIN))
@@ -38,8 +42,13 @@ def active_cells(members: Members, m: int, c: StepConstants):
 @wp.func
 def finish_member_step(members: Members, m: int, c: StepConstants):
     """After a step: advance the clock, classify the member, choose its next dt."""
+    left = left_in_effect(c, members.t[m])  # the step's
+    if left == BOUNDARY_INFLOW:  # the step's mass in: the prescribed flux over the whole step
+        members.mass_inflow[m] = members.mass_inflow[m] + members.dt[m] * c.inflow_discharge
     t, step = advance_member_clock(members, m, c)
     members.mass_out[m] = members.mass_out[m] + members.outflow_step[m]
+    if left == BOUNDARY_OPEN:
+        members.mass_out[m] = members.mass_out[m] + members.outflow_back_step[m]
     record_wall_arrest(members, m, t)
     if c.track_refailure != 0:
         finish_refailure_step(members, m, c, t)
@@ -95,11 +104,13 @@ def record_wall_arrest(members: Members, m: int, t: wp.float64):
 def rest_status(members: Members, m: int, c: StepConstants, t: wp.float64):
     """(status, reason) from rest: ARRESTED once a step starts and ends with every cell
     exactly at rest (no mass moves between resting cells: the state is final), or once no
-    depth has changed for steady_depth_time (REASON_NO_MASS_MOVING); else RUNNING."""
+    depth has changed for steady_depth_time (REASON_NO_MASS_MOVING); else RUNNING. Never
+    while an inflow still feeds the chute (it will move what rests)."""
     zero = wp.float64(0.0)
     status = RUNNING
     reason = REASON_NONE
-    if members.q_abs_max[m] == zero and t >= members.hold_until[m]:
+    may_stop = t >= members.hold_until[m] and not inflow_on(c, t)
+    if members.q_abs_max[m] == zero and may_stop:
         if members.was_at_rest[m] == 1:
             status = ARRESTED
             members.t_stop[m] = members.rest_since[m]
@@ -112,10 +123,12 @@ def rest_status(members: Members, m: int, c: StepConstants, t: wp.float64):
     # unchanged had (to round-off) zero mass flux through every face, so the deposit is
     # static and has arrested, even with q != 0 somewhere. A counted diagnostic: before
     # issue 24 HLL between resting and moving cells could hold such a state for ever on a
-    # patch where gravity beats friction; the resting-face flux no longer does.
-    if members.depth_changed[m] == 1 or t < members.hold_until[m]:
+    # patch where gravity beats friction; the resting-face flux no longer does. It needs a
+    # wall at one end (has_wall): a steady flow through a periodic chute, or from an inflow
+    # to an open end, changes no depth either, and moves mass through every face.
+    if members.depth_changed[m] == 1 or not may_stop:
         members.depth_steady_since[m] = t
-    elif status == RUNNING and c.steady_depth_time > zero:
+    elif status == RUNNING and c.steady_depth_time > zero and has_wall(c, left_in_effect(c, t)):
         if t - members.depth_steady_since[m] >= c.steady_depth_time:
             status = ARRESTED
             reason = REASON_NO_MASS_MOVING
@@ -128,7 +141,8 @@ def rest_status(members: Members, m: int, c: StepConstants, t: wp.float64):
 def fault_or_limit_status(members: Members, m: int, c: StepConstants, t: wp.float64, step: int,
                           status: int, reason: int):
     """A numerical fault overrides everything; a running member may have lost all its mass
-    through the chute end or reached its time or step limit."""
+    (the initial layer's and what an inflow brought, once the inflow is off) through the open
+    ends or reached its time or step limit (a periodic flow that never stops: the time limit)."""
     speed = members.speed_next[m]
     if not wp.isfinite(speed) or not wp.isfinite(members.h_min[m]):
         return FAILED, REASON_NOT_FINITE
@@ -137,7 +151,8 @@ def fault_or_limit_status(members: Members, m: int, c: StepConstants, t: wp.floa
     if speed > c.velocity_blowup:
         return FAILED, REASON_VELOCITY_BLOWUP
     if status == RUNNING:
-        if members.mass_out[m] >= members.lock_mass[m] * wp.float64(1.0 - 1.0e-9):
+        supplied = members.lock_mass[m] + members.mass_inflow[m]
+        if members.mass_out[m] >= supplied * wp.float64(1.0 - 1.0e-9) and not inflow_on(c, t):
             members.t_stop[m] = t
             return LEFT_CHUTE, REASON_ALL_MASS_LEFT
         if t >= members.t_max[m] * wp.float64(1.0 - 1.0e-12):
@@ -150,9 +165,17 @@ def fault_or_limit_status(members: Members, m: int, c: StepConstants, t: wp.floa
 @wp.func
 def next_time_step(members: Members, m: int, c: StepConstants, t: wp.float64):
     """The member's CFL step from this step's largest wave speed, not past t_max; a step
-    that will pass the next snapshot time is flagged in members.crossing."""
-    dt_next = wp.min(c.cfl * c.dx / wp.max(members.speed_next[m], wp.float64(1.0e-30)),
-                     members.t_max[m] - t)
+    that will pass the next snapshot time is flagged in members.crossing. While an inflow
+    feeds the chute its state's speed counts too (it enters the first cell), and no step
+    passes the time it shuts off: an inflow feeds a whole step or none of it."""
+    speed = members.speed_next[m]
+    feeding = inflow_on(c, t)
+    if feeding:
+        speed = wp.max(speed, cell_wave_speed(c.inflow_depth, c.inflow_discharge, c.h_dry,
+                                              c.shape_factor))
+    dt_next = wp.min(c.cfl * c.dx / wp.max(speed, wp.float64(1.0e-30)), members.t_max[m] - t)
+    if feeding:
+        dt_next = wp.min(dt_next, c.inflow_until - t)
     if t < members.collapse_time[m]:
         # the source adds depth the CFL speed of this state does not see: bound the step by
         # the speed of the full lock (|u| + sqrt(h) <= 3 for h <= 1, u <= 2)
@@ -172,6 +195,7 @@ def reset_member_reductions(members: Members, m: int):
     members.h_min[m] = zero
     members.wet_next[m] = 0
     members.outflow_step[m] = zero
+    members.outflow_back_step[m] = zero
 
 
 @wp.func

@@ -19,7 +19,8 @@ import warp as wp
 from .bookkeeping import (active_cells, blend_snapshot_cell, finish_member_step, record_cell_update,
                           save_snapshot_start_cell)
 from .closures import cell_at_rest, cell_friction_term, collapse_source, stage_two_friction_term
-from .codes import RUNNING
+from .boundaries import counts_outflow_at_end, left_in_effect, outflow_through_back
+from .codes import BOUNDARY_OPEN, RUNNING
 from ..physics import motion_crossing_time
 from .scheme import (crossing_time, interface_flux, outlet_area, record_moving_since,
                      stage_one_update, stage_two_update)
@@ -63,8 +64,10 @@ def stage_one_cell(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
     h_stage[m, i] = h1
     q_stage[m, i] = q1
     drive_stage[m, i] = drive
-    if i == members.n_cells[m] - 1:
+    if i == members.n_cells[m] - 1 and counts_outflow_at_end(c):
         members.outflow_step[m] = wp.float64(f_mass_right)  # completed in stage two
+    if i == 0 and left_in_effect(c, members.t[m]) == BOUNDARY_OPEN:
+        members.outflow_back_step[m] = wp.float64(f_mass_left)  # completed in stage two
 
 
 @wp.func
@@ -86,17 +89,20 @@ def stage_two_cell(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
                                     c.axisymmetric, type(zero)(members.gravity_term[m]),
                                     friction_term, h_dry, collapse_source(members, c, m, i, dt))
     outflow = zero
-    if i == n - 1:
+    if i == n - 1 and counts_outflow_at_end(c):
         outflow = type(zero)(0.5) * dt * (type(zero)(members.outflow_step[m]) + f_mass_right) \
             * outlet_area(n, dx, c.axisymmetric)
+    if i == 0 and left_in_effect(c, members.t[m]) == BOUNDARY_OPEN:
+        members.outflow_back_step[m] = wp.float64(outflow_through_back(
+            type(zero)(members.outflow_back_step[m]), f_mass_left, dt))
     record_cell_update(members, c, m, i, n, h[m, i], h_new, q_new, h_dry, outflow)
     beta = type(zero)(c.shape_factor)
     record_moving_since(members.moving_since, m, i, q[m, i], q_new, members.t[m],
                         members.t[m] + members.dt[m],
                         crossing_time(members.moving_since, members.crossing_time, m, i - 1, n,
-                                      zero, zero, c.dx, h_dry, beta, 2),
+                                      zero, zero, c.dx, h_dry, beta, 2, c),
                         crossing_time(members.moving_since, members.crossing_time, m, i + 1, n,
-                                      zero, zero, c.dx, h_dry, beta, 2))
+                                      zero, zero, c.dx, h_dry, beta, 2, c))
     h[m, i] = h_new
     q[m, i] = q_new
 
@@ -110,12 +116,13 @@ def cell_fluxes(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), members: Mem
     beta = type(h[m, i])(c.shape_factor)
     theta = type(h[m, i])(c.limiter_theta)
     n = members.n_cells[m]
+    left = left_in_effect(c, members.t[m])
     f_mass_left, f_mom_of_left_cell, f_mom_left = interface_flux(
-        h, q, m, i, n, h_dry, beta, theta, c.axisymmetric, members.moving_since,
-        members.crossing_time, members.t[m] + members.dt[m], c.dx, stage)
+        h, q, m, i, n, h_dry, beta, theta, c, left, members.moving_since,
+        members.crossing_time, members.t[m] + members.dt[m], stage)
     f_mass_right, f_mom_right, f_mom_of_right_cell = interface_flux(
-        h, q, m, i + 1, n, h_dry, beta, theta, c.axisymmetric, members.moving_since,
-        members.crossing_time, members.t[m] + members.dt[m], c.dx, stage)
+        h, q, m, i + 1, n, h_dry, beta, theta, c, left, members.moving_since,
+        members.crossing_time, members.t[m] + members.dt[m], stage)
     return f_mass_left, f_mom_left, f_mass_right, f_mom_right
 
 

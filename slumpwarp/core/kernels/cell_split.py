@@ -11,6 +11,7 @@ import warp as wp
 
 from .bookkeeping import active_cells
 from .cell import cell_is_idle, stage_one_cell, stage_two_cell, store_crossing_time
+from .boundaries import left_in_effect
 from .codes import RUNNING
 from .scheme import interface_flux
 from .structs import Members, StepConstants
@@ -30,9 +31,10 @@ def interface_flux_kernel(active: wp.array(dtype=wp.int32), h: wp.array2d(dtype=
         return
     fm, fq_left_cell, fq = interface_flux(h, q, m, i, members.n_cells[m], type(h[m, 0])(c.h_dry),
                                           type(h[m, 0])(c.shape_factor),
-                                          type(h[m, 0])(c.limiter_theta), c.axisymmetric,
+                                          type(h[m, 0])(c.limiter_theta), c,
+                                          left_in_effect(c, members.t[m]),
                                           members.moving_since, members.crossing_time,
-                                          members.t[m] + members.dt[m], c.dx, stage)
+                                          members.t[m] + members.dt[m], stage)
     f_mass[m, i] = fm
     f_mom_left_cell[m, i] = fq_left_cell
     f_mom[m, i] = fq

@@ -1,13 +1,14 @@
 """Integer codes shared by the kernels and the host, as Warp constants.
 
-Status, reason and friction-law codes are derived from the Python side (``status.Status``,
-``status.Reason``, ``rheology.FRICTION_LAW_CODES``), so the two cannot drift apart
+Status, reason, friction-law and boundary codes are derived from the Python side (``status.Status``,
+``status.Reason``, ``rheology.FRICTION_LAW_CODES``, ``boundaries.BOUNDARY_CODES``), so the two cannot drift apart
 (tests/test_kernel_codes.py pins the values). The rest are the kernels' own."""
 
 from __future__ import annotations
 
 import warp as wp
 
+from ..boundaries import BOUNDARY_CODES
 from ..rheology import FRICTION_LAW_CODES
 from ..status import Reason, Status
 
@@ -21,6 +22,9 @@ RUNNING, ARRESTED, LEFT_CHUTE, LIMIT_REACHED, FAILED = (wp.constant(int(s)) for 
 LAW_COULOMB, LAW_STATIC_DYNAMIC, LAW_MU_I, LAW_POULIQUEN, LAW_HYSTERESIS = (
     wp.constant(FRICTION_LAW_CODES[law])
     for law in ("coulomb", "static_dynamic", "mu_i", "pouliquen", "hysteresis"))
+# Boundaries (StepConstants.left_boundary, right_boundary; see boundaries.BOUNDARY_CODES).
+BOUNDARY_WALL, BOUNDARY_OPEN, BOUNDARY_PERIODIC, BOUNDARY_INFLOW = (
+    wp.constant(BOUNDARY_CODES[kind]) for kind in ("wall", "open", "periodic", "inflow"))
 
 # Refailure bookkeeping: state of a cell (Members.cell_state).
 CELL_UNTOUCHED = wp.constant(0)  # has not moved yet (e.g. the lock before the rarefaction)

@@ -2,7 +2,7 @@
 per launch (``advance_members_serial``), the CPU default.
 
 Each Heun stage is one sweep over the cells with a sliding window in local variables
-(``slide_window``, shared by both stages): every cell is loaded, its velocity, one-sided
+(``window_at_back``, ``slide_window``, shared by both stages): every cell is loaded, its velocity, one-sided
 differences and limited slopes computed, and every interface flux computed once (the
 operations of scheme.interface_flux, in its order: bitwise equal to the "cell" shapes)."""
 
@@ -18,26 +18,27 @@ from .bookkeeping import (active_cells, blend_snapshot_cell, finish_member_step,
                           wall_cell_changed)
 from .refailure import record_refailure_cell
 from .closures import cell_at_rest, cell_friction_term, collapse_source, stage_two_friction_term
-from .codes import LAW_COULOMB, RUNNING
-from .codes import MOVING_BEFORE_START
+from .boundaries import (boundary_mass_flux, counts_outflow_at_end, left_in_effect,
+                         outflow_through_back)
+from .codes import BOUNDARY_OPEN, LAW_COULOMB, RUNNING
 from .scheme import (crossed_by, crossing_time, face_flux, load_cell, outlet_area,
                      record_moving_since, stage_one_update, stage_two_update)
 from .structs import Members, StepConstants
 
 
 @wp.func
-def window_at_wall(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), m: int, n: int,
-                   h_dry: Any, beta: Any, theta: Any, axisymmetric: int,
+def window_at_back(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), m: int, n: int,
+                   h_dry: Any, beta: Any, theta: Any, c: StepConstants, left: int,
                    moving_since: wp.array2d(dtype=wp.float64),
-                   crossing: wp.array2d(dtype=wp.float64), t_end: wp.float64, dx: wp.float64,
-                   stage: int):
-    """The sliding window at the back wall: cells 0 (c) and 1 (d) with their velocities and
-    crossing times (scheme.crossing_time), cell 0's limited slopes, the differences d - c, and the flux through the
-    wall face (the same operations as interface_flux at i = 0: no mass crosses it, exactly)."""
-    h_a, q_a = load_cell(h, q, m, -2, n, h_dry, axisymmetric)
-    h_b, q_b = load_cell(h, q, m, -1, n, h_dry, axisymmetric)
-    h_c, q_c = load_cell(h, q, m, 0, n, h_dry, axisymmetric)
-    h_d, q_d = load_cell(h, q, m, 1, n, h_dry, axisymmetric)
+                   crossing: wp.array2d(dtype=wp.float64), t_end: wp.float64, stage: int):
+    """The sliding window at x = 0: cells 0 (c) and 1 (d) with their velocities and crossing
+    times (scheme.crossing_time), cell 0's limited slopes, the differences d - c, the flux
+    through the face at x = 0 (the same operations as interface_flux at i = 0, the boundary's
+    mass flux included) and the crossing time of the ghost behind it (b)."""
+    h_a, q_a = load_cell(h, q, m, -2, n, h_dry, c, left)
+    h_b, q_b = load_cell(h, q, m, -1, n, h_dry, c, left)
+    h_c, q_c = load_cell(h, q, m, 0, n, h_dry, c, left)
+    h_d, q_d = load_cell(h, q, m, 1, n, h_dry, c, left)
     u_a = velocity(h_a, q_a, h_dry)
     u_b = velocity(h_b, q_b, h_dry)
     u_c = velocity(h_c, q_c, h_dry)
@@ -50,21 +51,22 @@ def window_at_wall(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), m: int, n
     s_u_b = limited_slope(u_b - u_a, du_bc, theta)
     s_h_c = limited_slope(dh_bc, dh_cd, theta)
     s_u_c = limited_slope(du_bc, du_cd, theta)
-    x_b = crossing_time(moving_since, crossing, m, -1, n, h_b, q_b, dx, h_dry, beta, stage)
-    x_c = crossing_time(moving_since, crossing, m, 0, n, h_c, q_c, dx, h_dry, beta, stage)
-    x_d = crossing_time(moving_since, crossing, m, 1, n, h_d, q_d, dx, h_dry, beta, stage)
-    f_mass_wall, f_mom_ghost, f_mom_wall = face_flux(h_b, q_b, h_c, q_c, u_b, u_c, s_h_b,
+    dx = c.dx
+    x_b = crossing_time(moving_since, crossing, m, -1, n, h_b, q_b, dx, h_dry, beta, stage, c)
+    x_c = crossing_time(moving_since, crossing, m, 0, n, h_c, q_c, dx, h_dry, beta, stage, c)
+    x_d = crossing_time(moving_since, crossing, m, 1, n, h_d, q_d, dx, h_dry, beta, stage, c)
+    f_mass_back, f_mom_ghost, f_mom_back = face_flux(h_b, q_b, h_c, q_c, u_b, u_c, s_h_b,
                                                      s_u_b, s_h_c, s_u_c, h_dry, beta,
                                                      crossed_by(x_b, t_end), crossed_by(x_c, t_end))
     return (h_c, q_c, u_c, s_h_c, s_u_c, x_c, h_d, q_d, u_d, dh_cd, du_cd, x_d,
-            type(h_c)(0.0), f_mom_wall)
+            boundary_mass_flux(f_mass_back, 0, n, c, left), f_mom_back, x_b)
 
 
 @wp.func
 def slide_window(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), m: int, i: int, n: int,
-                 h_dry: Any, beta: Any, theta: Any, axisymmetric: int,
+                 h_dry: Any, beta: Any, theta: Any, c: StepConstants, left: int,
                  moving_since: wp.array2d(dtype=wp.float64), crossing: wp.array2d(dtype=wp.float64),
-                 t_end: wp.float64, dx: wp.float64, stage: int, h_c: Any, q_c: Any,
+                 t_end: wp.float64, stage: int, h_c: Any, q_c: Any,
                  u_c: Any, s_h_c: Any, s_u_c: Any, x_c: wp.float64, h_d: Any, q_d: Any, u_d: Any,
                  dh_cd: Any, du_cd: Any, x_d: wp.float64):
     """One cell of a sweep. The window holds cell i (c: values, velocity, limited slopes,
@@ -72,9 +74,9 @@ def slide_window(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), m: int, i: 
     i + 2 (e), completes d's slopes and returns the flux through the face between c and d
     (mass, momentum felt by c, by d), then the window moved on by one cell (d and e in the
     places of c and d)."""
-    h_e, q_e = load_cell(h, q, m, i + 2, n, h_dry, axisymmetric)
+    h_e, q_e = load_cell(h, q, m, i + 2, n, h_dry, c, left)
     u_e = velocity(h_e, q_e, h_dry)
-    x_e = crossing_time(moving_since, crossing, m, i + 2, n, h_e, q_e, dx, h_dry, beta, stage)
+    x_e = crossing_time(moving_since, crossing, m, i + 2, n, h_e, q_e, c.dx, h_dry, beta, stage, c)
     dh_de = h_e - h_d
     du_de = u_e - u_d
     s_h_d = limited_slope(dh_cd, dh_de, theta)
@@ -82,8 +84,8 @@ def slide_window(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), m: int, i: 
     f_mass, f_mom_c, f_mom_d = face_flux(h_c, q_c, h_d, q_d, u_c, u_d, s_h_c, s_u_c, s_h_d,
                                          s_u_d, h_dry, beta, crossed_by(x_c, t_end),
                                          crossed_by(x_d, t_end))
-    return (f_mass, f_mom_c, f_mom_d, h_d, q_d, u_d, s_h_d, s_u_d, x_d, h_e, q_e, u_e, dh_de,
-            du_de, x_e)
+    return (boundary_mass_flux(f_mass, i + 1, n, c, left), f_mom_c, f_mom_d, h_d, q_d, u_d,
+            s_h_d, s_u_d, x_d, h_e, q_e, u_e, dh_de, du_de, x_e)
 
 
 @wp.func
@@ -108,13 +110,15 @@ def serial_stage_one(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
                      m: int, n: int, n_active: int, dt: Any, t: wp.float64, source_lock: Any,
                      uniform_friction: int, friction_member: Any):
     """Stage one of advance_members_serial: one sweep from (h, q) to (h_stage, q_stage);
-    returns the stage-one mass flux through the chute end."""
+    returns the stage-one mass fluxes through the chute end and through x = 0."""
     h_dry, beta, theta, gravity_term = sweep_scalars(members, c, m, dt)
     ms, crossing = members.moving_since, members.crossing_time
     t_end = t + members.dt[m]
+    left = left_in_effect(c, t)
     (h_c, q_c, u_c, s_h_c, s_u_c, x_c, h_d, q_d, u_d, dh_cd, du_cd, x_d, f_mass_left,
-     f_mom_left) = window_at_wall(h, q, m, n, h_dry, beta, theta, c.axisymmetric, ms, crossing,
-                                  t_end, c.dx, 1)
+     f_mom_left, x_b) = window_at_back(h, q, m, n, h_dry, beta, theta, c, left, ms, crossing,
+                                       t_end, 1)
+    flux_back = f_mass_left
     outflow = dt - dt
     i = int(0)
     while i < n_active:
@@ -122,8 +126,8 @@ def serial_stage_one(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
         q_i = q_c
         crossing[m, i] = x_c  # for stage two, which must not read moving_since as it writes it
         (f_mass_right, f_mom_right, f_mom_next, h_c, q_c, u_c, s_h_c, s_u_c, x_c, h_d, q_d, u_d,
-         dh_cd, du_cd, x_d) = slide_window(h, q, m, i, n, h_dry, beta, theta, c.axisymmetric,
-                                           ms, crossing, t_end, c.dx, 1, h_c, q_c, u_c, s_h_c,
+         dh_cd, du_cd, x_d) = slide_window(h, q, m, i, n, h_dry, beta, theta, c, left,
+                                           ms, crossing, t_end, 1, h_c, q_c, u_c, s_h_c,
                                            s_u_c, x_c, h_d, q_d, u_d, dh_cd, du_cd, x_d)
         friction_term = friction_member
         if uniform_friction == 0:
@@ -136,7 +140,7 @@ def serial_stage_one(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
         h_stage[m, i] = h1
         q_stage[m, i] = q1
         drive_stage[m, i] = drive
-        if i == n - 1:
+        if i == n - 1 and counts_outflow_at_end(c):
             outflow = f_mass_right
         f_mass_left = f_mass_right
         f_mom_left = f_mom_next  # the next cell's view of the face
@@ -146,7 +150,7 @@ def serial_stage_one(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
         crossing[m, n_active] = x_c
     if n_active + 1 < n:
         crossing[m, n_active + 1] = x_d
-    return outflow
+    return outflow, flux_back
 
 
 @wp.func
@@ -154,17 +158,22 @@ def serial_stage_two(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
                      h_stage: wp.array2d(dtype=Any), q_stage: wp.array2d(dtype=Any),
                      drive_stage: wp.array2d(dtype=Any), members: Members, c: StepConstants,
                      m: int, n: int, n_active: int, dt: Any, t: wp.float64, source_lock: Any,
-                     uniform_friction: int, friction_member: Any, outflow: Any):
+                     uniform_friction: int, friction_member: Any, outflow: Any,
+                     flux_back: Any):
     """Stage two of advance_members_serial: fluxes from (h_stage, q_stage), (h, q) updated in
-    place and recorded (``outflow``: stage one's mass flux through the chute end)."""
+    place and recorded (``outflow``, ``flux_back``: stage one's mass fluxes through the chute
+    end and through x = 0)."""
     h_dry, beta, theta, gravity_term = sweep_scalars(members, c, m, dt)
     dx = type(dt)(c.dx)
     ms, crossing = members.moving_since, members.crossing_time
     t_end = t + members.dt[m]
+    left = left_in_effect(c, t)
     (h_c, q_c, u_c, s_h_c, s_u_c, x_c, h_d, q_d, u_d, dh_cd, du_cd, x_d, f_mass_left,
-     f_mom_left) = window_at_wall(h_stage, q_stage, m, n, h_dry, beta, theta, c.axisymmetric,
-                                  ms, crossing, t_end, c.dx, 2)
-    x_left = MOVING_BEFORE_START  # the wall ghost's crossing time
+     f_mom_left, x_left) = window_at_back(h_stage, q_stage, m, n, h_dry, beta, theta, c, left,
+                                          ms, crossing, t_end, 2)  # x_left: the ghost's
+    if left == BOUNDARY_OPEN:
+        members.outflow_back_step[m] = wp.float64(outflow_through_back(flux_back, f_mass_left,
+                                                                       dt))
     # the step's reductions in the thread's registers, stored once after the sweep
     speed_max = members.speed_next[m]
     q_abs_max = members.q_abs_max[m]
@@ -179,7 +188,7 @@ def serial_stage_two(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
         x_right = x_d
         (f_mass_right, f_mom_right, f_mom_next, h_c, q_c, u_c, s_h_c, s_u_c, x_c, h_d, q_d, u_d,
          dh_cd, du_cd, x_d) = slide_window(h_stage, q_stage, m, i, n, h_dry, beta, theta,
-                                           c.axisymmetric, ms, crossing, t_end, c.dx, 2, h_c, q_c,
+                                           c, left, ms, crossing, t_end, 2, h_c, q_c,
                                            u_c, s_h_c, s_u_c, x_c, h_d, q_d, u_d, dh_cd, du_cd,
                                            x_d)
         h_old = h[m, i]
@@ -192,7 +201,7 @@ def serial_stage_two(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
                                         f_mom_left, f_mass_right, f_mom_right, dt, dx, i,
                                         c.axisymmetric, gravity_term, friction_term, h_dry,
                                         lock_source(c, i, source_lock))
-        if i == n - 1:
+        if i == n - 1 and counts_outflow_at_end(c):
             outflow = type(dt)(0.5) * dt * (outflow + f_mass_right) * outlet_area(
                 n, dx, c.axisymmetric)
             members.outflow_step[m] = wp.float64(outflow)
@@ -245,10 +254,11 @@ def advance_members_serial(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
         if members.crossing[m] == 1:
             for k in range(n):
                 save_snapshot_start_cell(h, q, snapshot_h, snapshot_q, members, c, m, k)
-        outflow = serial_stage_one(h, q, h_stage, q_stage, drive_stage, members, c, m, n, n_active,
-                                   dt, t, source_lock, uniform_friction, friction_member)
+        outflow, flux_back = serial_stage_one(h, q, h_stage, q_stage, drive_stage, members, c, m,
+                                              n, n_active, dt, t, source_lock, uniform_friction,
+                                              friction_member)
         serial_stage_two(h, q, h_stage, q_stage, drive_stage, members, c, m, n, n_active, dt, t,
-                         source_lock, uniform_friction, friction_member, outflow)
+                         source_lock, uniform_friction, friction_member, outflow, flux_back)
         finish_member_step(members, m, c)
         if members.snapshot_pending[m] >= 0:
             for k in range(n):

@@ -1,4 +1,4 @@
-"""The finite-volume scheme as Warp functions: ghost cells (the back wall, the open chute end),
+"""The finite-volume scheme as Warp functions: cells with their ghosts (kernels.boundaries),
 MUSCL (generalized minmod) reconstruction and face fluxes, cell geometry and the two Heun
 stages' cell updates. Every launch shape calls these, so all shapes give the same bits."""
 
@@ -10,59 +10,43 @@ import warp as wp
 
 from ..physics import (coulomb_friction, friction_threshold, gravity_impulse, hll_flux_shaped,
                        limited_slope, motion_crossing_time, rest_flux, resting_face_flux, velocity)
+from .boundaries import back_ghost, boundary_mass_flux, end_ghost, is_periodic, periodic_cell
 from .codes import MOVING_BEFORE_START, NOT_MOVING
-
-
-@wp.func
-def wall_ghost(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), m: int, i: int,
-               h_dry: Any, axisymmetric: int):
-    """(h, q) of the ghost cell i = -1 or -2 behind the back wall x = 0.
-
-    Velocity: reversed (u = -u of the mirrored cell -1 - i), so that u(0) = 0.
-    Depth, planar: extrapolated linearly from cells 0 and 1 (h0 + |i| (h0 - h1), >= 0).
-    A moving Coulomb layer at a wall has h_x(0) = S_g - S_f, not 0: a mirrored depth
-    imposes h_x(0) = 0, under-estimates the pressure on the wall face by O(h S_f dx), an
-    O(1) error in the wall cell's force balance, and brings the wall to rest early
-    (docs/numerics.md). The extrapolated ghost also gives a linear deposit exactly the
-    force s h in the wall cell, as in every interior cell.
-    Depth, axisymmetric: mirrored; r = 0 is a symmetry point of the radial slump, where
-    a smooth depth has h_r = 0 and u = 0."""
-    j = -1 - i
-    h_mirror = h[m, j]
-    q_mirror = q[m, j]
-    if axisymmetric != 0:
-        return h_mirror, -q_mirror
-    h_wall = h[m, 0]
-    h_ghost = wp.max(h_wall + type(h_wall)(-i) * (h_wall - h[m, 1]), type(h_wall)(0.0))
-    return h_ghost, -(velocity(h_mirror, q_mirror, h_dry) * h_ghost)
+from .structs import StepConstants
 
 
 @wp.func
 def load_cell(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), m: int, i: int, n: int,
-              h_dry: Any, axisymmetric: int):
-    """(h, q) of cell i, ghost cells included: a reflecting wall at x = 0 (wall_ghost) and
-    an open chute end (copy, no inflow)."""
+              h_dry: Any, c: StepConstants, left: int):
+    """(h, q) of cell i, ghost cells included: behind x = 0 those of the step's left boundary
+    ``left`` (boundaries.left_in_effect), beyond the chute end those of the right one."""
     if i < 0:
-        return wall_ghost(h, q, m, i, h_dry, axisymmetric)
+        return back_ghost(h, q, m, i, n, h_dry, c, left)
     if i >= n:
-        return h[m, n - 1], wp.max(q[m, n - 1], type(q[m, n - 1])(0.0))
+        return end_ghost(h, q, m, i, n, h_dry, c)
     return h[m, i], q[m, i]
 
 
 @wp.func
 def crossing_time(moving_since: wp.array2d(dtype=wp.float64),
                   crossing: wp.array2d(dtype=wp.float64), m: int, i: int, n: int, h_cell: Any,
-                  q_cell: Any, dx: wp.float64, h_dry: Any, beta: Any, stage: int):
+                  q_cell: Any, dx: wp.float64, h_dry: Any, beta: Any, stage: int,
+                  c: StepConstants):
     """motion_crossing_time of cell i for the step in progress: in stage one from moving_since
     and the step's start state (h_cell, q_cell; nothing writes moving_since in stage one), in
-    stage two the time stage one stored (stage two writes moving_since). A ghost cell: long
-    ago (its motion is its mirror's, and the only real cell it shares a face with is its
-    mirror)."""
+    stage two the time stage one stored (stage two writes moving_since). A ghost cell of a
+    periodic chute: that of the cell it copies (it shares faces with cells other than that
+    one). Any other ghost: long ago (a wall's or an open end's ghost has its mirror's motion,
+    and the only real cell it shares a face with is its mirror; an inflow has moved since
+    before the start)."""
+    j = i
     if i < 0 or i >= n:
-        return MOVING_BEFORE_START
+        if not is_periodic(c):
+            return MOVING_BEFORE_START
+        j = periodic_cell(i, n)
     if stage == 1:
-        return motion_crossing_time(moving_since[m, i], h_cell, q_cell, dx, h_dry, beta)
-    return crossing[m, i]
+        return motion_crossing_time(moving_since[m, j], h_cell, q_cell, dx, h_dry, beta)
+    return crossing[m, j]
 
 
 @wp.func
@@ -98,17 +82,17 @@ def record_moving_since(moving_since: wp.array2d(dtype=wp.float64), m: int, i: i
 
 @wp.func
 def interface_flux(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), m: int, i: int, n: int,
-                   h_dry: Any, beta: Any, theta: Any, axisymmetric: int,
+                   h_dry: Any, beta: Any, theta: Any, c: StepConstants, left: int,
                    moving_since: wp.array2d(dtype=wp.float64),
-                   crossing: wp.array2d(dtype=wp.float64), t_end: wp.float64, dx: wp.float64,
-                   stage: int):
+                   crossing: wp.array2d(dtype=wp.float64), t_end: wp.float64, stage: int):
     """Numerical flux through interface i, between cells i-1 and i: (mass, momentum flux felt
     by cell i-1, by cell i); see face_flux (``stage``, 1 or 2, for crossing_time; ``t_end``:
-    the step's end)."""
-    h_a, q_a = load_cell(h, q, m, i - 2, n, h_dry, axisymmetric)
-    h_b, q_b = load_cell(h, q, m, i - 1, n, h_dry, axisymmetric)
-    h_c, q_c = load_cell(h, q, m, i, n, h_dry, axisymmetric)
-    h_d, q_d = load_cell(h, q, m, i + 1, n, h_dry, axisymmetric)
+    the step's end; ``left``: the step's left boundary, boundaries.left_in_effect)."""
+    dx = c.dx
+    h_a, q_a = load_cell(h, q, m, i - 2, n, h_dry, c, left)
+    h_b, q_b = load_cell(h, q, m, i - 1, n, h_dry, c, left)
+    h_c, q_c = load_cell(h, q, m, i, n, h_dry, c, left)
+    h_d, q_d = load_cell(h, q, m, i + 1, n, h_dry, c, left)
     u_a = velocity(h_a, q_a, h_dry)
     u_b = velocity(h_b, q_b, h_dry)
     u_c = velocity(h_c, q_c, h_dry)
@@ -121,13 +105,11 @@ def interface_flux(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), m: int, i
                                          h_dry, beta,
                                          crossed_by(crossing_time(moving_since, crossing, m, i - 1,
                                                                   n, h_b, q_b, dx, h_dry, beta,
-                                                                  stage), t_end),
+                                                                  stage, c), t_end),
                                          crossed_by(crossing_time(moving_since, crossing, m, i, n,
                                                                   h_c, q_c, dx, h_dry, beta,
-                                                                  stage), t_end))
-    if i == 0:
-        f_mass = type(h_a)(0.0)  # the back wall: no mass crosses it, exactly
-    return f_mass, f_mom_b, f_mom_c
+                                                                  stage, c), t_end))
+    return boundary_mass_flux(f_mass, i, n, c, left), f_mom_b, f_mom_c
 
 
 @wp.func

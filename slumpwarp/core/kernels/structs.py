@@ -23,8 +23,10 @@ class Members:
     status: wp.array(dtype=wp.int32)  # status.Status
     reason: wp.array(dtype=wp.int32)  # status.Reason
     wet_end: wp.array(dtype=wp.int32)  # index of the last cell deeper than h_dry
-    mass_out: wp.array(dtype=wp.float64)  # mass that has left through the chute end
+    mass_out: wp.array(dtype=wp.float64)  # mass that has left through the open ends
     outflow_step: wp.array(dtype=wp.float64)  # mass out this step (stage-one flux until stage two)
+    outflow_back_step: wp.array(dtype=wp.float64)  # the same through an open back x = 0
+    mass_inflow: wp.array(dtype=wp.float64)  # mass that has come in through the inflow at x = 0
     # snapshot cursor
     next_snapshot: wp.array(dtype=wp.int32)  # index of the next snapshot time to record
     crossing: wp.array(dtype=wp.int32)  # 1 while the step in progress passes a snapshot time
@@ -108,3 +110,10 @@ class StepConstants:
     collapse_cells: wp.int32  # cells of the lock fed by the collapse source
     mu_i_cutoff: wp.float64  # I / (I0 + I) below which mu(I) = mu_s (see physics.mu_i_friction)
     steady_depth_time: wp.float64  # no depth change for this long: arrested (0: off)
+    # boundaries (core/boundaries.py): BOUNDARY_* codes of x = 0 and of the chute end, and the
+    # inflow's state at x = 0 while t < inflow_until (inf: for ever)
+    left_boundary: wp.int32
+    right_boundary: wp.int32
+    inflow_depth: wp.float64
+    inflow_discharge: wp.float64  # inflow_depth * its velocity: the mass flux through x = 0
+    inflow_until: wp.float64

@@ -16,6 +16,14 @@ eq. 2.21) and one dimensional case (``case``, a `SlumpCase`; results in SI units
     run_slump(eps=[0.8], initial=UniformLayer(depth=0.5, extent=(0, 2),
                                               disturbance=Disturbance(1.0, 0.2, 0.1)))
     run_slump(eps=[0.8], initial=Profile.from_file("profile.npz"))   # x, h[, u] in lock units
+
+and on a chute whose ends are not the default wall and open end (``boundaries``):
+
+    from slumpwarp.api import Boundaries
+    run_slump(eps=[0.5], initial=UniformLayer(depth=0.5, velocity=0.3),
+              boundaries=Boundaries(left="periodic", right="periodic"))
+    run_slump(eps=[0.5], boundaries=Boundaries(left="inflow", inflow_depth=0.2,
+                                               inflow_velocity=1.0, inflow_until=3.0))
 """
 
 from __future__ import annotations
@@ -26,6 +34,7 @@ import numpy as np
 
 from .core.contract import (PAPER_UNIT_OF_KIND, RESULT_KINDS, RESULTS, SCALE_OF_KIND, SNAPSHOT_POSITIONS,
                             SNAPSHOT_PROFILES, SOLVE_SI_FIELDS, TIME_UNITS, VELOCITY_UNITS, unit_attrs)
+from .core.boundaries import Boundaries
 from .core.parameters import MemberParameters, Numerics, ParameterError, Scales, SlumpCase
 from .core.initial_states import Disturbance, InitialCondition, LockRelease, Profile, UniformLayer  # noqa: F401
 from .core.solver import Snapshots, SolveResult, solve
@@ -111,7 +120,7 @@ def member_records(result: SolveResult, scales=None, aspect_parameter=None, incl
 def run_slump(eps=None, *, aspect_parameter=None, case: SlumpCase | None = None, snapshot_times=None,
               cells_per_lock: int = 100, cfl: float = 0.45, precision: str = "float64",
               device: str | None = None, numerics: Numerics | None = None,
-              initial: InitialCondition | None = None) -> SlumpRun:
+              initial: InitialCondition | None = None, boundaries: Boundaries | None = None) -> SlumpRun:
     """Solve slumps and keep snapshots.
 
     Give exactly one of ``eps`` (dimensionless planar, one member per value),
@@ -122,6 +131,9 @@ def run_slump(eps=None, *, aspect_parameter=None, case: SlumpCase | None = None,
     ``device``: None/"auto" (CUDA when present), "cpu", "cuda:N".
     ``initial``: the initial state (`LockRelease`, the default; `UniformLayer`; `Profile`), in
     lock units x/x0, h/h0 (also for a case), built as cell averages (core/initial_states.py).
+    ``boundaries``: the chute's ends (`Boundaries`; default: a wall at x = 0 and an open end),
+    dimensionless (inflow depth in h0, velocity in the velocity scale, ``inflow_until`` in the
+    paper's time unit, also for a case); replaces ``numerics.boundaries``.
     """
     given = [v is not None for v in (eps, aspect_parameter, case)]
     if sum(given) != 1:
@@ -129,7 +141,8 @@ def run_slump(eps=None, *, aspect_parameter=None, case: SlumpCase | None = None,
     if numerics is None:
         numerics = Numerics(cells_per_lock=cells_per_lock, cfl=cfl, precision=precision)
     geometry = "axisymmetric" if aspect_parameter is not None else "planar"
-    numerics = replace(numerics, geometry=geometry)
+    numerics = replace(numerics, geometry=geometry,
+                       boundaries=numerics.boundaries if boundaries is None else boundaries)
     scales, A = None, None
     times = None if snapshot_times is None else np.atleast_1d(np.asarray(snapshot_times, dtype=float))
     if eps is not None:

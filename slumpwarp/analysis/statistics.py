@@ -56,12 +56,14 @@ import dask.array as da
 import numpy as np
 import xarray as xr
 
+from ..core.boundaries import Boundaries
 from ..core.parameters import GRAVITY
 from ..core.solver import Status
 
 log = logging.getLogger(__name__)
 
 QUANTILES = (0.05, 0.25, 0.50, 0.75, 0.95)
+DEFAULT_BOUNDARIES = Boundaries().describe()  # the paper's chute, as a store's attrs name it
 EXACT_QUANTILE_MAX_MEMBERS = 1 << 22  # ~4M members: 32 MiB for one gathered column
 HISTOGRAM_BINS = 20
 SENSITIVITY_MAX_BINS = 16
@@ -215,8 +217,17 @@ class Summary:
         return bool(self.attrs.get("lock_releases_only", True))
 
     @property
+    def boundaries(self) -> str:
+        """The chute's boundaries (stores before issue 29 have the paper's: a wall, an open end)."""
+        return str(self.attrs.get("boundaries", DEFAULT_BOUNDARIES))
+
+    @property
     def theory_note(self) -> str | None:
         """Why the theory comparisons are left out (None: they apply)."""
+        if self.boundaries != DEFAULT_BOUNDARIES:
+            return (f"not the paper's chute: the theory curves against eps describe a lock released "
+                    f"against a back wall on an open chute, and this ensemble's boundaries are "
+                    f"{self.boundaries}")
         if self.lock_releases_only:
             return None
         states = self.attrs.get("case_initial_states", [])
@@ -232,7 +243,7 @@ class Summary:
                 "cases": [c.to_dict(histogram) for c in self.cases], "all": self.all.to_dict(histogram),
                 **({"refailure": self.refailure.to_dict()} if self.refailure is not None else {}),
                 **{k: self.attrs[k] for k in ("seed", "precision", "device", "cells_per_lock",
-                                              "case_initial_states") if k in self.attrs},
+                                              "case_initial_states", "boundaries") if k in self.attrs},
                 **({"theory_note": self.theory_note} if self.theory_note else {})}
 
 

@@ -8,7 +8,11 @@ with --material); --plot FILE.png draws the profiles (the deposits without --sna
 --initial uniform_layer --initial-depth H [--initial-velocity U] [--initial-extent A B]
 [--disturbance POSITION WIDTH AMPLITUDE] [--at-rest], or --initial FILE (.npz/.npy/.csv: a
 profile; .toml: an ``initial`` table as in an ensemble file) starts from another state than
-the lock (core.initial_states; lock units x0, h0 also with --material)."""
+the lock (core.initial_states; lock units x0, h0 also with --material).
+
+--left {wall,open,periodic,inflow} --right {open,wall,periodic} [--inflow-depth H
+--inflow-velocity U [--inflow-until T]] sets the chute's ends (core.boundaries; dimensionless,
+also with --material; default: a wall at x = 0, an open end)."""
 
 from __future__ import annotations
 
@@ -26,12 +30,14 @@ import numpy as np
 
 from ..api import PAPER_FIELDS, contract_records, json_units
 from ..core.parameters import MATERIALS, MemberParameters, Numerics, ParameterError, SlumpCase
-from ..core import initial_states, memory
+from ..core import boundaries, initial_states, memory
 from ..core.solver import SlumpSolver, Status
 from ..theory.analytic import expected_arrest_time
 from .options import add_device, add_json, add_output
 
 log = logging.getLogger(__name__)
+
+DEFAULT_BOUNDARIES = boundaries.Boundaries().describe()
 
 #: a progress bar appears once a solve has run this long (short solves stay quiet)
 PROGRESS_DELAY_S = 1.0
@@ -155,6 +161,42 @@ def numerics_from(args) -> Numerics:
     return Numerics(cells_per_lock=args.cells_per_lock, cfl=args.cfl, precision=args.precision)
 
 
+def add_boundary_arguments(p: argparse.ArgumentParser) -> None:
+    """The chute's ends (docs/ensembles.md, ``boundaries``), dimensionless also with --material."""
+    g = p.add_argument_group("boundaries (default: a wall at x = 0, an open chute end)")
+    g.add_argument("--left", choices=boundaries.LEFT_BOUNDARIES, default="wall",
+                   help="x = 0: wall (default), open, periodic (with --right periodic) or inflow "
+                        "(with --inflow-depth, --inflow-velocity)")
+    g.add_argument("--right", choices=boundaries.RIGHT_BOUNDARIES, default="open",
+                   help="the chute end: open (default), wall or periodic (with --left periodic)")
+    g.add_argument("--inflow-depth", type=float, metavar="H", help="inflow: depth at x = 0 [h0], >= 0")
+    g.add_argument("--inflow-velocity", type=float, metavar="U",
+                   help="inflow: velocity at x = 0 (velocity scale), >= 0")
+    g.add_argument("--inflow-until", type=float, metavar="T",
+                   help="inflow: shut off at this time (dimensionless; default: never), then a wall")
+
+
+INFLOW_ONLY = ("inflow_depth", "inflow_velocity", "inflow_until")
+
+
+def boundaries_from(args) -> boundaries.Boundaries:
+    """The Boundaries of the --left/--right/--inflow-* options (ParameterError naming the option)."""
+    given = [_option(n) for n in INFLOW_ONLY if getattr(args, n, None) is not None]
+    if args.left != "inflow" and given:
+        raise ParameterError(f"{', '.join(given)} appl{'ies' if len(given) == 1 else 'y'} only with "
+                             f"--left inflow (--left is {args.left!r})")
+    if args.left == "inflow" and (args.inflow_depth is None or args.inflow_velocity is None):
+        raise ParameterError("--left inflow needs --inflow-depth H and --inflow-velocity U (>= 0)")
+    kwargs = {name: getattr(args, name) for name in INFLOW_ONLY if getattr(args, name) is not None}
+    try:
+        return boundaries.Boundaries(left=args.left, right=args.right, **kwargs)
+    except ParameterError as err:
+        text = str(err)
+        for name in ("left", "right", *INFLOW_ONLY):
+            text = text.replace(f"boundaries.{name}", _option(name))
+        raise ParameterError(text) from None
+
+
 INITIAL_CHOICES = ("lock", "uniform_layer")
 
 
@@ -257,6 +299,7 @@ def register(sub) -> None:
                    help="A = K h0 / (r0 tan delta), one axisymmetric member per value")
     add_numerics_arguments(p)
     add_initial_arguments(p)
+    add_boundary_arguments(p)
     p.add_argument("--snapshots", type=float, nargs="+", metavar="T",
                    help="record profiles at these times (dimensionless; seconds with --material)")
     add_json(p)
@@ -308,7 +351,7 @@ def _refuse_inapplicable(args, axisymmetric: bool) -> None:
 
 
 def run_solve(args) -> int:
-    numerics = numerics_from(args)
+    numerics = replace(numerics_from(args), boundaries=boundaries_from(args))
     axisymmetric = args.geometry == "axisymmetric" or (args.geometry is None and args.aspect_parameter)
     chosen = sum(v is not None for v in (args.eps, args.material, args.aspect_parameter))
     if chosen != 1:
@@ -363,6 +406,7 @@ def run_solve(args) -> int:
         rec.update(more)
     for rec in records:
         rec["initial_state"] = initial_states.describe(initial)
+        rec["boundaries"] = numerics.boundaries.describe()
     # the results first: a figure that then fails to write never loses them
     _print_results(args, result, records, scales, A)
     if args.plot or args.animate:
@@ -401,6 +445,8 @@ def _print_results(args, result, records, scales, A) -> None:
           f"geometry: {result.geometry}")
     if records and records[0].get("initial_state", "lock") != "lock":
         print(f"# initial state: {records[0]['initial_state']} (lock units x0, h0)")
+    if records and records[0].get("boundaries", DEFAULT_BOUNDARIES) != DEFAULT_BOUNDARIES:
+        print(f"# boundaries: {records[0]['boundaries']} (dimensionless)")
     first = "aspect_parameter" if A is not None else "eps"
     # axisymmetric: the mass-based runout first; the depth threshold is kept and explained below
     order = (("h_inf", "runout_mass99", "runout") if result.geometry == "axisymmetric"

@@ -19,6 +19,7 @@ from typing import Literal
 
 import numpy as np
 
+from ..core.boundaries import from_table as boundaries_from_table
 from ..core.initial_states import InitialCondition, LockRelease
 from ..core.initial_states import from_table as _initial_from_table
 from ..core.parameters import CHUTE_LENGTH, MATERIALS, EarthPressureMode, Numerics, ParameterError
@@ -116,8 +117,14 @@ class EnsembleSpec:
 
     @property
     def lock_releases_only(self) -> bool:
-        """Does every case start from the lock (so the paper's theory applies to all)?"""
+        """Does every case start from the lock (so the paper's theory applies to all, on the
+        default boundaries)?"""
         return all(c.is_lock_release for c in self.cases)
+
+    @property
+    def boundaries(self):
+        """The chute's boundaries (core.boundaries.Boundaries), the same for every member."""
+        return self.numerics.numerics.boundaries
 
     @property
     def n_variants(self) -> int:
@@ -213,7 +220,7 @@ TOP_KEYS = ("name", "description", "seed", "members", "batch_size", "numerics", 
 CASE_KEYS = ("name", "material", "members", "slope_deg", "lock_length", "lock_height", "area",
              "aspect_ratio", "chute_length", "delta_deg", "phi_deg", "bed", "initial") + tuple(CLOSURE_INPUTS)
 NUMERICS_KEYS = ("cells_per_lock", "cfl", "precision", "K_mode", "K", "runout_threshold", "h_dry",
-                 "max_steps", "t_max", "steps_per_sync", "kernel_shape")
+                 "max_steps", "t_max", "steps_per_sync", "kernel_shape", "boundaries")
 OUTPUT_KEYS = ("deposit", "snapshots")
 SNAPSHOT_KEYS = ("times", "members_per_case")
 MAX_SNAPSHOTS = 10_000
@@ -318,7 +325,8 @@ def _parse_snapshots(table) -> SnapshotSpec:
 
 NUMERIC_KINDS = {"cells_per_lock": "integer", "max_steps": "integer", "steps_per_sync": "integer",
                  "cfl": "number", "runout_threshold": "number", "h_dry": "number", "t_max": "number",
-                 "precision": "string", "kernel_shape": "string", "K_mode": "string", "K": "number"}
+                 "precision": "string", "kernel_shape": "string", "K_mode": "string", "K": "number",
+                 "boundaries": "table"}
 
 
 def _parse_numerics(table) -> NumericsSpec:
@@ -331,9 +339,11 @@ def _parse_numerics(table) -> NumericsSpec:
             _integer(f"numerics.{key}", value, 1)
         elif kind == "number":
             _number(f"numerics.{key}", value)
-        elif not isinstance(value, str):
+        elif kind == "string" and not isinstance(value, str):
             raise ParameterError(f"numerics.{key} = {value!r} must be a string")
     kwargs = {k: v for k, v in table.items() if k not in ("K_mode", "K")}
+    if "boundaries" in table:  # one set for the whole ensemble: every solve shares its kernels' codes
+        kwargs["boundaries"] = boundaries_from_table(table["boundaries"], "numerics.boundaries.")
     try:
         numerics = Numerics(**kwargs)
     except ParameterError as err:

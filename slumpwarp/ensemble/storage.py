@@ -167,6 +167,8 @@ def provenance(spec: EnsembleSpec, device: str) -> dict:
         # comparisons of the summary and figures assume) and where relative profile files are
         "case_initial_states": [describe_initial(c.initial) for c in spec.cases],
         "lock_releases_only": spec.lock_releases_only,
+        # the chute's ends (core/boundaries.py; "left=wall right=open": the paper's chute)
+        "boundaries": spec.boundaries.describe(),
         "ensemble_dir": spec.base_dir,
         "precision": spec.numerics.numerics.precision,
         "cells_per_lock": spec.numerics.numerics.cells_per_lock,

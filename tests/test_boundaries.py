@@ -282,3 +282,64 @@ def test_boundaries_table_and_description():
     assert Boundaries().describe() == "left=wall right=open"
     with pytest.raises(ParameterError, match=r"boundaries must be a table"):
         from_table("periodic")
+
+
+def test_cli_boundary_options(capsys):
+    import json
+
+    from slumpwarp.cli.main import main
+
+    def solve_json(*argv):
+        code = main(["solve", "--eps", "0.9", *argv, "--device", "cpu", "--cells-per-lock", "10",
+                     "--json", "--no-deposit"])
+        out = capsys.readouterr()
+        return code, (json.loads(out.out)["members"][0] if code == 0 else out.err)
+
+    code, rec = solve_json("--left", "inflow", "--inflow-depth", "0.2", "--inflow-velocity", "1",
+                           "--inflow-until", "1.5")
+    assert code == 0 and abs(rec["mass_error"]) < 1e-13
+    assert rec["boundaries"] == "left=inflow right=open inflow_depth=0.2 inflow_velocity=1 inflow_until=1.5"
+    code, rec = solve_json("--initial", "uniform_layer", "--initial-depth", "0.4", "--initial-velocity",
+                           "0.5", "--left", "periodic", "--right", "periodic")
+    assert code == 0 and rec["mass_left"] == 0 and rec["status"] == "arrested"
+    code, err = solve_json("--left", "periodic")
+    assert code == 2 and "--left = 'periodic' needs --right = 'periodic'" in err
+    code, err = solve_json("--inflow-depth", "0.2")
+    assert code == 2 and "--inflow-depth applies only with --left inflow" in err
+    code, err = solve_json("--left", "inflow", "--inflow-depth", "0.2")
+    assert code == 2 and "--left inflow needs --inflow-depth H and --inflow-velocity U" in err
+
+
+PERIODIC_ENSEMBLE = """name = "periodic"
+seed = 3
+batch_size = 4
+
+[numerics]
+cells_per_lock = 10
+boundaries = { left = "periodic", right = "periodic" }
+
+[[case]]
+name = "flowing layer"
+material = "ballotini-100"
+members = 3
+slope_deg = 12.0
+lock_length = 0.1
+lock_height = 0.05
+chute_length = 0.5
+initial = { kind = "uniform_layer", depth = 0.5, velocity = 0.5, disturbance = { position = 2.0, width = 0.5, amplitude = 0.1 } }
+"""
+
+
+def test_ensemble_run_on_a_periodic_chute(tmp_path):
+    from slumpwarp.analysis import statistics
+    from slumpwarp.ensemble.runner import run_ensemble
+    from slumpwarp.ensemble.storage import open_results
+
+    path = tmp_path / "p.zarr"
+    run_ensemble(PERIODIC_ENSEMBLE, path, device="cpu", workers=0, progress="none")
+    ds = open_results(path)
+    assert ds.attrs["boundaries"] == "left=periodic right=periodic"
+    assert np.all(np.abs(ds["mass_error"].values) < 1e-12) and np.all(ds["mass_left"].values == 0)
+    assert np.all(ds["status"].values == Status.ARRESTED)  # 12 deg, below ballotini's delta
+    summary = statistics.summarize(ds)
+    assert "not the paper's chute" in summary.theory_note and "left=periodic" in summary.theory_note

@@ -257,6 +257,8 @@ lock_height = 0.05
     (dict(left="inflow", inflow_depth=-0.1), r"boundaries\.inflow_depth = -0\.1 is outside .*\[0, inf\)"),
     (dict(left="inflow", inflow_velocity=-1.0), r"boundaries\.inflow_velocity = -1 is outside"),
     (dict(left="inflow", inflow_until=-1.0), r"boundaries\.inflow_until = -1 is outside"),
+    (dict(left="inflow", inflow_until=math.inf), r"boundaries\.inflow_until = inf is outside.*leave it out"),
+    (dict(inflow_until=2.0), r"inflow_until apply only with boundaries\.left = 'inflow'"),
     (dict(left="door"), r"boundaries\.left = 'door' is unknown; allowed: wall, open, periodic, inflow"),
     (dict(right="inflow"), r"boundaries\.right = 'inflow' is unknown; allowed: open, wall, periodic"),
     (dict(inflow_depth=0.3), r"apply only with boundaries\.left = 'inflow'"),
@@ -280,6 +282,9 @@ def test_boundaries_table_and_description():
     assert b.inflow_discharge == pytest.approx(0.2) and b.inflow_on(2.9) and not b.inflow_on(3.0)
     assert b.describe() == "left=inflow right=open inflow_depth=0.2 inflow_velocity=1 inflow_until=3"
     assert Boundaries().describe() == "left=wall right=open"
+    never = Boundaries(left="inflow", **INFLOW)
+    assert never.inflow_until is None and never.inflow_end == math.inf and never.inflow_on(1e9)
+    assert never.describe() == "left=inflow right=open inflow_depth=0.2 inflow_velocity=1"
     with pytest.raises(ParameterError, match=r"boundaries must be a table"):
         from_table("periodic")
 

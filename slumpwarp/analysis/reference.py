@@ -17,6 +17,7 @@ from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
+from ..core.boundaries import Boundaries
 from ..core.parameters import MemberParameters, Numerics
 from ..core.solver import Status, solve
 from ..theory import rescaled
@@ -105,7 +106,8 @@ def store_numerics(ds) -> Numerics | None:
             log.info("full-model curve: the store's ensemble text does not parse (%s); "
                      "using its cells_per_lock and precision attrs", err)
         else:
-            return replace(numerics, geometry="planar")
+            # the full-model curve is the lock's on the paper's chute: its default boundaries
+            return replace(numerics, geometry="planar", boundaries=Boundaries())
     if "cells_per_lock" in attrs:
         return Numerics(cells_per_lock=int(attrs["cells_per_lock"]),
                         precision=str(attrs.get("precision", "float64")))

@@ -8,7 +8,7 @@
 Left (x = 0): ``wall`` (reflecting, the default: the lock's back wall), ``open`` (material
 may leave, none comes in), ``periodic`` (the end's cells lie behind it) or ``inflow`` (a
 prescribed state of depth ``inflow_depth`` [h0] and velocity ``inflow_velocity`` >= 0 feeds
-the chute until ``inflow_until``, then a wall). Right (x = L): ``open`` (the default: what
+the chute until ``inflow_until`` (None: for ever), then a wall). Right (x = L): ``open`` (the default: what
 passes it has left), ``wall`` or ``periodic`` (periodic on both sides, or on neither).
 
 The boundaries are shared by every member of a solve (the kernels read them from
@@ -40,13 +40,14 @@ BOUNDARY_CODES = {"wall": 0, "open": 1, "periodic": 2, "inflow": 3}
 class Boundaries:
     """The left (x = 0) and right (x = L) boundaries and the inflow's state (dimensionless:
     depth in h0, velocity in the velocity scale, time in the paper's unit). The inflow values
-    are used only with ``left = "inflow"``; ``inflow_until`` = inf keeps it on for ever."""
+    are used only with ``left = "inflow"``; ``inflow_until`` None keeps it on for ever (None
+    rather than inf, so that the description stays plain JSON)."""
 
     left: LeftBoundary = "wall"
     right: RightBoundary = "open"
     inflow_depth: float = 0.0
     inflow_velocity: float = 0.0
-    inflow_until: float = math.inf
+    inflow_until: float | None = None
 
     def __post_init__(self):
         if self.left not in LEFT_BOUNDARIES:
@@ -62,19 +63,19 @@ class Boundaries:
                                  "onto its back")
         for name in ("inflow_depth", "inflow_velocity", "inflow_until"):
             value = getattr(self, name)
+            if value is None and name == "inflow_until":
+                continue
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise ParameterError(f"boundaries.{name} = {value!r} must be a number")
-            object.__setattr__(self, name, float(value))
-        for name in ("inflow_depth", "inflow_velocity"):
-            value = getattr(self, name)
+            value = float(value)
             if not (math.isfinite(value) and value >= 0):
-                raise ParameterError(f"boundaries.{name} = {value:g} is outside the allowed range [0, inf)")
-        if math.isnan(self.inflow_until) or self.inflow_until < 0:
-            raise ParameterError(f"boundaries.inflow_until = {self.inflow_until:g} is outside the allowed "
-                                 "range [0, inf] (inf: never shut off)")
-        if self.left != "inflow" and (self.inflow_depth or self.inflow_velocity):
-            raise ParameterError(f"boundaries.inflow_depth and inflow_velocity apply only with "
-                                 f"boundaries.left = 'inflow' (is {self.left!r})")
+                raise ParameterError(f"boundaries.{name} = {value:g} is outside the allowed range [0, inf)"
+                                     + (" (leave it out: never shut off)" if name == "inflow_until" else ""))
+            object.__setattr__(self, name, value)
+        if self.left != "inflow" and (self.inflow_depth or self.inflow_velocity
+                                      or self.inflow_until is not None):
+            raise ParameterError(f"boundaries.inflow_depth, inflow_velocity and inflow_until apply only "
+                                 f"with boundaries.left = 'inflow' (is {self.left!r})")
 
     @property
     def is_default(self) -> bool:
@@ -95,9 +96,14 @@ class Boundaries:
         """The inflow's CFL speed u_in + sqrt(h_in) while it is on (0 without inflow)."""
         return self.inflow_velocity + math.sqrt(self.inflow_depth) if self.left == "inflow" else 0.0
 
+    @property
+    def inflow_end(self) -> float:
+        """When the inflow shuts off (inf: never; the kernels' StepConstants.inflow_until)."""
+        return math.inf if self.inflow_until is None else self.inflow_until
+
     def inflow_on(self, t: float) -> bool:
         """Does the inflow feed a step that starts at ``t`` (kernels.boundaries.inflow_on)?"""
-        return self.left == "inflow" and t < self.inflow_until * (1.0 - INFLOW_END_TOLERANCE)
+        return self.left == "inflow" and t < self.inflow_end * (1.0 - INFLOW_END_TOLERANCE)
 
     def check_geometry(self, geometry: str) -> None:
         """An axisymmetric slump has its axis at r = 0: only a wall (a symmetry point) there."""
@@ -109,8 +115,9 @@ class Boundaries:
         """One line naming the boundaries (stored with results, printed by solve)."""
         text = f"left={self.left} right={self.right}"
         if self.left == "inflow":
-            text += (f" inflow_depth={self.inflow_depth:g} inflow_velocity={self.inflow_velocity:g} "
-                     f"inflow_until={self.inflow_until:g}")
+            text += f" inflow_depth={self.inflow_depth:g} inflow_velocity={self.inflow_velocity:g}"
+            if self.inflow_until is not None:
+                text += f" inflow_until={self.inflow_until:g}"
         return text
 
 

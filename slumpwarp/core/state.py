@@ -113,7 +113,7 @@ def first_time_step(members: MemberParameters, numerics: Numerics, state: Initia
     with np.errstate(divide="ignore"):
         dt0 = np.minimum(numerics.cfl * numerics.dx / speed0, members.t_max)
     if boundaries.inflow_on(0.0):
-        dt0 = np.minimum(dt0, boundaries.inflow_until)
+        dt0 = np.minimum(dt0, boundaries.inflow_end)
     return np.where(collapsing, np.minimum(dt0, numerics.cfl * numerics.dx / 3.0), dt0)
 
 
@@ -326,6 +326,6 @@ def build_step_constants(numerics: Numerics, rheology: Rheology, bed: BedFrictio
     c.right_boundary = BOUNDARY_CODES[boundaries.right]
     c.inflow_depth = boundaries.inflow_depth
     c.inflow_discharge = boundaries.inflow_discharge
-    c.inflow_until = boundaries.inflow_until
+    c.inflow_until = boundaries.inflow_end
     return c
 

@@ -18,7 +18,7 @@ from .solver import init_warp, resolve_device
 
 STATE_ARRAYS = 5
 FLUX_ARRAYS = 2  # kernel shape "cell_split" only
-PER_MEMBER_SCALARS = 40  # the Members struct, 4 or 8 bytes each (8 counted)
+PER_MEMBER_SCALARS = 42  # the Members struct, 4 or 8 bytes each (8 counted)
 
 
 REFAILURE_BYTES_PER_CELL = 4 + 8  # cell state (int32) and rest start time (float64)

@@ -15,25 +15,31 @@ from typing import Any
 import warp as wp
 
 from ..physics import motion_crossing_time
+from .boundaries import is_periodic, periodic_cell
 from .codes import MOVING_BEFORE_START, NOT_MOVING
-from .structs import Members
+from .structs import Members, StepConstants
 
 
 @wp.func
-def disturbance(members: Members, m: int, i: int, n: int, h_cell: Any, q_cell: Any,
-                dx: wp.float64, h_dry: Any, beta: Any, stage: int):
+def disturbance(members: Members, c: StepConstants, m: int, i: int, n: int, h_cell: Any,
+                q_cell: Any, dx: wp.float64, h_dry: Any, beta: Any, stage: int):
     """(crossing time, depth before it moved) of cell i for the step in progress: in stage one
     from the start state (h_cell, q_cell), in stage two what stage one stored. A resting cell:
-    never crossed, its own depth. A ghost cell: crossed long ago (its motion is its mirror's,
-    and the only real cell it shares a face with is its mirror)."""
+    never crossed, its own depth. A ghost cell of a periodic chute: that of the cell it copies
+    (it shares faces with cells other than that one). Any other ghost: crossed long ago (a
+    wall's or an open end's ghost has its mirror's motion, and the only real cell it shares a
+    face with is its mirror; an inflow has moved since before the start)."""
+    j = i
     if i < 0 or i >= n:
-        return MOVING_BEFORE_START, h_cell
+        if not is_periodic(c):
+            return MOVING_BEFORE_START, h_cell
+        j = periodic_cell(i, n)
     if stage == 2:
-        return members.crossing_time[m, i], type(h_cell)(members.depth_before[m, i])
+        return members.crossing_time[m, j], type(h_cell)(members.depth_before[m, j])
     if q_cell == type(q_cell)(0.0):
         return NOT_MOVING, h_cell
-    return (motion_crossing_time(members.moving_since[m, i], h_cell, q_cell, dx, h_dry, beta),
-            type(h_cell)(members.start_depth[m, i]))
+    return (motion_crossing_time(members.moving_since[m, j], h_cell, q_cell, dx, h_dry, beta),
+            type(h_cell)(members.start_depth[m, j]))
 
 
 @wp.func

@@ -18,9 +18,10 @@ import warp as wp
 
 from .bookkeeping import (active_cells, blend_snapshot_cell, finish_member_step, record_cell_update,
                           save_snapshot_start_cell)
-from .closures import cell_at_rest, cell_friction_term, collapse_source, stage_two_friction_term
-from .codes import RUNNING
+from .boundaries import counts_outflow_at_end, left_in_effect, outflow_through_back
 from .causality import disturbance, record_motion_start, store_disturbance
+from .closures import cell_at_rest, cell_friction_term, collapse_source, stage_two_friction_term
+from .codes import BOUNDARY_OPEN, RUNNING
 from .scheme import interface_flux, outlet_area, stage_one_update, stage_two_update
 from .structs import Members, StepConstants
 
@@ -38,8 +39,8 @@ def store_start_disturbance(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), 
     if members.status[m] != RUNNING or i >= members.n_cells[m]:
         return
     zero = h[m, i] - h[m, i]
-    crossing, depth_before = disturbance(members, m, i, members.n_cells[m], h[m, i], q[m, i], c.dx,
-                                         type(zero)(c.h_dry), type(zero)(c.shape_factor), 1)
+    crossing, depth_before = disturbance(members, c, m, i, members.n_cells[m], h[m, i], q[m, i],
+                                         c.dx, type(zero)(c.h_dry), type(zero)(c.shape_factor), 1)
     store_disturbance(members, m, i, crossing, depth_before)
 
 
@@ -61,8 +62,10 @@ def stage_one_cell(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
     h_stage[m, i] = h1
     q_stage[m, i] = q1
     drive_stage[m, i] = drive
-    if i == members.n_cells[m] - 1:
+    if i == members.n_cells[m] - 1 and counts_outflow_at_end(c):
         members.outflow_step[m] = wp.float64(f_mass_right)  # completed in stage two
+    if i == 0 and left_in_effect(c, members.t[m]) == BOUNDARY_OPEN:
+        members.outflow_back_step[m] = wp.float64(f_mass_left)  # completed in stage two
 
 
 @wp.func
@@ -84,14 +87,18 @@ def stage_two_cell(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
                                     c.axisymmetric, type(zero)(members.gravity_term[m]),
                                     friction_term, h_dry, collapse_source(members, c, m, i, dt))
     outflow = zero
-    if i == n - 1:
+    if i == n - 1 and counts_outflow_at_end(c):
         outflow = type(zero)(0.5) * dt * (type(zero)(members.outflow_step[m]) + f_mass_right) \
             * outlet_area(n, dx, c.axisymmetric)
+    if i == 0 and left_in_effect(c, members.t[m]) == BOUNDARY_OPEN:
+        members.outflow_back_step[m] = wp.float64(outflow_through_back(
+            type(zero)(members.outflow_back_step[m]), f_mass_left, dt))
     record_cell_update(members, c, m, i, n, h[m, i], h_new, q_new, h_dry, outflow)
     beta = type(zero)(c.shape_factor)
-    crossing_left, before_left = disturbance(members, m, i - 1, n, zero, zero, c.dx, h_dry, beta, 2)
-    crossing_right, before_right = disturbance(members, m, i + 1, n, zero, zero, c.dx, h_dry, beta,
-                                               2)
+    crossing_left, before_left = disturbance(members, c, m, i - 1, n, zero, zero, c.dx, h_dry,
+                                             beta, 2)
+    crossing_right, before_right = disturbance(members, c, m, i + 1, n, zero, zero, c.dx, h_dry,
+                                               beta, 2)
     record_motion_start(members, m, i, h[m, i], q[m, i], q_new, members.t[m],
                         members.t[m] + members.dt[m], crossing_left, crossing_right)
     h[m, i] = h_new
@@ -107,12 +114,12 @@ def cell_fluxes(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), members: Mem
     beta = type(h[m, i])(c.shape_factor)
     theta = type(h[m, i])(c.limiter_theta)
     n = members.n_cells[m]
+    left = left_in_effect(c, members.t[m])
     f_mass_left, f_mom_of_left_cell, f_mom_left = interface_flux(
-        h, q, m, i, n, h_dry, beta, theta, c.axisymmetric, members, members.t[m] + members.dt[m],
-        c.dx, stage)
+        h, q, m, i, n, h_dry, beta, theta, c, left, members, members.t[m] + members.dt[m], stage)
     f_mass_right, f_mom_right, f_mom_of_right_cell = interface_flux(
-        h, q, m, i + 1, n, h_dry, beta, theta, c.axisymmetric, members,
-        members.t[m] + members.dt[m], c.dx, stage)
+        h, q, m, i + 1, n, h_dry, beta, theta, c, left, members, members.t[m] + members.dt[m],
+        stage)
     return f_mass_left, f_mom_left, f_mass_right, f_mom_right
 
 

@@ -1,4 +1,4 @@
-"""The finite-volume scheme as Warp functions: ghost cells (the back wall, the open chute end),
+"""The finite-volume scheme as Warp functions: cells with their ghosts (kernels.boundaries),
 MUSCL (generalized minmod) reconstruction and face fluxes, cell geometry and the two Heun
 stages' cell updates. Every launch shape calls these, so all shapes give the same bits."""
 
@@ -10,63 +10,42 @@ import warp as wp
 
 from ..physics import (coulomb_friction, friction_threshold, gravity_impulse, hll_flux_shaped,
                        limited_slope, rest_flux, resting_face_flux, velocity)
+from .boundaries import back_ghost, boundary_mass_flux, end_ghost
 from .causality import crossed_by, disturbance
-from .structs import Members
-
-
-@wp.func
-def wall_ghost(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), m: int, i: int,
-               h_dry: Any, axisymmetric: int):
-    """(h, q) of the ghost cell i = -1 or -2 behind the back wall x = 0.
-
-    Velocity: reversed (u = -u of the mirrored cell -1 - i), so that u(0) = 0.
-    Depth, planar: extrapolated linearly from cells 0 and 1 (h0 + |i| (h0 - h1), >= 0).
-    A moving Coulomb layer at a wall has h_x(0) = S_g - S_f, not 0: a mirrored depth
-    imposes h_x(0) = 0, under-estimates the pressure on the wall face by O(h S_f dx), an
-    O(1) error in the wall cell's force balance, and brings the wall to rest early
-    (docs/numerics.md). The extrapolated ghost also gives a linear deposit exactly the
-    force s h in the wall cell, as in every interior cell.
-    Depth, axisymmetric: mirrored; r = 0 is a symmetry point of the radial slump, where
-    a smooth depth has h_r = 0 and u = 0."""
-    j = -1 - i
-    h_mirror = h[m, j]
-    q_mirror = q[m, j]
-    if axisymmetric != 0:
-        return h_mirror, -q_mirror
-    h_wall = h[m, 0]
-    h_ghost = wp.max(h_wall + type(h_wall)(-i) * (h_wall - h[m, 1]), type(h_wall)(0.0))
-    return h_ghost, -(velocity(h_mirror, q_mirror, h_dry) * h_ghost)
+from .structs import Members, StepConstants
 
 
 @wp.func
 def load_cell(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), m: int, i: int, n: int,
-              h_dry: Any, axisymmetric: int):
-    """(h, q) of cell i, ghost cells included: a reflecting wall at x = 0 (wall_ghost) and
-    an open chute end (copy, no inflow)."""
+              h_dry: Any, c: StepConstants, left: int):
+    """(h, q) of cell i, ghost cells included: behind x = 0 those of the step's left boundary
+    ``left`` (boundaries.left_in_effect), beyond the chute end those of the right one."""
     if i < 0:
-        return wall_ghost(h, q, m, i, h_dry, axisymmetric)
+        return back_ghost(h, q, m, i, n, h_dry, c, left)
     if i >= n:
-        return h[m, n - 1], wp.max(q[m, n - 1], type(q[m, n - 1])(0.0))
+        return end_ghost(h, q, m, i, n, h_dry, c)
     return h[m, i], q[m, i]
 
 
 @wp.func
 def interface_flux(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), m: int, i: int, n: int,
-                   h_dry: Any, beta: Any, theta: Any, axisymmetric: int, members: Members,
-                   t_end: wp.float64, dx: wp.float64, stage: int):
+                   h_dry: Any, beta: Any, theta: Any, c: StepConstants, left: int,
+                   members: Members, t_end: wp.float64, stage: int):
     """Numerical flux through interface i, between cells i-1 and i: (mass, momentum flux felt
     by cell i-1, by cell i); see face_flux (``stage``, 1 or 2, and ``t_end``, the step's end,
-    for the cells' disturbances: causality.disturbance)."""
-    h_a, q_a = load_cell(h, q, m, i - 2, n, h_dry, axisymmetric)
-    h_b, q_b = load_cell(h, q, m, i - 1, n, h_dry, axisymmetric)
-    h_c, q_c = load_cell(h, q, m, i, n, h_dry, axisymmetric)
-    h_d, q_d = load_cell(h, q, m, i + 1, n, h_dry, axisymmetric)
+    for the cells' disturbances: causality.disturbance; ``left``: the step's left boundary,
+    boundaries.left_in_effect)."""
+    dx = c.dx
+    h_a, q_a = load_cell(h, q, m, i - 2, n, h_dry, c, left)
+    h_b, q_b = load_cell(h, q, m, i - 1, n, h_dry, c, left)
+    h_c, q_c = load_cell(h, q, m, i, n, h_dry, c, left)
+    h_d, q_d = load_cell(h, q, m, i + 1, n, h_dry, c, left)
     u_a = velocity(h_a, q_a, h_dry)
     u_b = velocity(h_b, q_b, h_dry)
     u_c = velocity(h_c, q_c, h_dry)
     u_d = velocity(h_d, q_d, h_dry)
-    crossing_b, before_b = disturbance(members, m, i - 1, n, h_b, q_b, dx, h_dry, beta, stage)
-    crossing_c, before_c = disturbance(members, m, i, n, h_c, q_c, dx, h_dry, beta, stage)
+    crossing_b, before_b = disturbance(members, c, m, i - 1, n, h_b, q_b, dx, h_dry, beta, stage)
+    crossing_c, before_c = disturbance(members, c, m, i, n, h_c, q_c, dx, h_dry, beta, stage)
     f_mass, f_mom_b, f_mom_c = face_flux(h_b, q_b, h_c, q_c, u_b, u_c,
                                          limited_slope(h_b - h_a, h_c - h_b, theta),
                                          limited_slope(u_b - u_a, u_c - u_b, theta),
@@ -74,9 +53,7 @@ def interface_flux(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), m: int, i
                                          limited_slope(u_c - u_b, u_d - u_c, theta),
                                          h_dry, beta, crossed_by(crossing_b, t_end),
                                          crossed_by(crossing_c, t_end), before_b, before_c)
-    if i == 0:
-        f_mass = type(h_a)(0.0)  # the back wall: no mass crosses it, exactly
-    return f_mass, f_mom_b, f_mom_c
+    return boundary_mass_flux(f_mass, i, n, c, left), f_mom_b, f_mom_c
 
 
 @wp.func

@@ -112,7 +112,8 @@ def posterior_summary(post: dict, store: str | None = None) -> dict:
     exps = []
     for j, e in enumerate(obs["experiments"]):
         pred = {}
-        for key in OBSERVABLES:
+        observed_extra = [k for k in e["observed"] if k not in OBSERVABLES and k in post]
+        for key in (*OBSERVABLES, *observed_extra):
             s = weighted_stats(post[key][:, j], w, PREDICTIVE_QUANTILES)
             o = e["observed"].get(key)
             if o is not None:
@@ -124,6 +125,10 @@ def posterior_summary(post: dict, store: str | None = None) -> dict:
                      "lock_height": e["lock_height"], "eps": weighted_stats(post["eps"][:, j], w),
                      "predictive": pred})
     out["experiments"] = exps
+    if attrs.get("model"):
+        out["model"] = attrs["model"]
+    if attrs.get("model_evidence"):
+        out["model_evidence"] = attrs["model_evidence"]
     return out
 
 
@@ -165,7 +170,11 @@ def format_posterior_summary(s: dict) -> str:
             lines.append(row(f"predictive {key}", q, obs))
     lines.append("\ndelta_deg, phi_deg in degrees, h_inf_m, runout_m in m; weighted statistics of the last "
                  "round's sample; predictive: the members' simulated deposits.")
-    return "\n".join(lines) + "\n"
+    text = "\n".join(lines) + "\n"
+    ev = s.get("model_evidence")
+    if ev and len(ev.get("models", [])) > 1:
+        text += f"\nthe posterior above is model {s.get('model')!r}'s; " + format_model_evidence(ev)
+    return text
 
 
 # --------------------------------------------------------------------------- figures
@@ -352,12 +361,96 @@ def posterior_predictive(post: dict) -> Figure:
     return fig
 
 
+MODEL_LABELS = {"h_inf_m": r"$h_\infty$ [m]", "runout_m": "runout [m]", "runout_mass99_m": "99%-mass runout [m]",
+                "t_wall_arrest_s": "wall arrest time [s]", "t_stop_s": "stop time [s]"}
+
+
+@styled
+def model_comparison(post: dict) -> Figure:
+    """Each model's posterior predictive of each observation (the root attr ``model_evidence``
+    of ``calibrate --models``: the mixture of N(y_sim, sigma_total^2) over the weighted
+    members, a new measurement's distribution; median, 25-75% thick, 5-95% thin) beside the
+    observation (black line, grey band: +- sigma_total); the x labels give each model's
+    posterior probability under equal prior odds. ``fig.sidecar``: the plotted numbers."""
+    ev = post["attrs"]["model_evidence"]
+    models = ev["models"]
+    cells = [(r["experiment"], r["observable"]) for r in models[0]["coverage"]]
+    exps = list(dict.fromkeys(e for e, _ in cells))
+    keys = list(dict.fromkeys(k for _, k in cells))
+    fig = _figure(max(2.0 + 0.45 * len(models), 2.4) * len(exps) + 0.8, 2.3 * len(keys) + 1.4)
+    axes = fig.subplots(len(keys), len(exps), squeeze=False)
+    colors = [f"C{i}" for i in range(len(models))]
+    side = {"figure": "model_comparison", "selected": ev.get("selected"), "estimator": ev.get("estimator"),
+            "quantiles": ev.get("predictive_quantiles"), "models": [], "cells": []}
+    for m in models:
+        side["models"].append({k: m[k] for k in ("model", "label", "log_evidence", "log_evidence_se",
+                                                 "probability", "probability_se", "covered50", "covered90",
+                                                 "observations")})
+    for r, key in enumerate(keys):
+        for c, exp in enumerate(exps):
+            ax = axes[r, c]
+            rows = [next((row for row in m["coverage"] if row["experiment"] == exp and row["observable"] == key),
+                         None) for m in models]
+            if rows[0] is None:
+                ax.set_visible(False)
+                continue
+            obs_v, s = rows[0]["observed"], rows[0]["sigma_total"]
+            ax.axhspan(obs_v - s, obs_v + s, color="0.88", lw=0)
+            ax.axhline(obs_v, color="k", lw=1.0)
+            cell = {"experiment": exp, "observable": key, "observed": obs_v, "sigma_total": s, "models": []}
+            for i, (m, row) in enumerate(zip(models, rows)):
+                q = [np.nan if v is None else v for v in row["quantiles"]]
+                ax.plot([i, i], [q[0], q[4]], color=colors[i], lw=0.9)
+                ax.plot([i, i], [q[1], q[3]], color=colors[i], lw=3.5)
+                ax.plot([i], [q[2]], "o", color=colors[i], ms=4, mfc="white")
+                cell["models"].append({"model": m["model"], "quantiles": row["quantiles"], "pit": row["pit"],
+                                       "in50": row["in50"], "in90": row["in90"]})
+            side["cells"].append(cell)
+            p_txt = ["?" if m["probability"] is None else f"{m['probability']:.2f}" for m in models]
+            ax.set_xticks(range(len(models)), [f"{m['model']}\n{p}" for m, p in zip(models, p_txt)],
+                          fontsize=6.5, rotation=0)
+            ax.set_xlim(-0.6, len(models) - 0.4)
+            ax.yaxis.set_major_locator(_locator())
+            if r == 0:
+                ax.set_title(exp)
+            if c == 0:
+                ax.set_ylabel(MODEL_LABELS.get(key, key))
+    handles = [Line2D([], [], color="k", lw=1.0, label="observed"),
+               Line2D([], [], color="0.8", lw=6, label="+- sigma (with numerical error)"),
+               Line2D([], [], color="0.3", lw=3.5, label="predictive 25-75%"),
+               Line2D([], [], color="0.3", lw=0.9, label="5-95%")]
+    fig.legend(handles=handles, loc="outside lower center", ncols=4, fontsize=6.5)
+    fig.suptitle(f"{post['attrs']['observations'].get('name')}: each model's predictive vs the observations\n"
+                 f"(under each model: P(model), equal prior odds; selected {ev.get('selected')})", fontsize=8)
+    fig.sidecar = side
+    return fig
+
+
+def format_model_evidence(ev: dict) -> str:
+    """The evidence table (the CLI's) for ``summarize``."""
+    lines = [f"model evidence ({ev.get('prior_odds')} prior odds; selected {ev.get('selected')}):",
+             f"  {'model':<16} {'log Z':>10} {'+-se':>7} {'log B vs best':>14} {'P(model)':>9} {'+-se':>6}"
+             "  covered 50% / 90%"]
+    best = ev.get("selected")
+    f = lambda x, fmt: "-inf" if x is None else format(x, fmt)
+    for m in ev["models"]:
+        bf = ev["log_bayes_factor"][m["model"]][best][0] if best else None
+        lines.append(f"  {m['model']:<16} {f(m['log_evidence'], '10.3f')} {f(m['log_evidence_se'], '7.3f')} "
+                     f"{f(bf, '14.3f')} {f(m['probability'], '9.3f')} {f(m['probability_se'], '6.3f')}  "
+                     f"{m['covered50']}/{m['observations']} / {m['covered90']}/{m['observations']}")
+    return "\n".join(lines) + "\n"
+
+
 def write_posterior_figures(post: dict, outdir: str | Path) -> list[Path]:
     """Write ``posterior_corner`` and ``posterior_predictive`` (PNG, PDF, JSON sidecar) into
-    ``outdir``; return the path stems."""
+    ``outdir``, and ``model_comparison`` where the store holds a model comparison (the
+    ``model_evidence`` attr of ``calibrate``, also written for one model); return the path stems."""
     outdir = Path(outdir)
     stems = []
-    for name, fn in (("posterior_corner", posterior_corner), ("posterior_predictive", posterior_predictive)):
+    figs = [("posterior_corner", posterior_corner), ("posterior_predictive", posterior_predictive)]
+    if post["attrs"].get("model_evidence", {}).get("models"):
+        figs.append(("model_comparison", model_comparison))
+    for name, fn in figs:
         fig = fn(post)
         save_figure(fig, outdir / name)
         stems.append(outdir / name)

@@ -9,6 +9,7 @@ in metres). Every error names the parameter (ParameterError, exit status 2 on th
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import tomllib
 from dataclasses import dataclass, field
@@ -21,14 +22,26 @@ from ..ensemble.distributions import check_keys
 OBSERVABLES = {
     "h_inf_m": "deposit depth at the back wall x = 0 [m] (solver h_inf x h0)",
     "runout_m": "distance from the back wall to the front [m] (solver runout x x0, threshold 1e-3 h0)",
+    "runout_mass99_m": "distance from the back wall holding 99% of the mass [m] (solver runout_mass99 x x0)",
+    "t_wall_arrest_s": "time the back-wall cell last came to rest [s] (solver t_wall_arrest x time scale)",
+    "t_stop_s": "time the whole layer came to rest [s] (solver t_stop x time scale)",
 }
+#: observable -> (the solver's result field, the kind of its scale: "depth" h0, "length" x0,
+#: "time" x0 / (K g cos(theta) h0)^(1/2))
+SOLVER_FIELDS = {"h_inf_m": ("h_inf", "depth"), "runout_m": ("runout", "length"),
+                 "runout_mass99_m": ("runout_mass99", "length"), "t_wall_arrest_s": ("t_wall_arrest", "time"),
+                 "t_stop_s": ("t_stop", "time")}
 
 #: default relative 1-sigma numerical error of each observable at the default 25 cells per
 #: lock (docs/validation.md: h_inf within 0.5% of the finest grid from 25 cells per lock;
-#: the threshold runout at 25 cells lies 4-15% below its Richardson limit: see docs/calibration.md)
-DEFAULT_NUMERICAL_ERROR = {"h_inf_m": 0.005, "runout_m": 0.05}
+#: the threshold runout at 25 cells lies 4-15% below its Richardson limit: see docs/calibration.md;
+#: runout_mass99 at 25 cells 1.6-3% below its limit, t_wall_arrest within 0.3%: docs/validation.md;
+#: t_stop has no convergence study: 5%, an assumption)
+DEFAULT_NUMERICAL_ERROR = {"h_inf_m": 0.005, "runout_m": 0.05, "runout_mass99_m": 0.03, "t_wall_arrest_s": 0.01,
+                           "t_stop_s": 0.05}
 
-TOP_KEYS = {"name", "description", "material", "prior", "sampler", "numerics", "numerical_error", "experiment"}
+TOP_KEYS = {"name", "description", "material", "prior", "sampler", "numerics", "numerical_error", "experiment",
+            "models"}
 EXPERIMENT_KEYS = {"name", "slope_deg", "lock_length", "lock_height", "chute_length", *OBSERVABLES}
 SAMPLER_KEYS = {"members", "rounds", "seed", "df"}
 #: members per round, from the file or --members: fewer cannot fit a proposal; more than
@@ -72,6 +85,10 @@ class Observations:
     cfl: float = 0.45
     K_mode: str = "active"
     numerical_error: dict[str, float] = field(default_factory=lambda: dict(DEFAULT_NUMERICAL_ERROR))
+    #: priors of models' extra parameters set in [prior] (name -> (mean, sd)); others: models.py
+    prior_extra: dict[str, tuple[float, float]] = field(default_factory=dict)
+    #: the file's ``models`` (default of --models); None: coulomb only
+    models: tuple[str, ...] | None = None
 
     @property
     def numerics(self) -> Numerics:
@@ -110,7 +127,10 @@ def _observed(e: dict, where: str, x0: float, h0: float, chute: float) -> dict[s
     bounds = {"h_inf_m": (0.0, h0, True, f"positive and at most lock_height = {h0:g} m: the deposit "
                                            "cannot be deeper than the lock"),
               "runout_m": (x0, chute, False, f"from lock_length = {x0:g} m, the front's start, to "
-                                             f"chute_length = {chute:g} m")}
+                                             f"chute_length = {chute:g} m"),
+              "runout_mass99_m": (0.0, chute, True, f"positive and at most chute_length = {chute:g} m"),
+              "t_wall_arrest_s": (0.0, float("inf"), True, "seconds after the release, positive"),
+              "t_stop_s": (0.0, float("inf"), True, "seconds after the release, positive")}
     return {k: _observation(e[k], f"{where}{k}", lo, hi, low_open=lo_open, why=why)
             for k, (lo, hi, lo_open, why) in bounds.items() if k in e}
 
@@ -121,8 +141,9 @@ def parse_observations(data: dict, name: str = "observations") -> Observations:
     if "material" not in data:
         raise ParameterError("material is missing (a Table I key)")
     mat = get_material(data["material"])
+    from .models import EXTRA_PARAMETERS, parse_models
     prior = data.get("prior", {})
-    check_keys("prior.", prior, {"delta_deg", "phi_deg"})
+    check_keys("prior.", prior, {"delta_deg", "phi_deg", *EXTRA_PARAMETERS})
     mean, sd = [], []
     for key, m0, s0 in (("delta_deg", mat.delta_deg, mat.delta_uncertainty_deg),
                         ("phi_deg", mat.phi_deg, mat.phi_uncertainty_deg)):
@@ -134,6 +155,16 @@ def parse_observations(data: dict, name: str = "observations") -> Observations:
         check_range(f"prior.{key}.sd", s, 0.0, 45.0, unit="degrees")
         mean.append(m)
         sd.append(s)
+    prior_extra = {}
+    for key, par in EXTRA_PARAMETERS.items():
+        if key in prior:
+            p = prior[key]
+            check_keys(f"prior.{key}.", p, {"mean", "sd"})
+            m = _number(p, "mean", f"prior.{key}.", par.mean)
+            s = _number(p, "sd", f"prior.{key}.", par.sd)
+            check_range(f"prior.{key}.mean", m, -90.0, 90.0, unit=par.units)
+            check_range(f"prior.{key}.sd", s, 0.0, 45.0, unit=par.units)
+            prior_extra[key] = (m, s)
     sampler = data.get("sampler", {})
     check_keys("sampler.", sampler, SAMPLER_KEYS)
     members = int(_number(sampler, "members", "sampler.", 400))
@@ -178,13 +209,23 @@ def parse_observations(data: dict, name: str = "observations") -> Observations:
         observed = _observed(e, where, x0, h0, chute)
         if not observed:
             raise ParameterError(f"{where}h_inf_m / runout_m: the experiment observes nothing; "
-                                 "give at least one of them as {value = ..., sigma = ...}")
+                                 f"give at least one of {', '.join(OBSERVABLES)} as {{value = ..., sigma = ...}}")
         exps.append(Experiment(str(e.get("name", f"experiment {i}")), slope, x0, h0, chute, observed))
     obs = Observations(name=str(data.get("name", name)), material=mat.key, prior_mean=tuple(mean),
                        prior_sd=tuple(sd), experiments=tuple(exps), members=members, rounds=rounds,
                        seed=seed, df=df, cells_per_lock=cells, precision=precision, cfl=cfl,
-                       K_mode=K_mode, numerical_error=nerr)
+                       K_mode=K_mode, numerical_error=nerr, prior_extra=prior_extra)
     obs.numerics  # validates cells_per_lock, cfl, precision
+    if "models" in data:
+        models = data["models"]
+        if not isinstance(models, (str, list)) or not all(isinstance(m, str) for m in
+                                                          (models if isinstance(models, list) else [models])):
+            raise ParameterError(f"models = {models!r} must be a list of model names or one comma-separated string")
+        try:
+            names = tuple(m.name for m in parse_models(models, obs))
+        except ParameterError as err:
+            raise ParameterError(str(err).replace("--models", "models", 1)) from None
+        obs = dataclasses.replace(obs, models=names)
     return obs
 
 

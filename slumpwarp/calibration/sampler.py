@@ -32,11 +32,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..core import memory
-from ..core.parameters import (MemberParameters, ParameterError, check_range, earth_pressure_coefficient,
-                               eps_cubed)
+from ..core.parameters import (GRAVITY, MemberParameters, ParameterError, check_range,
+                               earth_pressure_coefficient, eps_cubed)
 from ..core.solver import Status, solve
 from ..ensemble.distributions import weighted_quantile
-from .observations import MAX_MEMBERS, MIN_MEMBERS, Observations
+from .models import MODELS, Model
+from .observations import MAX_MEMBERS, MIN_MEMBERS, OBSERVABLES, SOLVER_FIELDS, Observations
 
 log = logging.getLogger(__name__)
 
@@ -57,17 +58,25 @@ def ess_floor(members: int) -> float:
     return max(ESS_FLOOR_MIN, ESS_FLOOR_FRACTION * members)
 
 
-def simulate(obs: Observations, delta, phi, device: str | None = "cpu") -> tuple[dict, np.ndarray]:
-    """Observables (metres) for each (delta, phi) and each experiment, from one batch.
+def simulate(obs: Observations, delta, phi, device: str | None = "cpu", model: Model | None = None,
+             extra: dict | None = None) -> tuple[dict, np.ndarray]:
+    """Observables (SI: metres, seconds) for each (delta, phi) and each experiment, from one batch.
 
-    Returns ({observable: array (member, experiment)}, ok (member,)): ``ok`` is False for a
-    member whose deposit did not arrest inside the chute in some experiment."""
+    ``model`` (default the paper's Coulomb model): the closure variant (calibration/models.py);
+    ``extra``: its extra parameters, name -> (member,) array. Returns ({observable: array
+    (member, experiment)} for every observable of OBSERVABLES, ok (member,)): ``ok`` is False
+    for a member whose deposit is not usable in some experiment (not arrested inside the
+    chute; for ``beta``, not stopped) or whose extra parameters give no law."""
+    model = MODELS["coulomb"] if model is None else model
+    extra = {} if extra is None else extra
     delta = np.atleast_1d(np.asarray(delta, dtype=float))
     phi = np.atleast_1d(np.asarray(phi, dtype=float))
     n, E = delta.size, len(obs.experiments)
-    valid = (delta > 0) & (delta < 90) & (phi > 0) & (phi < 90)
+    extra = {p.name: np.broadcast_to(np.asarray(extra[p.name], dtype=float), (n,)) for p in model.extra}
+    valid = (delta > 0) & (delta < 90) & (phi > 0) & (phi < 90) & model.valid(extra)
     d = np.where(valid, delta, 1.0)  # placeholders, masked below
     p = np.where(valid, phi, 30.0)
+    xp = {k: np.where(valid, v, model_extra_mean(model, k)) for k, v in extra.items()}
     K = earth_pressure_coefficient(p, d, obs.K_mode, warn=False)
     cols = {k: [] for k in ("slope", "x0", "h0", "chute", "delta", "K")}
     for e in obs.experiments:
@@ -81,22 +90,30 @@ def simulate(obs: Observations, delta, phi, device: str | None = "cpu") -> tuple
     eps3 = eps_cubed(c["x0"], c["h0"], c["delta"], c["slope"], c["K"])
     # delta <= theta never arrests: keep it out of the batch (it would run to the chute end)
     run = np.tile(valid, E) & (eps3 > 0)
-    out = {k: np.full((n, E), np.nan) for k in ("h_inf_m", "runout_m")}
+    out = {k: np.full((n, E), np.nan) for k in OBSERVABLES}
     ok = np.zeros(n * E, dtype=bool)
     if np.any(run):
         members = MemberParameters.from_dimensional(c["slope"][run], c["x0"][run], c["h0"][run],
                                                     c["delta"][run], c["chute"][run], c["K"][run])
-        res = solve(members, obs.numerics, device)
+        closure = model.closure({k: np.tile(v, E)[run] for k, v in xp.items()}, slope_deg=c["slope"][run],
+                                lock_length=c["x0"][run], lock_height=c["h0"][run], delta_deg=c["delta"][run],
+                                K=c["K"][run], material=obs.material)
+        res = solve(members, obs.numerics, device, rheology=model.rheology, closure=closure)
         idx = np.flatnonzero(run)
-        good = res.status == Status.ARRESTED
+        good = np.isin(res.status, model.usable)
         ok[idx] = good
-        flat_h = np.full(n * E, np.nan)
-        flat_r = np.full(n * E, np.nan)
-        flat_h[idx] = np.where(good, res.h_inf * c["h0"][run], np.nan)
-        flat_r[idx] = np.where(good, res.runout * c["x0"][run], np.nan)
-        out["h_inf_m"] = flat_h.reshape(E, n).T
-        out["runout_m"] = flat_r.reshape(E, n).T
+        scale = {"depth": c["h0"][run], "length": c["x0"][run],
+                 "time": c["x0"][run] / np.sqrt(c["K"][run] * GRAVITY * np.cos(np.radians(c["slope"][run]))
+                                                * c["h0"][run])}
+        for key, (name, kind) in SOLVER_FIELDS.items():
+            flat = np.full(n * E, np.nan)
+            flat[idx] = np.where(good, getattr(res, name) * scale[kind], np.nan)
+            out[key] = flat.reshape(E, n).T
     return out, ok.reshape(E, n).all(axis=0)
+
+
+def model_extra_mean(model: Model, name: str) -> float:
+    return next(p.mean for p in model.extra if p.name == name)
 
 
 def check_members(members: float, name: str = "--members") -> int:
@@ -143,6 +160,41 @@ def log_likelihood(obs: Observations, sim: dict, ok: np.ndarray) -> np.ndarray:
             var = o.sigma ** 2 + (obs.numerical_error[key] * o.value) ** 2
             ll += -0.5 * (sim[key][:, j] - o.value) ** 2 / var
     return np.where(ok & np.isfinite(ll), ll, -np.inf)
+
+
+def log_likelihood_constant(obs: Observations) -> float:
+    """The Gaussian likelihood's normalisation that :func:`log_likelihood` leaves out,
+    -1/2 sum log(2 pi s^2) over every observation (s in SI units): with it, the marginal
+    likelihood is a density of the observed values in their SI units. Models fitted to the
+    same observations share it, so it cancels in every Bayes factor."""
+    total = 0.0
+    for e in obs.experiments:
+        for key, o in e.observed.items():
+            total += -0.5 * np.log(2.0 * np.pi * (o.sigma ** 2 + (obs.numerical_error[key] * o.value) ** 2))
+    return float(total)
+
+
+def log_evidence(logw: np.ndarray) -> tuple[float, float]:
+    """The importance-sampling estimate of the marginal likelihood from one round's
+    unnormalised log weights log(L prior / proposal) (proposal = prior in round 0), and its
+    Monte Carlo standard error on the log scale:
+
+        Z = (1/N) sum_i u_i,   u_i = L(theta_i) prior(theta_i) / q(theta_i),  theta_i ~ q,
+
+    unbiased for the evidence (given the proposal q); se(log Z) = se(Z) / Z with se(Z) the
+    sample sd of u over sqrt(N) (the delta method), which equals ((N / ESS - 1) / (N - 1))^(1/2)
+    in terms of Kish's ESS of the normalised weights. It is an estimate from the same weights,
+    optimistic where the weights are heavy-tailed (a low ESS): docs/calibration.md compares
+    it with the spread over independent seeds. All -inf: (-inf, inf)."""
+    logw = np.asarray(logw, dtype=float)
+    top = float(np.max(logw)) if logw.size else -np.inf
+    if not np.isfinite(top):
+        return float("-inf"), float("inf")
+    u = np.exp(logw - top)
+    N = u.size
+    mean = float(u.mean())
+    se_rel = float(u.std(ddof=1) / (mean * np.sqrt(N))) if N > 1 else float("inf")
+    return top + float(np.log(mean)), se_rel
 
 
 def normalise(logw: np.ndarray) -> np.ndarray:
@@ -192,15 +244,35 @@ class Posterior:
     proposal_cov: list[list[list[float]]]
     observations: Observations = field(repr=False)
     warnings: list[str] = field(default_factory=list)  # posterior_warnings, set by calibrate
+    model: str = "coulomb"  # calibration/models.py
+    extra: dict = field(default_factory=dict)  # the model's extra parameters, name -> (member,)
+    #: per round: the log marginal likelihood estimate and its standard error (log_evidence)
+    round_log_evidence: list[float] = field(default_factory=list)
+    round_log_evidence_se: list[float] = field(default_factory=list)
+
+    @property
+    def log_evidence(self) -> float:
+        """The marginal likelihood estimate (log) of the posterior's round, the last."""
+        return self.round_log_evidence[-1] if self.round_log_evidence else float("nan")
+
+    @property
+    def log_evidence_se(self) -> float:
+        return self.round_log_evidence_se[-1] if self.round_log_evidence_se else float("nan")
+
+    @property
+    def parameters(self) -> dict:
+        """Every sampled parameter, name -> (member,): delta_deg, phi_deg and the model's extras."""
+        return {"delta_deg": self.delta_deg, "phi_deg": self.phi_deg, **self.extra}
 
     @property
     def ess(self) -> float:
         return ess(self.weights)
 
     def summary(self) -> dict:
-        """Posterior mean, sd and 5/50/95% of delta, phi and eps (one eps per experiment)."""
+        """Posterior mean, sd and 5/50/95% of delta, phi, the model's extra parameters and eps
+        (one eps per experiment)."""
         out = {}
-        cols = {"delta_deg": self.delta_deg, "phi_deg": self.phi_deg}
+        cols = dict(self.parameters)
         for j, e in enumerate(self.observations.experiments):
             cols[f"eps[{e.name}]"] = self.eps[:, j]
         w = self.weights
@@ -215,12 +287,16 @@ class Posterior:
 
 
 def calibrate(obs: Observations, device: str | None = "cpu", *, members: int | None = None,
-              rounds: int | None = None, seed: int | None = None, progress=None) -> Posterior:
-    """Run the adaptive importance sampler (module docstring) and return the posterior; each
-    of its :func:`posterior_warnings` is logged (WARNING) and kept in ``Posterior.warnings``."""
+              rounds: int | None = None, seed: int | None = None, progress=None,
+              model: Model | str | None = None) -> Posterior:
+    """Run the adaptive importance sampler (module docstring) for ``model`` (default the
+    paper's Coulomb model) and return the posterior with its evidence estimate; each of its
+    :func:`posterior_warnings` is logged (WARNING) and kept in ``Posterior.warnings``."""
     post = calibrate_many([obs], device, members=members, rounds=rounds,
-                          seeds=None if seed is None else [seed], progress=progress)[0]
+                          seeds=None if seed is None else [seed], progress=progress, model=model)[0]
     post.warnings = posterior_warnings(post)
+    if model is not None:  # named: say which model (calibrate --models fits several)
+        post.warnings = [f"model {post.model}: {m}" for m in post.warnings]
     for message in post.warnings:
         log.warning("%s", message)
     return post
@@ -268,19 +344,25 @@ def posterior_warnings(post: Posterior) -> list[str]:
                      "--members / --rounds")
     for row in predictive_check(post):
         if row["sigma"] > PREDICTIVE_SIGMA_LIMIT:
+            unit = "s" if row["observable"].endswith("_s") else "m"
             out.append(f"experiment {row['experiment']!r}: the posterior predictive {row['observable']} "
-                       f"{row['predictive_mean']:.4g} +- {row['predictive_sd']:.2g} m lies {row['sigma']:.1f} "
-                       f"sigma from the observed {row['observed']:.4g} +- {row['sigma_total']:.2g} m (limit "
+                       f"{row['predictive_mean']:.4g} +- {row['predictive_sd']:.2g} {unit} lies {row['sigma']:.1f} "
+                       f"sigma from the observed {row['observed']:.4g} +- {row['sigma_total']:.2g} {unit} (limit "
                        f"{PREDICTIVE_SIGMA_LIMIT:g} sigma): the model with this prior cannot reach the "
                        "observation; check its value and units, the geometry and the prior")
     return out
 
 
 def calibrate_many(obs_list: list[Observations], device: str | None = "cpu", *, members: int | None = None,
-                   rounds: int | None = None, seeds=None, progress=None) -> list[Posterior]:
-    """Independent calibrations in lockstep: each round solves every calibration's members in
-    one batch. The calibrations must share the experiments' geometry and the numerics (their
-    priors, observations and seeds may differ); used by scripts/calibration_coverage.py."""
+                   rounds: int | None = None, seeds=None, progress=None,
+                   model: Model | str | None = None, allow_empty: bool = False) -> list[Posterior]:
+    """Independent calibrations of one ``model`` in lockstep: each round solves every
+    calibration's members in one batch. The calibrations must share the experiments'
+    geometry and the numerics (their priors, observations and seeds may differ); used by
+    scripts/calibration_coverage.py and scripts/calibration_model_selection.py.
+    ``allow_empty``: a calibration none of whose members reaches the observations (every
+    likelihood 0) gets zero weights and evidence -inf instead of a ParameterError."""
+    model = MODELS["coulomb"] if model is None else (MODELS[model] if isinstance(model, str) else model)
     ref = obs_list[0]
     geom = lambda o: ([(e.slope_deg, e.lock_length, e.lock_height, e.chute_length) for e in o.experiments],
                       o.numerics, o.K_mode)
@@ -294,35 +376,45 @@ def calibrate_many(obs_list: list[Observations], device: str | None = "cpu", *, 
     seeds = [o.seed for o in obs_list] if seeds is None else list(seeds)
     from scipy import stats  # here, not at import: it costs every CLI call about a second
     states = []
+    P = len(model.parameters)
     for o, sd in zip(obs_list, seeds):
-        m0, s0 = np.array(o.prior_mean), np.array(o.prior_sd)
+        m0, s0 = model.prior(o)
         states.append({"obs": o, "rng": np.random.default_rng(sd), "m0": m0, "s0": s0,
                        "prior": stats.multivariate_normal(m0, np.diag(s0 ** 2)),
-                       "mean": m0.copy(), "cov": np.diag(s0 ** 2),
+                       "mean": m0.copy(), "cov": np.diag(s0 ** 2), "model": model,
+                       "const": log_likelihood_constant(o), "logz": [], "logz_se": [],
                        "ess": [], "ok": [], "means": [], "covs": []})
     for r in range(R):
         for st in states:
             if r == 0:
-                st["theta"] = st["rng"].normal(st["m0"], st["s0"], size=(N, 2))
+                st["theta"] = st["rng"].normal(st["m0"], st["s0"], size=(N, P))
                 st["lpq"] = np.zeros(N)
             else:
                 q = stats.multivariate_t(st["mean"], st["cov"], df=st["obs"].df)
-                st["theta"] = q.rvs(size=N, random_state=st["rng"]).reshape(N, 2)
+                st["theta"] = q.rvs(size=N, random_state=st["rng"]).reshape(N, P)
                 st["lpq"] = st["prior"].logpdf(st["theta"]) - q.logpdf(st["theta"])
             st["means"].append(st["mean"].tolist())
             st["covs"].append(st["cov"].tolist())
         theta = np.concatenate([st["theta"] for st in states])
-        sim_all, ok_all = simulate(ref, theta[:, 0], theta[:, 1], device)
+        sim_all, ok_all = simulate(ref, theta[:, 0], theta[:, 1], device, model,
+                                   {p.name: theta[:, 2 + i] for i, p in enumerate(model.extra)})
         for i, st in enumerate(states):
             part = slice(i * N, (i + 1) * N)
             st["sim"] = {k: v[part] for k, v in sim_all.items()}
             ok = ok_all[part]
             st["ll"] = log_likelihood(st["obs"], st["sim"], ok)
-            st["w"] = normalise(st["ll"] + st["lpq"])
-            st["ess"].append(ess(st["w"]))
+            empty = not np.any(np.isfinite(st["ll"] + st["lpq"]))
+            if empty and allow_empty:  # no member can reach the data: Z = 0, the proposal is kept
+                st["w"] = np.zeros(N)
+            else:
+                st["w"] = normalise(st["ll"] + st["lpq"])
+            st["ess"].append(0.0 if empty else ess(st["w"]))
+            logz, logz_se = log_evidence(st["ll"] + st["lpq"] + st["const"])
+            st["logz"].append(logz)
+            st["logz_se"].append(logz_se)
             st["ok"].append(int(ok.sum()))
             log.info("round %d: %d of %d members arrested, ESS %.1f", r, ok.sum(), N, st["ess"][-1])
-            if r == R - 1:
+            if r == R - 1 or empty:
                 continue
             w = st["w"] if st["ess"][-1] >= N / 10 else _tempered_fit_weights(st["ll"], st["lpq"], N / 2)
             mean = w @ st["theta"]
@@ -343,4 +435,8 @@ def _posterior(st) -> Posterior:
     for j, e in enumerate(obs.experiments):
         e3 = eps_cubed(e.lock_length, e.lock_height, np.where(valid, d, np.nan), e.slope_deg, K)
         eps[:, j] = np.where(e3 > 0, np.cbrt(np.where(e3 > 0, e3, 1.0)), np.nan)
-    return Posterior(d, p, eps, st["w"], st["ll"], st["sim"], st["ess"], st["ok"], st["means"], st["covs"], obs)
+    model = st["model"]
+    extra = {par.name: theta[:, 2 + i].copy() for i, par in enumerate(model.extra)}
+    return Posterior(d, p, eps, st["w"], st["ll"], st["sim"], st["ess"], st["ok"], st["means"], st["covs"], obs,
+                     model=model.name, extra=extra, round_log_evidence=st["logz"],
+                     round_log_evidence_se=st["logz_se"])

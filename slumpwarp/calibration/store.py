@@ -1,10 +1,13 @@
 """The posterior store: the weighted sample of :func:`calibrate` in a zarr v3 group.
 
 Arrays (dim ``member``; ``experiment`` second where there is one): ``delta_deg``,
-``phi_deg``, ``eps``, ``weight`` (normalised), ``log_likelihood``, ``h_inf_m``,
-``runout_m`` (simulated). Attrs: the observations, the sampler settings, the per-round
-ESS and proposals, the posterior summary, the sampler's ``warnings`` and
-``"kind": "slumpwarp-posterior"``.
+``phi_deg``, the model's extra parameters, ``eps``, ``weight`` (normalised),
+``log_likelihood``, and the simulated observables ``h_inf_m``, ``runout_m``,
+``runout_mass99_m``, ``t_wall_arrest_s``, ``t_stop_s``. Attrs: the observations, the sampler
+settings, the per-round ESS, proposals and evidence estimates, the posterior summary, the
+sampler's ``warnings``, the ``model`` and ``"kind": "slumpwarp-posterior"``; the root's
+``model_evidence`` compares the models fitted (calibration/evidence.py), and a store of
+several models holds each one's posterior in group ``models/NAME`` (the root: the selected one).
 
 An existing output is checked before any work (:func:`check_posterior_output`): a posterior
 store is replaced only with ``overwrite``; an ensemble store, another zarr store or a
@@ -61,17 +64,33 @@ def _jsonable(x):
     return json.loads(json.dumps(x, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o)))
 
 
-def write_posterior(path, post: Posterior, overwrite: bool = True) -> None:
+def write_posterior(path, post: Posterior | list[Posterior], overwrite: bool = True,
+                    evidence: dict | None = None) -> None:
     """Write the store at ``path`` (check_posterior_output first: by default an existing
     posterior is replaced, nothing else ever is). It is written to ``PATH.partial`` and renamed
-    into place, so a failed write leaves any previous posterior as it was."""
+    into place, so a failed write leaves any previous posterior as it was.
+
+    ``post`` may be a list of posteriors of several models of the same observations, with
+    ``evidence`` their comparison (evidence.compare_models; computed here when not given): the
+    root then holds the selected (highest-evidence) model's posterior, so summarize and
+    figures read it as any posterior, and group ``models/NAME`` each model's; the root attr
+    ``model_evidence`` holds the comparison (also for one model)."""
+    from .evidence import compare_models
     path = Path(path)
     check_posterior_output(path, overwrite)
+    posts = list(post) if isinstance(post, (list, tuple)) else [post]
+    evidence = compare_models(posts) if evidence is None else evidence
+    best = next((p for p in posts if p.model == evidence.get("selected")), posts[0])
     partial = path.with_name(path.name + ".partial")
     try:
         if partial.exists():
             shutil.rmtree(partial)
-        _write(partial, post)
+        root = _write(zarr.open_group(str(partial), mode="w", zarr_format=3), best)
+        root.attrs["model_evidence"] = evidence
+        if len(posts) > 1:
+            group = root.create_group("models")
+            for p in posts:
+                _write(group.create_group(p.model), p, sub=True)
         if path.is_dir():
             shutil.rmtree(path)
         os.replace(partial, path)
@@ -79,22 +98,31 @@ def write_posterior(path, post: Posterior, overwrite: bool = True) -> None:
         raise storage.write_error(err, path) or err from None
 
 
-def _write(path: Path, post: Posterior) -> None:
-    root = zarr.open_group(str(path), mode="w", zarr_format=3)
+def _write(root, post: Posterior, sub: bool = False):
+    from .models import MODELS
     obs = post.observations
+    model = MODELS[post.model]
     arrays = {"delta_deg": (post.delta_deg, ["member"], "degree"),
               "phi_deg": (post.phi_deg, ["member"], "degree"),
+              **{p.name: (post.extra[p.name], ["member"], p.units) for p in model.extra},
               "eps": (post.eps, ["member", "experiment"], "1"),
               "weight": (post.weights, ["member"], "1"),
               "log_likelihood": (post.log_likelihood, ["member"], "1"),
-              "h_inf_m": (post.simulated["h_inf_m"], ["member", "experiment"], "m"),
-              "runout_m": (post.simulated["runout_m"], ["member", "experiment"], "m")}
+              **{key: (post.simulated[key], ["member", "experiment"], "s" if key.endswith("_s") else "m")
+                 for key in post.simulated}}
     for name, (data, dims, units) in arrays.items():
+        data = np.asarray(data, dtype=np.float64)
         a = root.create_array(name, shape=data.shape, dtype="float64", dimension_names=dims)
-        a[...] = np.asarray(data, dtype=np.float64)
+        a[...] = data
         a.attrs["units"] = units
     root.attrs.update(_jsonable({
-        "kind": KIND,
+        **({} if sub else {"kind": KIND}),
+        "model": model.name,
+        "model_label": model.label,
+        "parameters": list(model.parameters),
+        "log_evidence": post.log_evidence if np.isfinite(post.log_evidence) else None,
+        "log_evidence_se": post.log_evidence_se if np.isfinite(post.log_evidence_se) else None,
+        "round_log_evidence": [z if np.isfinite(z) else None for z in post.round_log_evidence],
         "observations": dataclasses.asdict(obs),
         "experiments": [e.name for e in obs.experiments],
         "ess": post.ess,
@@ -106,6 +134,7 @@ def _write(path: Path, post: Posterior) -> None:
         "warnings": list(post.warnings),
         "sampler": "population Monte Carlo: prior, then Student-t proposals refitted to the weighted sample",
     }))
+    return root
 
 
 def read_posterior(path) -> dict:
@@ -115,4 +144,20 @@ def read_posterior(path) -> dict:
         raise ParameterError(f"{path} is not a posterior store written by slumpwarp calibrate")
     out = {name: np.asarray(root[name][...]) for name in root.array_keys()}
     out["attrs"] = dict(root.attrs)
+    return out
+
+
+def read_model_posteriors(path) -> dict:
+    """Model name -> that model's arrays and attrs (as :func:`read_posterior`), for a store of
+    ``calibrate --models`` (group ``models/``); a store of one model gives just that one."""
+    root = zarr.open_group(str(path), mode="r", zarr_format=3)
+    if root.attrs.get("kind") != KIND:
+        raise ParameterError(f"{path} is not a posterior store written by slumpwarp calibrate")
+    if "models" not in root.group_keys():
+        return {root.attrs.get("model", "coulomb"): read_posterior(path)}
+    out = {}
+    for name in root["models"].group_keys():
+        g = root["models"][name]
+        out[name] = {k: np.asarray(g[k][...]) for k in g.array_keys()}
+        out[name]["attrs"] = {**dict(root.attrs), **dict(g.attrs)}
     return out

@@ -1,5 +1,6 @@
-"""``slumpwarp calibrate OBSERVATIONS.toml --out POSTERIOR.zarr``: the posterior of delta and
-phi (and eps) from observed deposits (docs/calibration.md)."""
+"""``slumpwarp calibrate OBSERVATIONS.toml --out POSTERIOR.zarr [--models coulomb,mu_i,...]``:
+the posterior of delta and phi (and eps, and each model's extra parameters) from observed
+deposits, and with several models their evidence (docs/calibration.md)."""
 
 from __future__ import annotations
 
@@ -7,6 +8,8 @@ import json
 from pathlib import Path
 
 from ..calibration import calibrate, load_observations, write_posterior
+from ..calibration.evidence import compare_models
+from ..calibration.models import MODELS, parse_models
 from ..calibration.observations import MAX_MEMBERS, MIN_MEMBERS
 from ..calibration.sampler import check_members
 from ..calibration.store import check_posterior_output
@@ -30,6 +33,9 @@ def register(sub) -> None:
                         "(overrides [sampler] members)")
     p.add_argument("--rounds", type=int, help="adaptive rounds (overrides [sampler] rounds)")
     p.add_argument("--seed", type=int, help="seed (overrides [sampler] seed)")
+    p.add_argument("--models", metavar="A,B,...",
+                   help="models to fit and compare by their marginal likelihood, comma-separated, from: "
+                        + ", ".join(MODELS) + " (overrides the file's models; default coulomb)")
     add_json(p, "print the summary as one JSON object")
     p.set_defaults(func=run_calibrate)
 
@@ -51,26 +57,58 @@ def run_calibrate(args) -> int:
     if args.rounds is not None and args.rounds < 1:
         raise ParameterError(f"--rounds = {args.rounds} must be at least 1")
     obs = load_observations(args.observations)
+    models = parse_models(args.models if args.models is not None else (obs.models or ("coulomb",)), obs)
     out = Path(args.out)
     # refused before any sampling (calibrate then sizes one round before drawing it)
     check_posterior_output(out, args.overwrite)
     device = None if args.device == "auto" else args.device
-    post = calibrate(obs, device, members=members, rounds=args.rounds, seed=args.seed)
-    write_posterior(out, post, overwrite=args.overwrite)
-    summary = post.summary()
+    named = len(models) > 1 or models[0].name != "coulomb"  # warnings then name their model
+    posts = [calibrate(obs, device, members=members, rounds=args.rounds, seed=args.seed, model=m if named else None)
+             for m in models]
+    evidence = compare_models(posts)
+    write_posterior(out, posts, overwrite=args.overwrite, evidence=evidence)
+    warnings = [w for p in posts for w in p.warnings]
     if args.json:
-        print(json.dumps({"observations": str(args.observations), "out": str(out), "ess": post.ess,
-                          "round_ess": post.round_ess, "members": int(post.weights.size), "summary": summary,
-                          "warnings": post.warnings}))
+        best = next(p for p in posts if p.model == (evidence["selected"] or posts[0].model))
+        print(json.dumps({"observations": str(args.observations), "out": str(out), "ess": best.ess,
+                          "round_ess": best.round_ess, "members": int(best.weights.size),
+                          "model": best.model, "summary": best.summary(),
+                          "models": {p.model: {"ess": p.ess, "round_ess": p.round_ess, "summary": p.summary()}
+                                     for p in posts},
+                          "model_evidence": evidence, "warnings": warnings}))
         return 0
-    print(f"{obs.name}: {obs.material}, {len(obs.experiments)} experiment(s), "
-          f"{post.weights.size} members x {len(post.round_ess)} rounds; ESS per round "
-          + ", ".join(f"{e:.0f}" for e in post.round_ess))
-    print(f"{'parameter':<24} {'mean':>9} {'sd':>9} {'5%':>9} {'50%':>9} {'95%':>9}")
-    for name, s in summary.items():
-        print(f"{name:<24} {s['mean']:9.4f} {s['sd']:9.4f} {s['q05']:9.4f} {s['q50']:9.4f} {s['q95']:9.4f}")
-    if post.warnings:
-        print(f"{len(post.warnings)} warning(s) above: this posterior may be falsely precise "
+    for post in posts:
+        head = f"{obs.name}: {obs.material}" + (f", model {post.model}" if len(posts) > 1 else "")
+        print(f"{head}, {len(obs.experiments)} experiment(s), "
+              f"{post.weights.size} members x {len(post.round_ess)} rounds; ESS per round "
+              + ", ".join(f"{e:.0f}" for e in post.round_ess))
+        print(f"{'parameter':<24} {'mean':>9} {'sd':>9} {'5%':>9} {'50%':>9} {'95%':>9}")
+        for name, s in post.summary().items():
+            print(f"{name:<24} {s['mean']:9.4f} {s['sd']:9.4f} {s['q05']:9.4f} {s['q50']:9.4f} {s['q95']:9.4f}")
+    print(format_evidence(evidence))
+    if warnings:
+        print(f"{len(warnings)} warning(s) above: this posterior may be falsely precise "
               "(docs/calibration.md, \"When the model cannot reach the observations\")")
-    print(f"posterior samples with weights: {out}")
+    print(f"posterior samples with weights: {out}" + (f" (root: model {evidence['selected']}; every model "
+                                                       "under models/)" if len(posts) > 1 else ""))
     return 0
+
+
+def _num(x, fmt):
+    return "-inf" if x is None else format(x, fmt)
+
+
+def format_evidence(ev: dict) -> str:
+    """The model-evidence table of the CLI summary (docs/calibration.md)."""
+    rows = ev["models"]
+    lines = [f"{'model':<16} {'log Z':>10} {'+-se':>7} {'log B vs best':>14} {'P(model)':>9} {'+-se':>6} "
+             f"{'ESS':>6}  covered 50% / 90%"]
+    best = ev["selected"]
+    for r in rows:
+        bf, bse = ev["log_bayes_factor"][r["model"]][best] if best else (None, None)
+        lines.append(f"{r['model']:<16} {_num(r['log_evidence'], '10.3f')} {_num(r['log_evidence_se'], '7.3f')} "
+                     f"{_num(bf, '14.3f')} {_num(r['probability'], '9.3f')} {_num(r['probability_se'], '6.3f')} "
+                     f"{r['ess']:6.0f}  {r['covered50']}/{r['observations']} / {r['covered90']}/{r['observations']}")
+    lines.append("log Z: log marginal likelihood (last PMC round, importance weights; se by the delta method); "
+                 "P(model): equal prior odds")
+    return "\n".join(lines)

@@ -3,7 +3,9 @@
 Owns the observations file (``observations``: parsing and validation of an observations
 TOML), the forward model and the adaptive importance sampler (``sampler``: population
 Monte Carlo with a Student-t proposal refitted to the weighted sample each round) and the
-posterior store (``store``: weighted samples in a zarr v3 group).
+posterior store (``store``: weighted samples in a zarr v3 group), the models that
+``--models`` compares (``models``), their evidence (``evidence``) and its validation
+(``validation``).
 
 May import ``slumpwarp.core``, ``slumpwarp.theory`` and ``slumpwarp.ensemble``; never
 ``analysis`` or ``cli``. Documented in docs/calibration.md.
@@ -11,8 +13,11 @@ May import ``slumpwarp.core``, ``slumpwarp.theory`` and ``slumpwarp.ensemble``; 
 
 from .observations import OBSERVABLES, Experiment, Observation, Observations, load_observations, parse_observations
 from .sampler import Posterior, calibrate, simulate, weighted_quantile
-from .store import read_posterior, write_posterior
+from .store import read_model_posteriors, read_posterior, write_posterior
+from .models import MODELS, Model, parse_models
+from .evidence import compare_models
 
 __all__ = ["OBSERVABLES", "Experiment", "Observation", "Observations", "load_observations",
            "parse_observations", "Posterior", "calibrate", "simulate", "weighted_quantile",
-           "read_posterior", "write_posterior"]
+           "read_posterior", "write_posterior", "read_model_posteriors", "MODELS", "Model", "parse_models",
+           "compare_models"]

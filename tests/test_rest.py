@@ -125,7 +125,7 @@ def test_members_on_a_rough_bed_end_exactly_at_rest():
     assert r.steps.sum() < 2 * smooth.steps.sum()
 
 
-def failure_boundary(cells_per_lock: int, gap: float, t_end: float) -> float:
+def failure_boundary(cells_per_lock: int, gap: float, t_end: float, causality: bool = True) -> float:
     """Upslope edge of the moving region at t_end of a uniform layer h = 1 on [0, 4] at rest,
     static friction gap above gravity and dynamic friction 0.2 below it (law static_dynamic):
     the layer fails at its open edge x = 4 and the failure retrogresses upslope."""
@@ -133,7 +133,8 @@ def failure_boundary(cells_per_lock: int, gap: float, t_end: float) -> float:
     gravity = 2.0
     x = (np.arange(16 * cells_per_lock) + 0.5) / cells_per_lock
     members = MemberParameters(np.full(1, gravity), np.full(1, gravity - 0.2), 16.0, 30.0)
-    solver = SlumpSolver(members, Numerics(cells_per_lock=cells_per_lock), device="cpu",
+    solver = SlumpSolver(members, Numerics(cells_per_lock=cells_per_lock, causality=causality),
+                         device="cpu",
                          initial_depth=np.where(x < 4.0, 1.0, 0.0)[None, :],
                          rheology=Rheology(law="static_dynamic"), initial_deposit=True,
                          closure=ClosureParameters(static_increment=np.array([gap + 0.2])))
@@ -177,3 +178,12 @@ def test_a_retrogressive_failure_never_outruns_the_characteristic(gap):
     for n, value in lead.items():
         assert value >= -2 / n, (n, value)
     assert abs(lead[80]) < 0.5 * abs(lead[20])
+
+
+def test_without_the_causality_rule_the_failure_front_outruns_the_characteristic():
+    """Numerics(causality=False), the scheme before issue 24 item 3b: at gap 0.05 the boundary
+    runs 0.45 lock lengths ahead of the characteristic at t = 1 on both grids (a supersonic
+    ramp, docs/numerics.md), which the rule removes."""
+    lead = [failure_boundary(n, 0.05, 1.0, causality=False) for n in (20, 40)]
+    assert lead[0] < -0.4 and lead[1] < -0.4
+    assert failure_boundary(20, 0.05, 1.0) > -0.1

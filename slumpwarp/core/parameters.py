@@ -234,6 +234,11 @@ class Numerics:
     # Generalized minmod limiter parameter (physics.limited_slope): 1 is minmod; 1.3 halves
     # minmod's error at the rarefaction's kink (docs/numerics.md); h >= 0 needs it <= 2.
     limiter_theta: float = DEFAULT_LIMITER_THETA
+    # Causality at resting/moving faces (kernels/causality.py): a resting cell feels a moving
+    # neighbour's face as before it moved until that motion has crossed the neighbour. False:
+    # it feels the face at once (the scheme before issue 24's item 3b, whose failure fronts can
+    # outrun the characteristic; docs/numerics.md).
+    causality: bool = True
     # What lies behind x = 0 and beyond the chute end (core/boundaries.py); the default is the
     # paper's chute: a wall at the back, an open end.
     boundaries: Boundaries = Boundaries()
@@ -259,6 +264,8 @@ class Numerics:
         if self.h_dry is not None:
             check_range("h_dry", self.h_dry, 0.0, 1e-2)
         check_range("limiter_theta", self.limiter_theta, 1.0, 2.0, low_open=False)
+        if not isinstance(self.causality, (bool, np.bool_)):
+            raise ParameterError(f"causality = {self.causality!r} must be True or False")
         if not isinstance(self.boundaries, Boundaries):
             raise ParameterError(f"boundaries = {self.boundaries!r} must be a Boundaries "
                                  "(slumpwarp.core.boundaries)")

@@ -314,6 +314,7 @@ def build_step_constants(numerics: Numerics, rheology: Rheology, bed: BedFrictio
     c.friction_law = rheology.law_code
     c.shape_factor = float(rheology.shape_factor)
     c.limiter_theta = float(numerics.limiter_theta)
+    c.causality = int(bool(numerics.causality))
     c.has_field = int(bed is not None)
     c.n_slip_max = n_slip
     c.track_refailure = int(rheology.track_refailure)

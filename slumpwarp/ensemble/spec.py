@@ -220,7 +220,7 @@ TOP_KEYS = ("name", "description", "seed", "members", "batch_size", "numerics", 
 CASE_KEYS = ("name", "material", "members", "slope_deg", "lock_length", "lock_height", "area",
              "aspect_ratio", "chute_length", "delta_deg", "phi_deg", "bed", "initial") + tuple(CLOSURE_INPUTS)
 NUMERICS_KEYS = ("cells_per_lock", "cfl", "precision", "K_mode", "K", "runout_threshold", "h_dry",
-                 "max_steps", "t_max", "steps_per_sync", "kernel_shape", "boundaries")
+                 "max_steps", "t_max", "steps_per_sync", "kernel_shape", "boundaries", "causality")
 OUTPUT_KEYS = ("deposit", "snapshots")
 SNAPSHOT_KEYS = ("times", "members_per_case")
 MAX_SNAPSHOTS = 10_000
@@ -326,7 +326,7 @@ def _parse_snapshots(table) -> SnapshotSpec:
 NUMERIC_KINDS = {"cells_per_lock": "integer", "max_steps": "integer", "steps_per_sync": "integer",
                  "cfl": "number", "runout_threshold": "number", "h_dry": "number", "t_max": "number",
                  "precision": "string", "kernel_shape": "string", "K_mode": "string", "K": "number",
-                 "boundaries": "table"}
+                 "boundaries": "table", "causality": "boolean"}
 
 
 def _parse_numerics(table) -> NumericsSpec:
@@ -341,6 +341,8 @@ def _parse_numerics(table) -> NumericsSpec:
             _number(f"numerics.{key}", value)
         elif kind == "string" and not isinstance(value, str):
             raise ParameterError(f"numerics.{key} = {value!r} must be a string")
+        elif kind == "boolean" and not isinstance(value, bool):
+            raise ParameterError(f"numerics.{key} = {value!r} must be true or false")
     kwargs = {k: v for k, v in table.items() if k not in ("K_mode", "K")}
     if "boundaries" in table:  # one set for the whole ensemble: every solve shares its kernels' codes
         kwargs["boundaries"] = boundaries_from_table(table["boundaries"], "numerics.boundaries.")

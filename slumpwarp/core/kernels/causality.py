@@ -30,6 +30,8 @@ def disturbance(members: Members, c: StepConstants, m: int, i: int, n: int, h_ce
     wall's or an open end's ghost has its mirror's motion, and the only real cell it shares a
     face with is its mirror; an inflow has moved since before the start)."""
     j = i
+    if c.causality == 0:  # Numerics(causality=False): every motion has crossed its cell
+        return MOVING_BEFORE_START, h_cell
     if i < 0 or i >= n:
         if not is_periodic(c):
             return MOVING_BEFORE_START, h_cell

@@ -104,6 +104,7 @@ class StepConstants:
     friction_law: wp.int32  # LAW_*
     shape_factor: wp.float64  # beta of int u^2 dz = beta u^2 h (1: plug flow)
     limiter_theta: wp.float64  # generalized minmod parameter (1: minmod), physics.limited_slope
+    causality: wp.int32  # 1: kernels.causality shields resting cells (Numerics.causality)
     has_field: wp.int32  # 1: add Members.friction_field to every cell's friction number
     n_slip_max: wp.int32  # slip events per member (columns of slip_events / SLIP_VALUES)
     track_refailure: wp.int32

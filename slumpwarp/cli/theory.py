@@ -88,8 +88,10 @@ def run_curve(args) -> int:
         evolution.h_inf_curve_figure(curve, tc.H_INF_COEFFICIENT, tc.T_S,
                                      paper=(tc.PAPER_H_INF_COEFFICIENT, tc.PAPER_T_S)).savefig(args.plot, dpi=150)
     records = member_records(result, include_deposit=not args.no_deposit)
-    for rec in records:  # the records of `solve --json`, which names the initial state
+    numerics = numerics_from(args)
+    for rec in records:  # the records of `solve --json`, which name the initial state and ends
         rec["initial_state"] = initial_states.describe(initial_states.LockRelease())
+        rec["boundaries"] = numerics.boundaries.describe()
     if args.json:
         json.dump({"units": "dimensionless", "precision": result.precision, "device": result.device,
                    "geometry": result.geometry, "cells_per_lock": curve.cells_per_lock,

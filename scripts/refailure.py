@@ -205,8 +205,15 @@ def main(argv=None) -> None:
         " table below is a 10-cells-per-lock snapshot, not a converged statistic.",
         "",
         "These grid numbers predate issue 24's resting-face flux (no mass out of a resting cell,"
-        " docs/numerics.md), which removed most of that arrest error; the grid study is to be"
-        " repeated (issue 29).",
+        " docs/numerics.md) and its causality rule. Repeated with both (2026-12-20, the same"
+        " command, 172 s on 2 cores): P(refailure) 0.08 / 0.34 / 0.55 / 0.69 (± 0.03-0.06), mean"
+        " refailures per member 0.11 / 0.70 / 2.97 / 9.20, mean surges 2.6 / 5.3 / 8.3 / 12.7,"
+        " members at the time limit 0 / 0 / 0 / 0 at 10 / 20 / 40 / 80 cells/lock. Every member"
+        " now finishes, but P(refailure) still grows with the grid, and so does the bed the grids"
+        " see: weak patches per lock length 0.11 / 0.20 / 0.32 / 0.46 (mean length 1.4 / 0.95 /"
+        " 0.67 / 0.49 cm), since the exponential bed field converges only once dx <= l_min (160"
+        " cells/lock here). A converged study needs the bed resolved on the finest grids and the"
+        " regularised model of issue 29.",
         "",
         *rest_lines(),
         "",

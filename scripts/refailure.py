@@ -104,6 +104,29 @@ def rest_lines() -> list[str]:
     return lines
 
 
+def retrogressive_lines() -> list[str]:
+    """The retrogressive failure of a static layer (scripts/retrogressive_failure.py)."""
+    import sys
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import retrogressive_failure
+    return ["## Validation: retrogressive failure of a static layer (issue 29 item 3(b), inviscid)",
+            "", "`scripts/retrogressive_failure.py`: a uniform layer h = 1 on [0, 4] at rest, static"
+            " friction `gap` above gravity G = 2 and dynamic friction 0.2 below it (law"
+            " `static_dynamic`), fails at its open edge and the failure retrogresses upslope. Nothing"
+            " can reach the resting material ahead of the characteristic x = 4 − √h0 t (the fan's"
+            " gradient at its head, (2/3) √h0 / t, is above every gap here but 0.3 at t = 2, so"
+            " the exact boundary is the characteristic). x_b − (4 − t) in lock lengths (x_b: the"
+            " upslope face of the first moving cell; negative: ahead), float64, CPU:", "",
+            *retrogressive_failure.table_lines(), "",
+            "With the causality rule (docs/numerics.md) the boundary stays within one cell of the"
+            " characteristic and converges to it at first order, whatever the gap; without it a"
+            " supersonic ramp runs ahead at a speed that the gap sets and the grid does not change."
+            " `tests/test_rest.py::test_a_retrogressive_failure_never_outruns_the_characteristic`"
+            " asserts the bound and the convergence. Still to do (issue 29): the viscous case"
+            " against Russell et al.'s travelling wave, and the lag behind the characteristic once"
+            " the fan's gradient falls below the gap."]
+
+
 def run(members_per_setting: int, cells: int):
     case = SlumpCase.from_material("ballotini-350", 18.0, area=0.005, aspect_ratio=0.5,
                                    chute_length=6.0)
@@ -216,6 +239,8 @@ def main(argv=None) -> None:
         " regularised model of issue 29.",
         "",
         *rest_lines(),
+        "",
+        *retrogressive_lines(),
         "",
         "## Refailure statistics",
         "",

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import warp as wp
 
-from slumpwarp import MemberParameters, Numerics
+from slumpwarp import Numerics
 from slumpwarp.core import kernels
 from slumpwarp.core.solver import SlumpSolver
 from slumpwarp.core.status import Reason, Status
@@ -126,22 +126,10 @@ def test_members_on_a_rough_bed_end_exactly_at_rest():
 
 
 def failure_boundary(cells_per_lock: int, gap: float, t_end: float, causality: bool = True) -> float:
-    """Upslope edge of the moving region at t_end of a uniform layer h = 1 on [0, 4] at rest,
-    static friction gap above gravity and dynamic friction 0.2 below it (law static_dynamic):
-    the layer fails at its open edge x = 4 and the failure retrogresses upslope."""
-    from slumpwarp.core.rheology import ClosureParameters, Rheology
-    gravity = 2.0
-    x = (np.arange(16 * cells_per_lock) + 0.5) / cells_per_lock
-    members = MemberParameters(np.full(1, gravity), np.full(1, gravity - 0.2), 16.0, 30.0)
-    solver = SlumpSolver(members, Numerics(cells_per_lock=cells_per_lock, causality=causality),
-                         device="cpu",
-                         initial_depth=np.where(x < 4.0, 1.0, 0.0)[None, :],
-                         rheology=Rheology(law="static_dynamic"), initial_deposit=True,
-                         closure=ClosureParameters(static_increment=np.array([gap + 0.2])))
-    while solver.member_state.t.numpy()[0] < t_end:
-        solver.advance(1)
-    moving = np.flatnonzero(solver.q.numpy()[0] != 0.0)
-    return moving[0] / cells_per_lock - (4.0 - solver.member_state.t.numpy()[0])
+    """scripts/retrogressive_failure.failure_boundary (the table of docs/refailure.md)."""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+    import retrogressive_failure
+    return retrogressive_failure.failure_boundary(cells_per_lock, gap, t_end, causality)
 
 
 def test_a_resting_cell_feels_the_face_as_before_until_the_neighbours_motion_has_crossed_it():

@@ -143,11 +143,9 @@ def resting_face_flux(q_b: Any, h_b: Any, u_b: Any, h_c: Any, u_c: Any, beta: An
 @wp.func
 def motion_crossing_time(moving_since: wp.float64, h: Any, q: Any, dx: wp.float64, h_dry: Any,
                          beta: Any):
-    """When the motion of a moving cell, begun at ``moving_since``, has crossed the cell at its
-    fastest wave speed (far in the future for a resting cell): from then on it may set a
-    resting neighbour moving (resting_face_flux)."""
-    if q == type(q)(0.0):
-        return wp.float64(1.0e30)
+    """When the motion of a moving cell (q != 0), begun at ``moving_since``, has crossed the
+    cell at its fastest wave speed: from then on it may set a resting neighbour moving
+    (resting_face_flux; kernels.causality.disturbance gives a resting cell's: never)."""
     return moving_since + dx / wp.float64(shaped_wave_speed(h, q, h_dry, beta))
 
 

@@ -21,27 +21,46 @@ from .structs import Members, StepConstants
 
 
 @wp.func
+def state_cell(c: StepConstants, i: int, n: int):
+    """The real cell whose causality state cell i has: i itself, the cell a ghost of a periodic
+    chute copies (it shares faces with cells other than that one), or -1 for any other ghost,
+    whose motion has crossed it long ago (a wall's or an open end's ghost has its mirror's
+    motion, and the only real cell it shares a face with is its mirror; an inflow has moved
+    since before the start). -1 for every cell without the rule (Numerics(causality=False))."""
+    if c.causality == 0:
+        return -1
+    if i < 0 or i >= n:
+        if is_periodic(c):
+            return periodic_cell(i, n)
+        return -1
+    return i
+
+
+@wp.func
 def disturbance(members: Members, c: StepConstants, m: int, i: int, n: int, h_cell: Any,
                 q_cell: Any, dx: wp.float64, h_dry: Any, beta: Any, stage: int):
     """(crossing time, depth before it moved) of cell i for the step in progress: in stage one
     from the start state (h_cell, q_cell), in stage two what stage one stored. A resting cell:
-    never crossed, its own depth. A ghost cell of a periodic chute: that of the cell it copies
-    (it shares faces with cells other than that one). Any other ghost: crossed long ago (a
-    wall's or an open end's ghost has its mirror's motion, and the only real cell it shares a
-    face with is its mirror; an inflow has moved since before the start)."""
-    j = i
-    if c.causality == 0:  # Numerics(causality=False): every motion has crossed its cell
+    never crossed, its own depth; a cell without a state of its own (state_cell): crossed long
+    ago."""
+    j = state_cell(c, i, n)
+    if j < 0:
         return MOVING_BEFORE_START, h_cell
-    if i < 0 or i >= n:
-        if not is_periodic(c):
-            return MOVING_BEFORE_START, h_cell
-        j = periodic_cell(i, n)
     if stage == 2:
         return members.crossing_time[m, j], type(h_cell)(members.depth_before[m, j])
     if q_cell == type(q_cell)(0.0):
         return NOT_MOVING, h_cell
     return (motion_crossing_time(members.moving_since[m, j], h_cell, q_cell, dx, h_dry, beta),
             type(h_cell)(members.start_depth[m, j]))
+
+
+@wp.func
+def stored_crossing(members: Members, c: StepConstants, m: int, i: int, n: int):
+    """Stage two: cell i's crossing time as stage one stored it (disturbance's, stage 2)."""
+    j = state_cell(c, i, n)
+    if j < 0:
+        return MOVING_BEFORE_START
+    return members.crossing_time[m, j]
 
 
 @wp.func
@@ -60,23 +79,25 @@ def crossed_by(crossing: wp.float64, t_end: wp.float64):
 
 
 @wp.func
-def record_motion_start(members: Members, m: int, i: int, h_old: Any, q_old: Any, q_new: Any,
-                        t: wp.float64, t_end: wp.float64, crossing_left: wp.float64,
-                        crossing_right: wp.float64):
-    """After the step [t, t_end]: when and from what depth (h_old) the cell began to move,
-    NOT_MOVING once it rests; written only when that changes. A cell set moving in this step
-    began at t, or later, at the latest crossing time of a neighbour's motion that fell inside
-    the step: the time the disturbance reached it. Recording that time, not the step's start,
-    keeps the step's granularity from accumulating along a failure front (which ran at about
-    0.92 of the wave speed, a fraction set by the CFL number)."""
+def record_motion_start(members: Members, c: StepConstants, m: int, i: int, n: int, h_old: Any,
+                        q_old: Any, q_new: Any, t: wp.float64, t_end: wp.float64):
+    """After the step [t, t_end] (in stage two): when and from what depth (h_old) the cell began
+    to move, NOT_MOVING once it rests; written only when that changes. A cell set moving in
+    this step began at t, or later, at the latest crossing time of a neighbour's motion that
+    fell inside the step: the time the disturbance reached it. Recording that time, not the
+    step's start, keeps the step's granularity from accumulating along a failure front (which
+    ran at about 0.92 of the wave speed, a fraction set by the CFL number). The neighbours'
+    crossing times are read only then, from stage one's copy."""
     zero = type(q_old)(0.0)
     if q_new == zero:
         if q_old != zero:
             members.moving_since[m, i] = NOT_MOVING
     elif q_old == zero:
         start = t
+        crossing_left = stored_crossing(members, c, m, i - 1, n)
         if crossing_left <= t_end and crossing_left > start:
             start = crossing_left
+        crossing_right = stored_crossing(members, c, m, i + 1, n)
         if crossing_right <= t_end and crossing_right > start:
             start = crossing_right
         members.moving_since[m, i] = start

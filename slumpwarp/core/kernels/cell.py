@@ -94,13 +94,8 @@ def stage_two_cell(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
         members.outflow_back_step[m] = wp.float64(outflow_through_back(
             type(zero)(members.outflow_back_step[m]), f_mass_left, dt))
     record_cell_update(members, c, m, i, n, h[m, i], h_new, q_new, h_dry, outflow)
-    beta = type(zero)(c.shape_factor)
-    crossing_left, before_left = disturbance(members, c, m, i - 1, n, zero, zero, c.dx, h_dry,
-                                             beta, 2)
-    crossing_right, before_right = disturbance(members, c, m, i + 1, n, zero, zero, c.dx, h_dry,
-                                               beta, 2)
-    record_motion_start(members, m, i, h[m, i], q[m, i], q_new, members.t[m],
-                        members.t[m] + members.dt[m], crossing_left, crossing_right)
+    record_motion_start(members, c, m, i, n, h[m, i], q[m, i], q_new, members.t[m],
+                        members.t[m] + members.dt[m])
     h[m, i] = h_new
     q[m, i] = q_new
 

@@ -3,8 +3,9 @@ per launch (``advance_members_serial``), the CPU default.
 
 Each Heun stage is one sweep over the cells with a sliding window in local variables
 (``window_at_back``, ``slide_window``, shared by both stages): every cell is loaded, its
-velocity, one-sided differences, limited slopes and disturbance (kernels.causality) computed, and every interface flux computed once (the
-operations of scheme.interface_flux, in its order: bitwise equal to the "cell" shapes)."""
+velocity, one-sided differences, limited slopes and disturbance (kernels.causality) computed,
+and every interface flux computed once (the operations of scheme.interface_flux, in its order:
+bitwise equal to the "cell" shapes)."""
 
 from __future__ import annotations
 
@@ -33,8 +34,7 @@ def window_at_back(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), m: int, n
     """The sliding window at x = 0: cells 0 (c) and 1 (d) with their velocities and
     disturbances (causality.disturbance: crossing time x, depth before moving), cell 0's
     limited slopes, the differences d - c, the flux through the face at x = 0 (the same
-    operations as interface_flux at i = 0, the boundary's mass flux included) and the crossing
-    time of the ghost behind it (b)."""
+    operations as interface_flux at i = 0, the boundary's mass flux included)."""
     h_a, q_a = load_cell(h, q, m, -2, n, h_dry, c, left)
     h_b, q_b = load_cell(h, q, m, -1, n, h_dry, c, left)
     h_c, q_c = load_cell(h, q, m, 0, n, h_dry, c, left)
@@ -60,7 +60,7 @@ def window_at_back(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), m: int, n
                                                      crossed_by(x_b, t_end), crossed_by(x_c, t_end),
                                                      before_b, before_c)
     return (h_c, q_c, u_c, s_h_c, s_u_c, x_c, before_c, h_d, q_d, u_d, dh_cd, du_cd, x_d,
-            before_d, boundary_mass_flux(f_mass_back, 0, n, c, left), f_mom_back, x_b)
+            before_d, boundary_mass_flux(f_mass_back, 0, n, c, left), f_mom_back)
 
 
 @wp.func
@@ -115,8 +115,8 @@ def serial_stage_one(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
     t_end = t + members.dt[m]
     left = left_in_effect(c, t)
     (h_c, q_c, u_c, s_h_c, s_u_c, x_c, before_c, h_d, q_d, u_d, dh_cd, du_cd, x_d, before_d,
-     f_mass_left, f_mom_left, x_b) = window_at_back(h, q, m, n, h_dry, beta, theta, c, left,
-                                                    members, t_end, 1)
+     f_mass_left, f_mom_left) = window_at_back(h, q, m, n, h_dry, beta, theta, c, left,
+                                               members, t_end, 1)
     flux_back = f_mass_left
     outflow = dt - dt
     i = int(0)
@@ -167,9 +167,8 @@ def serial_stage_two(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
     t_end = t + members.dt[m]
     left = left_in_effect(c, t)
     (h_c, q_c, u_c, s_h_c, s_u_c, x_c, before_c, h_d, q_d, u_d, dh_cd, du_cd, x_d, before_d,
-     f_mass_left, f_mom_left, x_left) = window_at_back(h_stage, q_stage, m, n, h_dry, beta,
-                                                       theta, c, left, members, t_end,
-                                                       2)  # x_left: the ghost's
+     f_mass_left, f_mom_left) = window_at_back(h_stage, q_stage, m, n, h_dry, beta, theta, c,
+                                               left, members, t_end, 2)
     if left == BOUNDARY_OPEN:
         members.outflow_back_step[m] = wp.float64(outflow_through_back(flux_back, f_mass_left,
                                                                        dt))
@@ -183,8 +182,6 @@ def serial_stage_two(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
     while i < n_active:
         h_i = h_c  # stage one's state of cell i
         q_i = q_c
-        x_i = x_c
-        x_right = x_d
         (f_mass_right, f_mom_right, f_mom_next, h_c, q_c, u_c, s_h_c, s_u_c, x_c, before_c, h_d,
          q_d, u_d, dh_cd, du_cd, x_d, before_d) = slide_window(
             h_stage, q_stage, m, i, n, h_dry, beta, theta, c, left, members, t_end, 2, h_c, q_c,
@@ -210,8 +207,7 @@ def serial_stage_two(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
                                       h_old, h_new, q_new, h_dry, beta)
         if c.track_refailure != 0:
             record_refailure_cell(members, c, m, i, h_new, q_new, h_dry)
-        record_motion_start(members, m, i, h_old, q_old, q_new, t, t_end, x_left, x_right)
-        x_left = x_i
+        record_motion_start(members, c, m, i, n, h_old, q_old, q_new, t, t_end)
         h[m, i] = h_new
         q[m, i] = q_new
         f_mass_left = f_mass_right

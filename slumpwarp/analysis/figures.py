@@ -33,7 +33,6 @@ from __future__ import annotations
 import functools
 import json
 import logging
-import math
 import textwrap
 from pathlib import Path
 
@@ -45,6 +44,7 @@ from matplotlib.lines import Line2D
 from matplotlib.transforms import Bbox
 from matplotlib.ticker import MaxNLocator
 
+from ..core.contract import json_safe
 from .profiles import DepositProfiles
 from ..theory.constants import PAPER_H_INF_COEFFICIENT
 from .reference import (FullModelCurve, RescaledSolution, h_inf_asymptote, runout_mass_conservation,
@@ -119,24 +119,10 @@ def save_figure(fig: Figure, path_stem: str | Path, formats=FORMATS) -> list[Pat
     data = getattr(fig, "sidecar", None)
     if data is not None:
         side = stem.with_name(f"{stem.name}.json")
-        side.write_text(json.dumps(_jsonable(data), indent=1) + "\n")
+        side.write_text(json.dumps(json_safe(data), indent=1) + "\n")
         log.info("wrote %s", side)
     log.info("wrote %s", ", ".join(str(p) for p in paths))
     return paths
-
-
-def _jsonable(v):
-    if isinstance(v, dict):
-        return {str(k): _jsonable(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple, np.ndarray)):
-        return [_jsonable(x) for x in v]
-    if isinstance(v, (bool, np.bool_)):
-        return bool(v)
-    if isinstance(v, (int, np.integer)):
-        return int(v)
-    if isinstance(v, (float, np.floating)):
-        return float(v) if math.isfinite(v) else None
-    return v
 
 
 def _colour(case: GroupStatistics) -> str:

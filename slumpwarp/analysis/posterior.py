@@ -33,7 +33,8 @@ from matplotlib.lines import Line2D
 from ..core.contract import POSTERIOR_KIND
 from ..core.parameters import earth_pressure_coefficient, eps_cubed
 from ..ensemble.distributions import weighted_quantile
-from .figures import _figure, _jsonable, save_figure, styled
+from ..core.contract import json_safe
+from .figures import _figure, save_figure, styled
 
 KIND = POSTERIOR_KIND  # core/contract.py
 QUANTILES = (0.05, 0.5, 0.95)
@@ -144,7 +145,7 @@ def _finite_pair(x, y, w):
 
 def summary_json(s: dict) -> str:
     """:func:`posterior_summary` as one JSON object (non-finite numbers as null)."""
-    return json.dumps(_jsonable(s))
+    return json.dumps(json_safe(s))
 
 
 def format_posterior_summary(s: dict) -> str:

@@ -26,6 +26,7 @@ import math
 
 import numpy as np
 
+from ..core.contract import json_safe
 from .sampler import Posterior
 
 ESTIMATOR = ("importance sampling of the last PMC round: Z = (1/N) sum L prior / proposal (Gaussian "
@@ -128,20 +129,6 @@ def compare_models(posts: list[Posterior], labels: dict | None = None) -> dict:
                     for b in posts} for a in posts}
     finite = [i for i, z in enumerate(log_z) if np.isfinite(z)]
     selected = posts[max(finite, key=lambda i: log_z[i])].model if finite else None
-    return _clean({"estimator": ESTIMATOR, "prior_odds": "equal", "selected": selected, "models": rows,
-                   "log_bayes_factor": bf, "predictive_quantiles": list(PREDICTIVE_QUANTILES)})
-
-
-def _clean(x):
-    """Non-finite floats as None (zarr attrs and strict JSON), NumPy scalars as Python."""
-    if isinstance(x, dict):
-        return {k: _clean(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_clean(v) for v in x]
-    if isinstance(x, (bool, np.bool_)):
-        return bool(x)
-    if isinstance(x, (int, np.integer)):
-        return int(x)
-    if isinstance(x, (float, np.floating)):
-        return float(x) if np.isfinite(x) else None
-    return x
+    return json_safe({"estimator": ESTIMATOR, "prior_odds": "equal", "selected": selected,
+                      "models": rows, "log_bayes_factor": bf,
+                      "predictive_quantiles": list(PREDICTIVE_QUANTILES)})

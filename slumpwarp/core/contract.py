@@ -1,6 +1,7 @@
 """The data contract (docs/data.md) in one table: the quantities a store, the API dataset,
 ``slumpwarp solve --json``, ``slumpwarp summarize`` and the figures name, their units, their SI
-variants and the two kinds of store. Everything here is plain data and one function, so every
+variants and the two kinds of store. Everything here is plain data and two functions (the
+quantities' unit attrs, and the JSON form of what stores and sidecars hold), so every
 layer may import it (it lives in the core, which imports nothing above itself).
 
 Units: every ``units`` attribute parses in pint and CF (udunits). A quantity in the paper's
@@ -9,6 +10,8 @@ SI), ``si_units`` and ``dimensionless_units`` (the paper's spelling), made by `u
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -124,3 +127,20 @@ SI_NAMES = {"h_inf": "h_inf_m", "runout": "runout_m", "runout_mass99": "runout_m
 SOLVE_SI_FIELDS = {name: (SI_NAMES[name], kind) for name, kind in RESULT_KINDS.items() if kind}
 #: ``summarize`` reports these in SI, under their SI names
 SUMMARY_SI_NAMES = {name: SI_NAMES[name] for name in ("h_inf", "runout", "t_stop", "runout_extension")}
+
+
+def json_safe(value):
+    """``value`` as plain JSON data: dicts (str keys), lists (from lists, tuples and arrays),
+    bool, int and float from their NumPy kinds, and every non-finite float (NaN: not measured)
+    as None, which JSON writes as null (NaN and Infinity are not JSON, nor zarr attrs)."""
+    if isinstance(value, dict):
+        return {str(k): json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return [json_safe(v) for v in value]
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        return float(value) if math.isfinite(value) else None
+    return value

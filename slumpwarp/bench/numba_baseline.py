@@ -18,6 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..core.parameters import DEFAULT_LIMITER_THETA
+from .numpy_baseline import MOVING_BEFORE_START, NOT_MOVING  # kernels.codes' values
 
 
 def available() -> bool:
@@ -29,8 +30,6 @@ def available() -> bool:
 
 
 _COMPILED = {}
-NOT_MOVING = 1.0e30  # numpy_baseline's (kernels.codes')
-MOVING_BEFORE_START = -1.0e30
 
 
 def _build():
@@ -166,7 +165,7 @@ def _build():
     def stage(h, q, h_src, q_src, out_h, out_q, drive, first, G, F, dt, ratio, h_dry, theta,
               consts, crossing, depth_before, moving_since, start_depth, t, t_end):
         """One Heun stage of one member, fluxes from (h_src, q_src); ``crossing``: the cells'
-        crossing times at the step's start (numpy_baseline.crossing_times)."""
+        crossing times at the step's start (numpy_baseline.disturbances)."""
         half, zero, one, two = consts
         n = h.shape[0]
         h_a, q_a = cell(h_src, q_src, -2, n, h_dry, zero, one, two)

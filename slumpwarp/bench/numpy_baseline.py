@@ -91,13 +91,17 @@ def initial_motion(h, q, xp=np):
     return xp.where(q != 0, MOVING_BEFORE_START, NOT_MOVING), h.astype(xp.float64)
 
 
-def disturbances(h, q, moving_since, start_depth, dx, h_dry, xp=np):
-    """causality.disturbance of every cell from the step's start state: (when its motion has
-    crossed it at its fastest wave speed, never for a resting cell; its depth before it moved,
-    the depth of a resting cell)."""
-    speed = (xp.abs(_velocity(h, q, h_dry, xp)) + xp.sqrt(xp.maximum(h, 0))).astype(xp.float64)
+def cell_speeds(h, q, h_dry, xp=np):
+    """Every cell's largest wave speed |u| + sqrt(h) (physics.wave_speed), in h's dtype."""
+    return xp.abs(_velocity(h, q, h_dry, xp)) + xp.sqrt(xp.maximum(h, 0))
+
+
+def disturbances(h, q, speed, moving_since, start_depth, dx, xp=np):
+    """causality.disturbance of every cell from the step's start state (``speed``: its
+    cell_speeds): (when its motion has crossed it at its fastest wave speed, never for a
+    resting cell; its depth before it moved, the depth of a resting cell)."""
     with np.errstate(divide="ignore"):
-        crossing = xp.where(q != 0, moving_since + dx / speed, NOT_MOVING)
+        crossing = xp.where(q != 0, moving_since + dx / speed.astype(xp.float64), NOT_MOVING)
     return crossing, xp.where(q != 0, start_depth.astype(h.dtype), h)
 
 
@@ -177,10 +181,10 @@ def heun_step(h, q, motion, t, G, F, dx, cfl, h_dry, theta=DEFAULT_LIMITER_THETA
     moving_since, start_depth = motion
     dtype = h.dtype.type
     half = dtype(0.5)
-    speed = (xp.abs(_velocity(h, q, h_dry, xp)) + xp.sqrt(xp.maximum(h, 0))).max(axis=1).astype(xp.float64)
-    dt64 = cfl * dx / speed
+    speed = cell_speeds(h, q, h_dry, xp)
+    dt64 = cfl * dx / speed.max(axis=1).astype(xp.float64)
     t_end = t + dt64
-    crossing, depth_before = disturbances(h, q, moving_since, start_depth, dx, h_dry, xp)
+    crossing, depth_before = disturbances(h, q, speed, moving_since, start_depth, dx, xp)
     crossed = crossing <= t_end[:, None]
     dt = dt64.astype(h.dtype)[:, None]
     ratio = dt / dtype(dx)

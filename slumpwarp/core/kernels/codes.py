@@ -1,8 +1,9 @@
 """Integer codes shared by the kernels and the host, as Warp constants.
 
-Status, reason, friction-law and boundary codes are derived from the Python side (``status.Status``,
-``status.Reason``, ``rheology.FRICTION_LAW_CODES``, ``boundaries.BOUNDARY_CODES``), so the two cannot drift apart
-(tests/test_kernel_codes.py pins the values). The rest are the kernels' own."""
+Status, reason, friction-law and boundary codes are derived from the Python side
+(``status.Status``, ``status.Reason``, ``rheology.FRICTION_LAW_CODES``,
+``boundaries.BOUNDARY_CODES``), so the two cannot drift apart (tests/test_kernel_codes.py pins
+the values). The rest are the kernels' own."""
 
 from __future__ import annotations
 

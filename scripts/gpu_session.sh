@@ -1,9 +1,11 @@
 #!/usr/bin/env bash
 # Every GPU check and timing in one go (device tool: run after the wheels are installed).
 #   bash scripts/gpu_session.sh OUTDIR        (SHORT=1: without gpu_check and ncu, for a short lease;
-#                                              SHORT=2: the CUDA tests and gpu_agreement.py only)
+#                                              SHORT=2: the CUDA tests, gpu_agreement.py and
+#                                              calibration_devices.py only)
 # Writes OUTDIR/gpu_session.tar.gz (the card, the CUDA tests, CPU/CUDA agreement (gpu_check's
-# lock and scripts/gpu_agreement.py's features, every shape), the benchmark
+# lock and scripts/gpu_agreement.py's features, every shape), the same calibration on both
+# devices (scripts/calibration_devices.py), the benchmark
 # JSON with the JAX baseline, the Fig. 4 run end to end through the CLI, an Nsight Compute
 # profile of the fused stage kernels) and prints a digest.
 set -uo pipefail
@@ -17,6 +19,7 @@ nvidia-smi --query-gpu=name,memory.total,clocks.max.memory,clocks.max.sm --forma
 python3 -c "import jax; print(jax.__version__, jax.devices())" > "$w/jax.txt" 2>&1
 step pytest_cuda 150 python3 -m pytest -q -x tests -k cuda -p no:cacheprovider
 step agreement 150 python3 scripts/gpu_agreement.py --out "$w"
+step calibration_devices 150 python3 scripts/calibration_devices.py --members 200 --rounds 2
 [[ -n "${SHORT:-}" ]] || step gpu_check 150 python3 scripts/gpu_check.py --out "$w"
 if [[ "${SHORT:-}" != 2 ]]; then  # SHORT=2: the CUDA tests and the agreement only
 step bench_steps 150 python3 -m slumpwarp.cli bench --device cuda --workload steps --json ${BENCH_ARGS:-}
@@ -33,4 +36,5 @@ tar -czf "$out/gpu_session.tar.gz" -C "$w" .
 cat "$w/card.txt" "$w/jax.txt" "$w/steps.txt"; tail -3 "$w/pytest_cuda.out"
 grep "^|" "$w/agreement.out" | grep -v "yes/yes/yes | 0.0e+00 | 0.0e+00 | 0.0e+00" | head -40
 grep -h '"name"\|member_cell_updates_per_s"\|speedup\|jax' "$w/bench_steps.out" | head -60
+cat "$w/calibration_devices.out"; tail -3 "$w/calibration_devices.err"
 tail -5 "$w/fig4_cli.err"; grep -i "throughput\|dram\|occupancy\|duration" "$w/ncu.out" | head -30

@@ -12,7 +12,9 @@ set -uo pipefail
 out=${1:-$OUT}
 w=$(mktemp -d)
 export PYTHONUNBUFFERED=1 WARP_CACHE_PATH=/tmp/warpcache XLA_PYTHON_CLIENT_PREALLOCATE=false
+# ONLY="a b": run only the steps named (e.g. ONLY="bench_steps fig4_cli" for a second lease)
 step() { local name=$1 limit=$2; shift 2; local t0=$(date +%s.%N)
+  [[ -z "${ONLY:-}" || " $ONLY " == *" $name "* ]] || return 0
   timeout "$limit" "$@" > "$w/$name.out" 2> "$w/$name.err"; local rc=$?
   echo "$name rc=$rc wall_s=$(python3 -c "import time; print(round(time.time() - $t0, 1))")" | tee -a "$w/steps.txt"; }
 nvidia-smi --query-gpu=name,memory.total,clocks.max.memory,clocks.max.sm --format=csv > "$w/card.txt" 2>&1
@@ -20,6 +22,7 @@ python3 -c "import jax; print(jax.__version__, jax.devices())" > "$w/jax.txt" 2>
 step pytest_cuda 150 python3 -m pytest -q -x tests -k cuda -p no:cacheprovider
 step agreement 150 python3 scripts/gpu_agreement.py --out "$w"
 step calibration_devices 150 python3 scripts/calibration_devices.py --members 200 --rounds 2
+step rough_bed 120 python3 scripts/gpu_rough_bed.py --device cuda
 [[ -n "${SHORT:-}" ]] || step gpu_check 150 python3 scripts/gpu_check.py --out "$w"
 if [[ "${SHORT:-}" != 2 ]]; then  # SHORT=2: the CUDA tests and the agreement only
 step bench_steps 150 python3 -m slumpwarp.cli bench --device cuda --workload steps --json ${BENCH_ARGS:-}
@@ -37,4 +40,5 @@ cat "$w/card.txt" "$w/jax.txt" "$w/steps.txt"; tail -3 "$w/pytest_cuda.out"
 grep "^|" "$w/agreement.out" | grep -v "yes/yes/yes | 0.0e+00 | 0.0e+00 | 0.0e+00" | head -40
 grep -h '"name"\|member_cell_updates_per_s"\|speedup\|jax' "$w/bench_steps.out" | head -60
 cat "$w/calibration_devices.out"; tail -3 "$w/calibration_devices.err"
+grep "max_rel\|field_" "$w/rough_bed.out"; tail -3 "$w/rough_bed.err"
 tail -5 "$w/fig4_cli.err"; grep -i "throughput\|dram\|occupancy\|duration" "$w/ncu.out" | head -30

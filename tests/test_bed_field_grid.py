@@ -4,6 +4,7 @@ smallest_scale, and each solver cell holds the function's average over the cell.
 
 import numpy as np
 import pytest
+import warp as wp
 
 from slumpwarp.core.friction_fields import (friction_increment_field, reference_cells, reference_field,
                                             unit_field)
@@ -175,3 +176,18 @@ def test_spec_default_is_grain_diameters_and_the_key_is_validated():
             parse_spec(SPEC.replace("length = 0.02 }", f"length = 0.02, smallest_scale = {value} }}"))
     with pytest.raises(ParameterError, match=r"bed\.smallest_scale = 0.00175 m exceeds the sampled"):
         _solve_inputs(SPEC.replace("length = 0.02", "length = 0.001"))
+
+
+@pytest.mark.skipif(wp.get_cuda_device_count() == 0, reason="needs CUDA")
+@pytest.mark.parametrize("covariance", ["exponential", "gaussian"])
+def test_the_bed_field_on_cuda_is_the_cpus_bit_for_bit(covariance):
+    """wp.randn is float32 and its log/cos differ between devices by a float32 ulp; a field
+    drawn on the card moved rough-bed deposits by 0.49% (h_inf). The field is drawn on the CPU
+    and copied, so a member's bed is the same function on every device."""
+    bed = _bed(covariance)
+    cells = np.arange(6) * 40 + 200
+    for field in (unit_field, friction_increment_field):
+        on_cpu = field(bed, cells, 0.025, "cpu").numpy()
+        on_cuda = field(bed, cells, 0.025, "cuda:0")
+        assert on_cuda.device.is_cuda
+        assert np.array_equal(on_cuda.numpy(), on_cpu)

@@ -1,4 +1,5 @@
-"""Stochastic bed-friction fields drawn on the device (Warp), one per member.
+"""Stochastic bed-friction fields, one per member, drawn by Warp kernels on the CPU and copied to
+the solver's device.
 
     xi = unit_field(bed, n_cells, dx, device="cpu")               # (member, cell) cell averages of xi
     increment = friction_increment_field(bed, n_cells, dx, device)  # wp.array2d for the solver
@@ -29,7 +30,12 @@ Random numbers: member k's white noise eta(j) (j = reference index, negative j f
 convolution's left margin) is ``wp.randn(wp.rand_init(s_k, j))`` with the member seed
 ``s_k = wp.randi(wp.rand_init(seed, member_index[k]))``: a member's field depends only
 on (seed, its global member index, length, smallest_scale), never on the batch it is
-solved in nor on the grid.
+solved in nor on the grid, nor on the device: ``unit_field`` and
+``friction_increment_field`` always run these kernels on the CPU and copy the result to
+the device asked for. (``wp.randn`` is float32, and its logarithm and cosine differ between
+the CPU and CUDA by a float32 unit in the last place: fields drawn on a card differed from
+the CPU's by up to 4e-9, which moved rough-bed deposits by up to 0.49% in h_inf against
+1e-15 elsewhere; scripts/gpu_rough_bed.py, docs/performance.md.)
 """
 
 from __future__ import annotations
@@ -209,20 +215,25 @@ def unit_field(bed: BedFriction, n_cells, dx: float, device: str = "cpu") -> wp.
     beyond a member's cells). ``n_cells``: cells per member, shape (member,); cell i is
     [i dx, (i + 1) dx) in lock lengths."""
     n_ref = reference_cells(bed, n_cells, dx)
-    return _average(bed, reference_field(bed, n_ref, device), n_ref, n_cells, dx, device)
+    return _to_device(_average(bed, reference_field(bed, n_ref), n_ref, n_cells, dx, "cpu"), device)
 
 
 def friction_increment_field(bed: BedFriction, n_cells, dx: float, device: str = "cpu") -> wp.array:
     """Cell averages of S (tan delta(x) - tan delta_mean) per (member, cell), float64, for
     Members.friction_field (exactly 0 for members with std = 0)."""
     n_ref = reference_cells(bed, n_cells, dx)
-    xi = reference_field(bed, n_ref, device)
-    inc = wp.zeros(xi.shape, dtype=wp.float64, device=device)
-    arr = lambda a: wp.array(np.ascontiguousarray(a, dtype=np.float64), dtype=wp.float64, device=device)  # noqa: E731
+    xi = reference_field(bed, n_ref)
+    inc = wp.zeros(xi.shape, dtype=wp.float64, device="cpu")
+    arr = lambda a: wp.array(np.ascontiguousarray(a, dtype=np.float64), dtype=wp.float64, device="cpu")  # noqa: E731
     wp.launch(friction_increment_kernel, dim=xi.shape,
               inputs=[xi, arr(np.radians(bed.std_deg)), arr(np.radians(bed.delta_mean_deg)), arr(bed.scale),
-                      wp.array(n_ref, dtype=wp.int32, device=device), inc], device=device)
-    return _average(bed, inc, n_ref, n_cells, dx, device)
+                      wp.array(n_ref, dtype=wp.int32, device="cpu"), inc], device="cpu")
+    return _to_device(_average(bed, inc, n_ref, n_cells, dx, "cpu"), device)
+
+
+def _to_device(field: wp.array, device: str) -> wp.array:
+    """The CPU's field on ``device`` (the same bits: module docstring)."""
+    return field if str(device) == "cpu" else wp.array(field.numpy(), dtype=wp.float64, device=device)
 
 
 def slip_event_table(bed: BedFriction, domain_length) -> np.ndarray:

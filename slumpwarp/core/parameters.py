@@ -232,7 +232,8 @@ class Numerics:
     velocity_blowup: float = 1e6
     geometry: Geometry = "planar"  # "axisymmetric": radial slump over a horizontal plane (2.21)
     # Generalized minmod limiter parameter (physics.limited_slope): 1 is minmod; 1.3 halves
-    # minmod's error at the rarefaction's kink (docs/numerics.md); h >= 0 needs it <= 2.
+    # minmod's error at the rarefaction's kink (docs/numerics.md); allowed: [1, 2) (h >= 0
+    # needs theta <= 2; 2 itself, monotonized central, is left out: physics.limited_slope).
     limiter_theta: float = DEFAULT_LIMITER_THETA
     # Causality at resting/moving faces (kernels/causality.py): a resting cell feels a moving
     # neighbour's face as before it moved until that motion has crossed the neighbour. False:

@@ -26,7 +26,8 @@ def limited_slope(a: Any, b: Any, theta: Any):
 
     theta = 1 is minmod (bitwise: the result is a or b); 1 < theta < 2 is less diffusive
     at smooth extrema-free slopes and still keeps the face values between the neighbours'
-    (so h >= 0); theta = 2 is the monotonized-central limiter."""
+    (so h >= 0). theta = 2 would be the monotonized-central limiter, whose face value can
+    reach a neighbour's depth exactly (0 beside a dry cell): Numerics allows [1, 2)."""
     zero = type(a)(0.0)
     if a * b <= zero:
         return zero

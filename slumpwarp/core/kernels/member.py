@@ -202,6 +202,26 @@ def resting_prefix(q: wp.array2d(dtype=Any), m: int, n_active: int, left: int,
 
 
 @wp.func(inline=True)
+def record_cell(members: Members, c: StepConstants, m: int, i: int, h_old: Any, h_new: Any,
+                q_new: Any, t_end: wp.float64, h_dry: Any, beta: Any,
+                depth_tolerance: wp.float64, runout_threshold: Any, speed_max: wp.float64,
+                q_abs_max: wp.float64, h_min: wp.float64, wet_last: int, depth_changed: int,
+                h_rest_max: Any, moving_end: int, front_next: int):
+    """Cell i's update h_old -> (h_new, q_new) in the step's records: the wall cell's change,
+    the reductions in the thread's registers (reduce_cell) and the refailure bookkeeping
+    (refailure_cell); returns the reductions."""
+    if i == 0:
+        members.wall_changed[m] = wall_cell_changed(h_old, h_new, q_new)
+    (speed_max, q_abs_max, h_min, wet_last, depth_changed,
+     h_rest_max) = reduce_cell(speed_max, q_abs_max, h_min, wet_last, depth_changed, h_rest_max,
+                               i, h_old, h_new, q_new, h_dry, beta, depth_tolerance)
+    if c.track_refailure != 0:
+        moving_end, front_next = refailure_cell(members, c, m, i, h_new, q_new, h_dry,
+                                                runout_threshold, t_end, moving_end, front_next)
+    return speed_max, q_abs_max, h_min, wet_last, depth_changed, h_rest_max, moving_end, front_next
+
+
+@wp.func(inline=True)
 def serial_resting_prefix(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
                           h_stage: wp.array2d(dtype=Any), q_stage: wp.array2d(dtype=Any),
                           members: Members, c: StepConstants, m: int, n: int, n_active: int,
@@ -257,15 +277,10 @@ def serial_resting_prefix(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
                                                            h_dry, uniform_friction,
                                                            friction_member),
                                         h_dry, source)
-        if i == 0:
-            members.wall_changed[m] = wall_cell_changed(h_i, h_new, q_new)
-        (speed_max, q_abs_max, h_min, wet_last, depth_changed,
-         h_rest_max) = reduce_cell(speed_max, q_abs_max, h_min, wet_last, depth_changed, h_rest_max,
-                                   i, h_i, h_new, q_new, h_dry, beta, depth_tolerance)
-        if c.track_refailure != 0:
-            moving_end, front_next = refailure_cell(members, c, m, i, h_new, q_new, h_dry,
-                                                    runout_threshold, t_end, moving_end,
-                                                    front_next)
+        (speed_max, q_abs_max, h_min, wet_last, depth_changed, h_rest_max, moving_end,
+         front_next) = record_cell(members, c, m, i, h_i, h_new, q_new, t_end, h_dry, beta,
+                                   depth_tolerance, runout_threshold, speed_max, q_abs_max, h_min,
+                                   wet_last, depth_changed, h_rest_max, moving_end, front_next)
         crossing_here, unused = disturbance(members, c, m, i, n, h_i, q_i, dx64, h_dry, beta, 1)
         record_motion_start_in_sweep(members, c, m, i, n, h, q, h_i, q_i, q_new, t, t_end,
                                      crossing_prev, dx64, h_dry, beta, MOVING_BEFORE_START)
@@ -343,17 +358,12 @@ def finish_cell(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), members: Mem
                 wet_last: int, depth_changed: int, h_rest_max: Any, moving_end: int,
                 front_next: int):
     """Cell i's update (h_old, q_old) -> (h_new, q_new) at the end of a step, in a sweep of
-    increasing i: recorded (the wall cell's change, the reductions in the thread's registers,
-    refailure and motion-start records) and written. ``crossing_prev``: cell i - 1's crossing
+    increasing i: recorded (record_cell, and the motion-start record) and written. ``crossing_prev``: cell i - 1's crossing
     time at the step's start; returns the reductions and cell i's, for the next cell."""
-    if i == 0:
-        members.wall_changed[m] = wall_cell_changed(h_old, h_new, q_new)
-    (speed_max, q_abs_max, h_min, wet_last, depth_changed,
-     h_rest_max) = reduce_cell(speed_max, q_abs_max, h_min, wet_last, depth_changed, h_rest_max,
-                               i, h_old, h_new, q_new, h_dry, beta, depth_tolerance)
-    if c.track_refailure != 0:
-        moving_end, front_next = refailure_cell(members, c, m, i, h_new, q_new, h_dry,
-                                                runout_threshold, t_end, moving_end, front_next)
+    (speed_max, q_abs_max, h_min, wet_last, depth_changed, h_rest_max, moving_end,
+     front_next) = record_cell(members, c, m, i, h_old, h_new, q_new, t_end, h_dry, beta,
+                               depth_tolerance, runout_threshold, speed_max, q_abs_max, h_min,
+                               wet_last, depth_changed, h_rest_max, moving_end, front_next)
     # this cell's crossing time at the step's start, for the next cell's
     # record_motion_start_in_sweep, taken before it is updated: needed only if the next cell
     # rests at the start (only such a cell can be set moving)

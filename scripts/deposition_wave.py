@@ -3,6 +3,8 @@ against the exact travelling wave of slumpwarp/theory/deposition_wave.py.
 
     python scripts/deposition_wave.py            (prints the markdown table of docs/refailure.md)
     python scripts/deposition_wave.py --viscous  (kappa = 1e-3 with nu > 0: the second table)
+    python scripts/deposition_wave.py --pulled   (the viscous wave's speed against the pulled
+                                                  front's, theory.pulled_front_speed)
 
 A steady uniform flow (h_*, u_*) on the hysteresis law's minimum-friction point (Fr = beta_*)
 fills the chute and enters it through an inflow at x = 0 until t_off = 1; then x = 0 is a wall,
@@ -26,7 +28,8 @@ from slumpwarp.core.materials import get_material
 from slumpwarp.core.parameters import earth_pressure_coefficient
 from slumpwarp.core.rheology import ClosureParameters, Rheology
 from slumpwarp.core.solver import solve
-from slumpwarp.theory.deposition_wave import DepositionWave, HysteresisLaw, deposition_wave
+from slumpwarp.theory.deposition_wave import (DepositionWave, HysteresisLaw, deposition_wave,
+                                              pulled_front_speed)
 
 GRIDS = (10, 20, 40, 80, 160, 320)
 T_OFF = 1.0  # the inflow shuts off
@@ -141,6 +144,64 @@ def viscous_table_lines(nus=(0.0,) + VISCOUS_NU, grids=VISCOUS_GRIDS) -> list[st
     return lines
 
 
+PULLED_WINDOWS = ((5.0, 10.0), (10.0, 20.0), (20.0, 40.0))  # time since the shut-off
+PULLED_CHUTE = 45.0  # lock lengths: the viscous wave runs about 39 of them in 40 time units
+
+
+def front_track(case: Case, cells_per_lock: int, viscosity: float, duration: float = 40.0,
+                chute: float = PULLED_CHUTE):
+    """(times since the shut-off, positions x_m where h crosses (h_d + h_*)/2) of the wave
+    behind the shut-off flow, snapshots every 0.25 time units from t_off + 2."""
+    law = case.law()
+    wave = deposition_wave(law)
+    times = T_OFF + np.arange(2.0, duration + 1e-9, 0.25)
+    members = MemberParameters(law.gravity_term, law.friction_term, chute, T_OFF + duration)
+    inflow = Boundaries(left="inflow", inflow_depth=wave.flow_depth, inflow_velocity=wave.flow_velocity,
+                        inflow_until=T_OFF)
+    r = solve(members, Numerics(cells_per_lock=cells_per_lock, boundaries=inflow), device="cpu",
+              rheology=Rheology(law="hysteresis"), closure=law.closure().with_viscosity(viscosity),
+              initial=UniformLayer(depth=wave.flow_depth, velocity=wave.flow_velocity),
+              snapshot_times=times)
+    x = (np.arange(r.snapshots.h.shape[2]) + 0.5) / cells_per_lock
+    middle = 0.5 * (wave.deposit_depth + wave.flow_depth)
+    return times - T_OFF, np.array([_crossing(x, hk, middle) for hk in r.snapshots.h[0]])
+
+
+def window_speeds(elapsed: np.ndarray, position: np.ndarray, windows=PULLED_WINDOWS) -> list[float]:
+    """The slope of a least-squares line through the front's positions in each window."""
+    out = []
+    for t0, t1 in windows:
+        inside = (elapsed >= t0) & (elapsed <= t1)
+        out.append(float(np.polyfit(elapsed[inside], position[inside], 1)[0]))
+    return out
+
+
+PULLED_ROWS = ((2, "gray_edwards", (40, 80)), (2, 0.01, (40, 80, 160)), (2, 0.003, (80, 160)),
+               (0, 0.01, (80,)))  # (case index, nu, grids)
+
+
+def pulled_front_lines(rows=PULLED_ROWS) -> list[str]:
+    """The viscous wave as a pulled front: per case, nu and grid, the speed measured over
+    each window of PULLED_WINDOWS against theory.pulled_front_speed's window speed (v* with
+    Bramson's -3 / (2 lambda* t) approach) and v*, as excesses over the inviscid c."""
+    heads = " | ".join(f"t = {a:g}…{b:g}: measured (predicted)" for a, b in PULLED_WINDOWS)
+    lines = [f"| case | ν | cells/lock | {heads} | v* | λ* |",
+             "|---|---|---|" + "---|" * len(PULLED_WINDOWS) + "---|---|"]
+    for index, nu, grids in rows:
+        case = CASES[index]
+        value = gray_edwards_nu(case) if nu == "gray_edwards" else float(nu)
+        label = f"{value:.4f} (Gray & Edwards)" if nu == "gray_edwards" else f"{value:g}"
+        c0 = deposition_wave(case.law()).speed
+        front = pulled_front_speed(case.law(), value)
+        predicted = [front.window_speed(a, b) / c0 - 1.0 for a, b in PULLED_WINDOWS]
+        for n in grids:
+            measured = [v / c0 - 1.0 for v in window_speeds(*front_track(case, n, value))]
+            cells = " | ".join(f"{m:+.2%} ({p:+.2%})" for m, p in zip(measured, predicted))
+            lines.append(f"| {case.name} | {label} | {n} | {cells} | {front.speed / c0 - 1.0:+.2%} |"
+                         f" {front.decay:.2f} |")
+    return lines
+
+
 def _crossing(x: np.ndarray, h: np.ndarray, level: float) -> float:
     """Where the depth last rises through ``level`` (linear between cell centres)."""
     below = np.flatnonzero(h < level)
@@ -174,4 +235,7 @@ def table_lines() -> list[str]:
 
 if __name__ == "__main__":
     import sys
-    print("\n".join(viscous_table_lines() if "--viscous" in sys.argv else table_lines()))
+    if "--pulled" in sys.argv:
+        print("\n".join(pulled_front_lines()))
+    else:
+        print("\n".join(viscous_table_lines() if "--viscous" in sys.argv else table_lines()))

@@ -9,7 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from slumpwarp.theory.deposition_wave import deposition_wave
+from slumpwarp.core.parameters import ParameterError
+from slumpwarp.theory.deposition_wave import deposition_wave, pulled_front_speed
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
 import deposition_wave as script  # noqa: E402  (scripts/deposition_wave.py)
@@ -102,3 +103,51 @@ def test_viscosity_cures_the_stick_slip_of_kappa_1e_3():
         assert abs(deposit[2] - deposit[1]) < abs(deposit[1] - deposit[0]) / 1.5, (nu, deposit)
         excess[nu] = rows[-1]["speed_error"]
     assert 0.12 < excess[nu_ge] < 0.19 and 0.05 < excess[0.01] < 0.09, excess
+
+
+def test_the_pulled_fronts_speed_tends_to_the_characteristic_and_grows_as_nu_to_the_half():
+    """theory.pulled_front_speed: v(lambda) = u_* + S(lambda) / lambda is minimised at v*;
+    as nu -> 0, v* -> u_* + h_*^(1/2) (the inviscid (W2)) with v* - c ~ nu^(1/2), and its
+    decay lambda* ~ nu^(-1/2); at v*, the moving frame's growth rate is 0 and stationary in
+    lambda (checked on the relation itself)."""
+    law = script.CASES[2].law()
+    wave = deposition_wave(law)
+    with pytest.raises(ParameterError, match="viscosity = 0"):
+        pulled_front_speed(law, 0.0)
+    nus = np.array([1e-6, 1e-5, 1e-4])
+    fronts = [pulled_front_speed(law, nu) for nu in nus]
+    excess = np.array([f.speed - wave.speed for f in fronts])
+    assert np.all(excess > 0)
+    slopes = np.diff(np.log(excess)) / np.diff(np.log(nus))
+    np.testing.assert_allclose(slopes, 0.5, atol=0.02)
+    decay_slopes = np.diff(np.log([f.decay for f in fronts])) / np.diff(np.log(nus))
+    np.testing.assert_allclose(decay_slopes, -0.5, atol=0.02)
+    front = pulled_front_speed(law, 0.01)
+    h, u = wave.flow_depth, wave.flow_velocity
+
+    def growth_in_frame(lam, v):  # sigma(lambda) - lambda v of the quadratic, k = i lambda
+        a = front.friction_u - 0.01 * np.sqrt(h) * lam ** 2
+        return lam * u + (-a + np.sqrt(a * a + 4 * h * lam ** 2 - 4 * h * front.friction_h * lam)) / 2 - lam * v
+
+    lam = front.decay
+    assert abs(growth_in_frame(lam, front.speed)) < 1e-9
+    assert growth_in_frame(lam * 1.05, front.speed) > 0 and growth_in_frame(lam / 1.05, front.speed) > 0
+    # one-sided: a deceleration feels the intermediate branch, whose friction rises as u falls
+    assert front.friction_u < 0 < law.dynamic(h, law.transition_froude + 1e-3) - law.dynamic(h, law.transition_froude)
+
+
+def test_the_viscous_wave_runs_at_the_pulled_fronts_speed():
+    """The solver's viscous deposition wave (kappa = 1e-3, nu = 0.01, 40 cells/lock) speeds up
+    as a pulled front does: its speed over successive windows rises towards v* and stays
+    below it, within 2.5% of c of theory's window speeds (v* with Bramson's -3/(2 lambda* t);
+    measured +4.7 / +6.6 / +7.4 % against +6.6 / +7.9 / +8.5 %, the gap shrinking with time
+    and grid: docs/refailure.md), far above the inviscid characteristic."""
+    case = script.CASES[2]
+    c0 = deposition_wave(case.law()).speed
+    front = pulled_front_speed(case.law(), 0.01)
+    measured = np.array(script.window_speeds(*script.front_track(case, 40, 0.01))) / c0 - 1
+    predicted = np.array([front.window_speed(a, b) for a, b in script.PULLED_WINDOWS]) / c0 - 1
+    assert np.all(np.diff(measured) > 0) and np.all(measured < front.speed / c0 - 1), measured
+    assert np.all(np.abs(measured - predicted) < 0.025), (measured, predicted)
+    assert np.all(np.diff(np.abs(measured - predicted)) < 0), (measured, predicted)
+    assert measured[0] > 0.04

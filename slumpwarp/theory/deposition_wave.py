@@ -99,6 +99,14 @@ class HysteresisLaw:
         return (self.friction_term + self.static_increment
                 + self.friction_increment / (1.0 + h / self.stop_length))
 
+    def intermediate(self, h, u):
+        """The intermediate branch F_s + (Fr / beta_*)^kappa (F_d(h, beta_*) - F_s) as a smooth
+        function of (h, u) on Fr > 0, also where another branch applies (for its derivatives
+        at Fr = beta_*: :func:`pulled_front_speed`)."""
+        ratio = (self.froude(h, u) / self.transition_froude) ** self.hysteresis_exponent
+        f_s = self.static(h)
+        return f_s + ratio * (self.dynamic(h, self.transition_froude) - f_s)
+
     def friction(self, h, u):
         """F(h, Fr): dynamic for Fr >= beta_*, intermediate for 0 < Fr < beta_*, static at rest (H5)."""
         h, fr = np.broadcast_arrays(np.asarray(h, dtype=float), self.froude(h, u))
@@ -197,4 +205,75 @@ def deposition_wave(law: HysteresisLaw) -> DepositionWave:
     return DepositionWave(law, h_star, u_star, h_star * np.sqrt(h_star) / speed, speed)
 
 
-__all__ = ["HysteresisLaw", "DepositionWave", "deposition_wave"]
+@dataclass(frozen=True)
+class PulledFront:
+    """The linear spreading speed of a deceleration into the steady flow ahead of the wave,
+    with the viscous term (:func:`pulled_front_speed`): ``speed`` v*, ``decay`` lambda* (the
+    leading edge's profile exp(-lambda* (x - v* t))), and the friction's one-sided derivatives
+    at the flow (F_u, F_h: the intermediate branch's, which a deceleration feels)."""
+
+    speed: float
+    decay: float
+    friction_u: float
+    friction_h: float
+
+    def window_speed(self, t_start: float, t_end: float) -> float:
+        """The slope of a least-squares line through the front's position over [t_start,
+        t_end] (times since the front started), for a pulled front's approach x(t) = v* t -
+        (3 / (2 lambda*)) ln t (Bramson's correction; the slope of ln t over uniformly spaced
+        times of the window, integrated exactly)."""
+        t = np.linspace(t_start, t_end, 2001)
+        return float(self.speed - 1.5 / self.decay * np.polyfit(t, np.log(t), 1)[0])
+
+
+def pulled_front_speed(law: HysteresisLaw, viscosity: float,
+                       depth_exponent: float = 1.5) -> PulledFront:
+    """The speed at which a deceleration spreads into the steady flow (h_*, u_*) at Fr = beta_*
+    with the viscous term (nu h^m u_x)_x (m = ``depth_exponent``, Gray & Edwards' 3/2), from
+    the linearised equations (theory/linear_stability.py's plug-flow relation, here for a
+    profile exp(-lambda (x - v t))): the flow sits at the minimum of the friction, where a
+    deceleration raises it (the intermediate branch: F_u < 0), so it is unstable to slowing
+    down and the deposition wave is a front pulled into an unstable state. For k = i lambda
+    the relation Omega^2 + i a Omega - h k^2 + i h F_h k = 0 (a = F_u + nu h^(m-1) k^2) has real
+    roots: a perturbation ~ exp(-lambda x + sigma t) grows at sigma = lambda u_* + S(lambda),
+
+        S = (-a + (a^2 + 4 h lambda^2 - 4 h F_h lambda)^(1/2)) / 2,   a = F_u - nu h^(m-1) lambda^2,
+
+    and moves at v(lambda) = sigma / lambda; the front's speed is the minimum over lambda,
+    v* = v(lambda*) (the marginal-stability criterion of pulled fronts, van Saarloos 2003).
+    Inviscid, v(lambda) falls to u_* + h_*^(1/2) as lambda -> infinity: (W2), the
+    characteristic. With nu > 0, v grows again like nu h^(m-1/2) lambda, so v* exceeds it, by
+    about nu^(1/2) for small nu. A pulled front approaches v* slowly, as -3 / (2 lambda* t)
+    (:meth:`PulledFront.window_speed`)."""
+    if viscosity <= 0:
+        raise ParameterError(f"viscosity = {viscosity:g}: the pulled front's speed needs nu > 0 "
+                             "(nu = 0: the characteristic u_* + h_*^(1/2), deposition_wave)")
+    wave = deposition_wave(law)
+    h, u = wave.flow_depth, wave.flow_velocity
+    step_u, step_h = 1e-6 * u, 1e-6 * h
+    f_u = float(law.intermediate(h, u + step_u) - law.intermediate(h, u - step_u)) / (2 * step_u)
+    f_h = float(law.intermediate(h + step_h, u) - law.intermediate(h - step_h, u)) / (2 * step_h)
+    if -f_u - np.sqrt(h) * f_h <= 0:
+        raise ParameterError("the flow ahead is stable to deceleration (-F_u - h^(1/2) F_h <= 0): "
+                             "no pulled front")
+
+    def v(lam):
+        a = f_u - viscosity * h ** (depth_exponent - 1.0) * lam ** 2
+        return u + (-a + np.sqrt(a * a + 4 * h * lam * lam - 4 * h * f_h * lam)) / (2 * lam)
+
+    # v(lambda) is convex near its minimum: a coarse logarithmic scan, then golden sections
+    lam = np.geomspace(1e-3, 1e6, 4001)
+    i = int(np.argmin(v(lam)))
+    lo, hi = lam[max(i - 1, 0)], lam[min(i + 1, lam.size - 1)]
+    golden = (np.sqrt(5.0) - 1.0) / 2.0
+    for _ in range(200):
+        a_, b_ = hi - golden * (hi - lo), lo + golden * (hi - lo)
+        if v(a_) < v(b_):
+            hi = b_
+        else:
+            lo = a_
+    lam_star = 0.5 * (lo + hi)
+    return PulledFront(float(v(lam_star)), float(lam_star), f_u, f_h)
+
+
+__all__ = ["HysteresisLaw", "DepositionWave", "deposition_wave", "PulledFront", "pulled_front_speed"]

@@ -61,25 +61,31 @@ def run(members: MemberParameters, numerics: Numerics, bed: BedFriction | None):
     return r, solver.q.numpy(), time.perf_counter() - t0
 
 
+#: the physical causes the bed offers a member at its time limit (limit_cause_indices)
+LIMIT_CAUSES = ("mean friction below the slope", "weak bed at the chute end", "NO physical cause found")
+
+
+def limit_cause_indices(r, members: MemberParameters, bed: BedFriction, cells: int) -> np.ndarray:
+    """Per member, the index in LIMIT_CAUSES of the physical cause the bed offers for its
+    reaching the time limit (-1: it did not reach it), shape (member,): its mean friction
+    below the slope, else a cell weaker than the slope at the chute end, else none."""
+    n_cells = np.rint(members.domain_length * cells).astype(int)
+    field = friction_increment_field(bed, n_cells, 1.0 / cells).numpy()
+    causes = np.full(members.n_members, -1, dtype=np.int64)
+    for m in np.flatnonzero(r.status == Status.LIMIT_REACHED):
+        margin = members.gravity_term[m] - members.friction_term[m]  # field < margin: weaker than the slope
+        f = field[m, : n_cells[m]]
+        causes[m] = 0 if f.mean() < margin else 1 if f[-1] < margin else 2
+    return causes
+
+
 def limit_causes(r, q_final: np.ndarray, members: MemberParameters, bed: BedFriction,
                  cells: int) -> list[str]:
     """The physical cause the bed offers for each member that reached its time limit: its
     mean friction below the slope, or a cell weaker than the slope at the chute end."""
-    n_cells = np.rint(members.domain_length * cells).astype(int)
-    field = friction_increment_field(bed, n_cells, 1.0 / cells).numpy()
-    causes = []
-    for m in np.flatnonzero(r.status == Status.LIMIT_REACHED):
-        margin = members.gravity_term[m] - members.friction_term[m]  # field < margin: weaker than the slope
-        f = field[m, : n_cells[m]]
-        moving = int(np.count_nonzero(q_final[m]))
-        if f.mean() < margin:
-            cause = "mean friction below the slope"
-        elif f[-1] < margin:
-            cause = "weak bed at the chute end"
-        else:
-            cause = "NO physical cause found"
-        causes.append(f"member {m}: {cause} (q != 0 in {moving} cells at the end)")
-    return causes
+    causes = limit_cause_indices(r, members, bed, cells)
+    return [f"member {m}: {LIMIT_CAUSES[causes[m]]} (q != 0 in {int(np.count_nonzero(q_final[m]))} cells at the end)"
+            for m in np.flatnonzero(causes >= 0)]
 
 
 def stopped_and_exactly_at_rest(r, q_final: np.ndarray):

@@ -455,7 +455,12 @@ def main(argv=None) -> None:
     from slumpwarp.core.device import resolve_device
     device = resolve_device(args.device)
     member_index = np.arange(args.members)
-    records, timings = [], []
+    out = Path(args.out) if args.out else None
+    meta = {"command": sys.argv, "device": str(device), "precision": args.precision,
+            "positive_viscosity": nu_positive, "eps": case.eps, "seed": SEED,
+            "smallest_scale_mm": args.smallest_scale_mm, "t_max_factor": args.t_max_factor,
+            "limit_causes": list(LIMIT_CAUSES), "grids": grids, "part": args.part, "solves": []}
+    records = []
     start = time.perf_counter()
     for s in sorted(solves, key=lambda s: (s["cells"], LAWS.index(s["law"]), s["viscosity"])):
         recs, timing = solve_points(case, s["points"], member_index, s["cells"], device=device,
@@ -463,20 +468,16 @@ def main(argv=None) -> None:
                                     cap_mm=args.smallest_scale_mm)
         timing["expected_s"] = s["cost_s"]
         records += recs
-        timings.append(timing)
-    wall = time.perf_counter() - start
-    lines = [f"# {' '.join(sys.argv)}", f"# device {device}, {args.precision}, {wall:.0f} s",
+        meta["solves"].append(timing)
+        meta["wall_s"] = time.perf_counter() - start
+        if out is not None:  # after every solve: a run stopped early keeps what it finished
+            out.mkdir(parents=True, exist_ok=True)
+            (out / "study.json").write_text(json.dumps({"meta": meta, "records": records}))
+    lines = [f"# {' '.join(sys.argv)}", f"# device {device}, {args.precision}, {meta['wall_s']:.0f} s",
              *(f"# {line}" for line in resolution_lines(records, grids)), "",
              *table_lines(records), "", *convergence_lines(records)]
     print("\n".join(lines), flush=True)
-    if args.out:
-        out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
-        meta = {"command": sys.argv, "device": str(device), "precision": args.precision, "wall_s": wall,
-                "positive_viscosity": nu_positive, "eps": case.eps, "seed": SEED,
-                "smallest_scale_mm": args.smallest_scale_mm, "t_max_factor": args.t_max_factor,
-                "limit_causes": list(LIMIT_CAUSES), "grids": grids, "part": args.part, "solves": timings}
-        (out / "study.json").write_text(json.dumps({"meta": meta, "records": records}))
+    if out is not None:
         log.info("wrote %s", out / "study.json")
 
 

@@ -383,6 +383,8 @@ def _floats(text: str, positive_nu: float | None = None) -> list[float]:
 def parse_args(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--members", type=int, default=256, help="members per point")
+    parser.add_argument("--first-member", type=int, default=0,
+                        help="global index of the first member (members first..first+members-1)")
     parser.add_argument("--grids", default=",".join(map(str, GRIDS)), help="cells per lock, comma separated")
     parser.add_argument("--sigmas", default=",".join(map(str, SIGMAS_DEG)), help="bed sigma [deg]")
     parser.add_argument("--lengths-cm", default=",".join(map(str, LENGTHS_CM)), help="bed correlation lengths [cm]")
@@ -402,6 +404,8 @@ def parse_args(argv=None):
     args = parser.parse_args(argv)
     if args.members < 1:
         parser.error(f"--members = {args.members} must be >= 1")
+    if not 0 <= args.first_member < 2**31 - args.members:
+        parser.error(f"--first-member = {args.first_member} must be in [0, 2^31 - members)")
     if not args.smallest_scale_mm > 0:
         parser.error(f"--smallest-scale-mm = {args.smallest_scale_mm:g} must be > 0")
     if not args.t_max_factor > 0:
@@ -415,7 +419,27 @@ def load_records(paths) -> list[dict]:
     records = []
     for path in paths:
         records += json.loads(Path(path).read_text())["records"]
-    return records
+    return merge_records(records)
+
+
+def merge_records(records: list[dict]) -> list[dict]:
+    """One record per point and grid: the members of records of the same point and grid (runs
+    of other members, ``--first-member``) put together; a member present twice is an error."""
+    merged: dict[tuple, dict] = {}
+    for rec in records:
+        key = (*_point_key(rec), rec["cells_per_lock"], rec["smallest_scale_mm"])
+        if key not in merged:
+            merged[key] = {**rec, "member_index": list(rec["member_index"]),
+                           "members": {k: list(v) for k, v in rec["members"].items()}}
+            continue
+        into = merged[key]
+        twice = set(into["member_index"]) & set(rec["member_index"])
+        if twice:
+            raise ParameterError(f"members {sorted(twice)[:5]} of point {key} appear in two records")
+        into["member_index"] += rec["member_index"]
+        for k, v in rec["members"].items():
+            into["members"][k] += v
+    return list(merged.values())
 
 
 def resolution_lines(records: list[dict], grids) -> list[str]:
@@ -454,12 +478,13 @@ def main(argv=None) -> None:
         return
     from slumpwarp.core.device import resolve_device
     device = resolve_device(args.device)
-    member_index = np.arange(args.members)
+    member_index = np.arange(args.first_member, args.first_member + args.members)
     out = Path(args.out) if args.out else None
     meta = {"command": sys.argv, "device": str(device), "precision": args.precision,
             "positive_viscosity": nu_positive, "eps": case.eps, "seed": SEED,
             "smallest_scale_mm": args.smallest_scale_mm, "t_max_factor": args.t_max_factor,
-            "limit_causes": list(LIMIT_CAUSES), "grids": grids, "part": args.part, "solves": []}
+            "limit_causes": list(LIMIT_CAUSES), "grids": grids, "part": args.part,
+            "first_member": args.first_member, "solves": []}
     records = []
     start = time.perf_counter()
     for s in sorted(solves, key=lambda s: (s["cells"], LAWS.index(s["law"]), s["viscosity"])):

@@ -46,7 +46,7 @@ resamples. ``--out DIR`` writes DIR/study.json, every member's raw results, from
 
 One solve per (law, nu, grid) holds all of its points' members (a member's result does not
 depend on its batch: tests/test_refailure_study.py). ``--estimate`` prints the expected
-device time of each solve (COST_MODEL) and exits; ``--part I/N`` runs the I-th of N parts of
+device time of each solve (the cost model: STEPS_PER_CELL, CPU_MEMBER_S_80, GPU_*) and exits; ``--part I/N`` runs the I-th of N parts of
 the solves, balanced by that estimate, so that a design can be split over invocations.
 """
 
@@ -90,15 +90,24 @@ CONFIDENCE = 0.95
 MIN_REST = 5.0  # time units at rest before a cell counts as deposited (scripts/refailure.py)
 T_MAX_FACTOR = 3.0  # x the default time limit (scripts/refailure.py)
 SLOPE_DEG, DELTA_DEG = 18.0, 19.0
-#: expected seconds of one solve: members * (cells/80)^2 * per_member_s + steps_s * (cells/80),
-#: fitted to the timings of docs/refailure.md's study section (CPU: this 2-core machine, one
-#: core, float64, member kernel; CUDA: an H100, cell kernel, float64). per_member_s: the
-#: work of one member at 80 cells per lock; steps_s: the launch-bound time of the slowest
-#: member's steps, which a GPU solve pays whatever its size.
-COST_MODEL = {"cpu": {"per_member_s": 3.0, "steps_s": 0.0},
-              "cuda": {"per_member_s": 0.0015, "steps_s": 20.0}}
-LAW_COST = {"coulomb": 1.0, "static_dynamic": 1.0, "hysteresis": 1.5}  # relative, measured
-VISCOUS_COST = 1.5
+#: The cost model of --estimate and --part, from the CPU run of docs/refailure.md's study section
+#: (sigma 0.5 and 1 deg, l = 5 cm, 8 members, float64). Steps per member per cell per lock (the
+#: mean; the time step is CFL-bound, so steps ~ cells, but inviscid Coulomb members flicker more on
+#: finer grids: 340 at 40 cells/lock, 650 at 80; viscous members mostly creep to the time limit,
+#: ~920 steps per cell/lock at 3 x the default limit).
+STEPS_PER_CELL = {("coulomb", False): 650, ("static_dynamic", False): 650, ("hysteresis", False): 55,
+                  ("coulomb", True): 900, ("static_dynamic", True): 900, ("hysteresis", True): 25}
+#: CPU seconds per member at 80 cells per lock (the same run: the member kernel on one core of a
+#: 2-core machine shared with other jobs), scaled by (cells / 80)^2 (steps ~ cells, window ~ cells)
+CPU_MEMBER_S_80 = {("coulomb", False): 10.0, ("static_dynamic", False): 12.6, ("hysteresis", False): 0.5,
+                   ("coulomb", True): 25.0, ("static_dynamic", True): 25.0, ("hysteresis", True): 0.35}
+#: CUDA: the "cell" shape launches (member, cell) over every cell of the chute each step;
+#: member-cell updates per second of the H100 steps benchmark (docs/performance.md, "GPU"),
+#: an upper bound on the cost here (cells beyond the wet end return at once: cell_is_idle)
+GPU_CELL_UPDATES_PER_S = {"float64": 2.55e9, "float32": 4.01e9}
+GPU_COMPACTION_FACTOR = 1.5  # launched / running members: stopped ones leave once half have stopped
+GPU_STEP_S = 15e-6  # per step of the slowest member, launch-bound (graph replay) when few members run
+CHUTE_LOCKS = 60  # chute 6 m / x0 0.1 m: cells = 60 x cells per lock
 
 
 @dataclass(frozen=True)
@@ -337,20 +346,27 @@ def _record_order(rec: dict) -> tuple:
 # ------------------------------------------------------------------ cost and parts
 
 
-def solve_cost_s(device: str, law: str, viscosity: float, cells: int, members: int) -> float:
-    """Expected seconds of one solve (COST_MODEL)."""
-    model = COST_MODEL["cuda" if device.startswith("cuda") else "cpu"]
-    scale = LAW_COST[law] * (VISCOUS_COST if viscosity > 0 else 1.0)
-    return scale * (members * (cells / 80.0) ** 2 * model["per_member_s"] + model["steps_s"] * cells / 80.0)
+def solve_cost_s(device: str, law: str, viscosity: float, cells: int, members: int,
+                 precision: str = "float64") -> float:
+    """Expected seconds of one solve of ``members`` members at ``cells`` per lock (the cost
+    model above: CPU from its measured seconds per member, CUDA from the steps and the H100's
+    member-cell updates per second)."""
+    key = (law, viscosity > 0)
+    if not device.startswith("cuda"):
+        return members * CPU_MEMBER_S_80[key] * (cells / 80.0) ** 2
+    steps = STEPS_PER_CELL[key] * cells
+    work = members * steps * CHUTE_LOCKS * cells * GPU_COMPACTION_FACTOR
+    slowest = 923.0 * cells  # the time limit's steps (3 x the default limit, measured)
+    return work / GPU_CELL_UPDATES_PER_S[precision] + slowest * GPU_STEP_S
 
 
-def plan(points: list[Point], grids, members: int, device: str) -> list[dict]:
+def plan(points: list[Point], grids, members: int, device: str, precision: str = "float64") -> list[dict]:
     """The solves of the design, each with its points and expected seconds, costliest first."""
     groups: dict[tuple, list[Point]] = {}
     for p in points:
         groups.setdefault(group_key(p), []).append(p)
     solves = [{"law": law, "viscosity": nu, "cells": c, "points": pts,
-               "cost_s": solve_cost_s(device, law, nu, c, members * len(pts))}
+               "cost_s": solve_cost_s(device, law, nu, c, members * len(pts), precision)}
               for (law, nu), pts in groups.items() for c in grids]
     return sorted(solves, key=lambda s: -s["cost_s"])
 
@@ -466,15 +482,17 @@ def main(argv=None) -> None:
     points = design(_floats(args.sigmas), _floats(args.lengths_cm), args.laws.split(","),
                     _floats(args.viscosities, nu_positive))
     part, parts = (int(v) for v in args.part.split("/"))
-    solves = part_of(plan(points, grids, args.members, args.device), part, parts)
+    solves = part_of(plan(points, grids, args.members, args.device, args.precision), part, parts)
     total = sum(s["cost_s"] for s in solves)
     print(f"design: {len(points)} points x {len(grids)} grids x {args.members} members; part {part}/{parts}:"
-          f" {len(solves)} solves, expected {total:.0f} s on {args.device} (COST_MODEL); positive nu ="
+          f" {len(solves)} solves, expected {total:.0f} s on {args.device}, {args.precision} (cost model); positive nu ="
           f" {nu_positive:.4f} lock units; eps = {case.eps:.3f}", flush=True)
     if args.estimate:
         for s in solves:
             print(f"  {s['law']:>14} nu={s['viscosity']:.4g} {s['cells']:>4} cells/lock:"
                   f" {len(s['points']) * args.members:>6} members, {s['cost_s']:8.1f} s")
+        for c in grids:
+            print(f"  {c:>4} cells/lock: {sum(s['cost_s'] for s in solves if s['cells'] == c):8.0f} s")
         return
     from slumpwarp.core.device import resolve_device
     device = resolve_device(args.device)

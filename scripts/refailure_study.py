@@ -108,6 +108,7 @@ GPU_CELL_UPDATES_PER_S = {"float64": 2.55e9, "float32": 4.01e9}
 GPU_COMPACTION_FACTOR = 1.5  # launched / running members: stopped ones leave once half have stopped
 GPU_STEP_S = 15e-6  # per step of the slowest member, launch-bound (graph replay) when few members run
 CHUTE_LOCKS = 60  # chute 6 m / x0 0.1 m: cells = 60 x cells per lock
+LOCK_CM = 10.0  # x0 of study_case [cm]
 
 
 @dataclass(frozen=True)
@@ -274,6 +275,11 @@ def point_statistics(record: dict) -> dict:
     extension = _array(m["extension_cm"])[order]
     status = np.asarray(m["status"])[order]
     causes = np.asarray(m["limit_cause"])[order]
+    runout = _array(m["runout_cm"])[order]
+    # a weak last cell that the material never reached is no cause (rough_bed_rest's rule since
+    # this study; records written before it are classified the same way here)
+    chute_end_cm = CHUTE_LOCKS * LOCK_CM - LOCK_CM / record["cells_per_lock"]
+    causes = np.where((causes == 1) & ~(runout >= chute_end_cm), 2, causes)
     n = refailures.size
     refailed = (refailures > 0).astype(float)
     finite = extension[np.isfinite(extension)]
@@ -285,7 +291,7 @@ def point_statistics(record: dict) -> dict:
             "extension_mean_cm": float(finite.mean()) if finite.size else math.nan,
             "extension_interval_cm": bootstrap_interval(finite),
             "extension_quantiles_cm": [float(v) for v in quantiles],
-            "extended": int(np.sum(finite > 0)), "no_first_arrest": int(n - finite.size),
+            "extended": int(np.sum(finite > 0)), "runout_median_cm": float(np.median(runout)), "no_first_arrest": int(n - finite.size),
             "left_chute": int(np.sum(status == Status.LEFT_CHUTE)),
             "failed": int(np.sum(status == Status.FAILED)),
             "limit": [int(np.sum(causes == c)) for c in range(len(LIMIT_CAUSES))]}
@@ -302,8 +308,8 @@ def table_lines(records: list[dict]) -> list[str]:
     """The markdown table, one row per point and grid."""
     lines = ["| σ [°] | ℓ [cm] | law | ν' | cells/lock | cells/ℓmin | members | P(refail) [95% CI] |"
              " refailures/member (max) | surges/member | extension mean [cm] [95% CI] |"
-             " extension 10/50/90% [cm] | extended | time limit (mean/end/none) |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             " extension 10/50/90% [cm] | extended | runout median [m] | time limit (mean/end/none) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for rec in sorted(records, key=_record_order):
         s = point_statistics(rec)
         q = s["extension_quantiles_cm"]
@@ -313,7 +319,7 @@ def table_lines(records: list[dict]) -> list[str]:
             f" {s['p_refailure']:.2f} {_interval(*s['p_interval'], 2)} |"
             f" {s['refailures_mean']:.2f} ({s['refailures_max']}) | {s['surges_mean']:.2f} |"
             f" {s['extension_mean_cm']:.2f} {_interval(*s['extension_interval_cm'], 2)} |"
-            f" {' / '.join(f'{v:.2f}' for v in q)} | {s['extended']} |"
+            f" {' / '.join(f'{v:.2f}' for v in q)} | {s['extended']} | {s['runout_median_cm'] / 100:.2f} |"
             f" {'/'.join(str(c) for c in s['limit'])} |")
     return lines
 

@@ -68,14 +68,16 @@ LIMIT_CAUSES = ("mean friction below the slope", "weak bed at the chute end", "N
 def limit_cause_indices(r, members: MemberParameters, bed: BedFriction, cells: int) -> np.ndarray:
     """Per member, the index in LIMIT_CAUSES of the physical cause the bed offers for its
     reaching the time limit (-1: it did not reach it), shape (member,): its mean friction
-    below the slope, else a cell weaker than the slope at the chute end, else none."""
+    below the slope, else a cell weaker than the slope at the chute end where the material
+    reached that end (runout at the chute's last cell), else none."""
     n_cells = np.rint(members.domain_length * cells).astype(int)
     field = friction_increment_field(bed, n_cells, 1.0 / cells).numpy()
     causes = np.full(members.n_members, -1, dtype=np.int64)
     for m in np.flatnonzero(r.status == Status.LIMIT_REACHED):
         margin = members.gravity_term[m] - members.friction_term[m]  # field < margin: weaker than the slope
         f = field[m, : n_cells[m]]
-        causes[m] = 0 if f.mean() < margin else 1 if f[-1] < margin else 2
+        at_end = r.runout[m] >= members.domain_length[m] - 1.0 / cells  # material in the last cell
+        causes[m] = 0 if f.mean() < margin else 1 if f[-1] < margin and at_end else 2
     return causes
 
 

@@ -207,7 +207,7 @@ def test_a_store_of_an_older_schema_is_not_resumed(tmp_path):
         spec = parse_spec(body)
         path = tmp_path / f"{name}.zarr"
         root = storage.open_store(path, spec, _sample(spec), "cpu")
-        assert storage.open_store(path, spec, _sample(spec), "cpu").attrs["schema_version"] == 4
+        assert storage.open_store(path, spec, _sample(spec), "cpu").attrs["schema_version"] == storage.SCHEMA_VERSION
         root.attrs["schema_version"] = 3
         with pytest.raises(storage.StoreError, match="cannot be continued"):
             storage.open_store(path, spec, _sample(spec), "cpu")

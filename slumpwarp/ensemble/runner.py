@@ -414,7 +414,7 @@ def _as_spec(spec_or_path) -> EnsembleSpec:
 
 def spec_is_viscous(spec: EnsembleSpec) -> bool:
     """Does a variant have a viscosity closure (its solves hold the viscous step's rows)?"""
-    return any(v.viscosity.form != "none" for v in spec.variants)
+    return spec.is_viscous
 
 
 def auto_batch_size(spec, store_path, sample, device: str, workers: int | None, overwrite: bool) -> int:
@@ -701,7 +701,8 @@ def run_estimate(spec: EnsembleSpec, probe_members: int = 2048) -> dict:
     num = spec.numerics.numerics
     itemsize = 4 if num.precision == "float32" else 8
     n_t = 0 if spec.snapshots is None else len(spec.snapshots.times)
-    n_inputs = len(storage.INPUTS) + len(spec.closure_inputs) + int(spec.has_variants) + int(n_t > 0)
+    n_inputs = len(storage.INPUTS) + len(spec.closure_inputs) + int(spec.has_variants) + int(n_t > 0) \
+        + int(spec.is_viscous)  # the stored viscosity input
     per_member_store = 8 * (n_inputs + len(storage.RESULTS)) + (n_x * itemsize if spec.store_deposit else 0)
     if n_t and spec.snapshots.members_per_case:
         snap_members = sum(min(c.members, spec.snapshots.members_per_case) for c in spec.cases) * spec.n_variants

@@ -12,7 +12,7 @@ The file format is documented in docs/ensembles.md.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -61,6 +61,9 @@ class Samples:
     eps: np.ndarray
     variant: np.ndarray = None  # variant index, shape (member,)
     closure: dict = None  # EnsembleSpec.closure_inputs name -> (member,) (NaN: not used by the member)
+    # each member's nu in lock units as the solver takes it (0: inviscid variant); None when no
+    # variant is viscous (EnsembleSpec.is_viscous), see member_viscosities
+    viscosity: np.ndarray = None
 
     FIELDS = ("case_index", "slope_deg", "lock_length", "lock_height", "area", "aspect_ratio",
               "chute_length", "delta_deg", "phi_deg", "K", "eps")
@@ -147,8 +150,7 @@ def sample_members(spec: EnsembleSpec, members=None) -> Samples:
     closure = _sample_closure(spec, u, case_index, variant)
     samples = Samples(member=members, case_index=case_index, K=K, eps=np.cbrt(eps3), variant=variant,
                       closure=closure, **out)
-    _check_viscosity(spec, samples)
-    return samples
+    return replace(samples, viscosity=member_viscosities(spec, samples))
 
 
 def member_viscosity(variant: VariantSpec, inputs: dict) -> np.ndarray | None:
@@ -166,11 +168,17 @@ def member_viscosity(variant: VariantSpec, inputs: dict) -> np.ndarray | None:
                                   inputs["stop_length_factor"] * inputs["diameter_um"] * 1e-6)
 
 
-def _check_viscosity(spec: EnsembleSpec, samples: Samples) -> None:
-    """Refuse, before anything runs, a gray_edwards variant whose members' sampled angles give
-    nu < 0 (slope below delta_1) or are outside its range."""
+def member_viscosities(spec: EnsembleSpec, samples: Samples) -> np.ndarray | None:
+    """Every member's nu in lock units, shape (member,): :func:`member_viscosity` of its
+    variant from its sampled inputs (what solve_inputs gives the solver from the stored
+    inputs), 0 for members of an inviscid variant; None when no variant is viscous. Refuses,
+    before anything runs, a gray_edwards variant whose members' sampled angles give nu < 0
+    (slope below delta_1) or lie outside its range, naming the case and the variant."""
+    if not spec.is_viscous:
+        return None
+    nu = np.zeros(samples.n_members)
     for j, var in enumerate(spec.variants):
-        if var.viscosity.form != "gray_edwards":
+        if var.viscosity.form == "none":
             continue
         for c, case in enumerate(spec.cases):
             rows = (samples.case_index == c) & (samples.variant == j)
@@ -180,9 +188,10 @@ def _check_viscosity(spec: EnsembleSpec, samples: Samples) -> None:
                                                                        "delta_deg")}
             inputs.update({name: values[rows] for name, values in samples.closure.items()})
             try:
-                member_viscosity(var, inputs)
+                nu[rows] = member_viscosity(var, inputs)
             except ParameterError as err:
                 raise ParameterError(f"case {case.name!r}, variant {var.name!r}: {err}") from None
+    return nu
 
 
 def _sample_closure(spec: EnsembleSpec, u: np.ndarray, case_index, variant) -> dict[str, np.ndarray]:

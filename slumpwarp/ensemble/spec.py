@@ -130,6 +130,12 @@ class EnsembleSpec:
     def n_variants(self) -> int:
         return len(self.variants)
 
+    @property
+    def is_viscous(self) -> bool:
+        """Does a variant have a viscosity closure (its solves hold the viscous step's rows, and
+        the store holds each member's nu, ``viscosity``)?"""
+        return any(v.viscosity.form != "none" for v in self.variants)
+
     def variant_of(self, members) -> np.ndarray:
         """Variant index of the given global members, shape (member,): each case's block holds
         its members of variant 0, then of variant 1, ..."""

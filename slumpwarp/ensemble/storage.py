@@ -53,15 +53,19 @@ from .spec import EnsembleSpec, parse_spec, spec_differences
 log = logging.getLogger(__name__)
 
 SCHEMA = ENSEMBLE_SCHEMA
-SCHEMA_VERSION = 4  # 2: batch_digest, snapshots; 3: refailure results, closure inputs, variants;
+SCHEMA_VERSION = 5  # 2: batch_digest, snapshots; 3: refailure results, closure inputs, variants;
 #                     4: bed fields as functions of position in metres (bed.smallest_scale),
-#                        refailure_count after the front's first arrest only, surge_count
+#                        refailure_count after the front's first arrest only, surge_count;
+#                     5: each variant's viscosity closure and steady-depth tolerance
+#                        (SCHEMA_5_ARRAYS) and each member's nu, ``viscosity``: a reader of a
+#                        version-4 store had to re-parse the ensemble text to know them.
+#                        Adds arrays only, so version-4 stores resume (they lack them)
 # versions a run may resume: a version-2 store lacks the arrays of version 3, and every
 # reader and writer keys off which arrays the store has
 # Stores before version 4 drew bed fields cell by cell and counted every event as a
 # refailure: resuming one would mix two beds or two meanings of refailure_count in one
 # ensemble. They still open, verify and summarize.
-RESUMABLE_VERSIONS = (4,)
+RESUMABLE_VERSIONS = (4, 5)
 
 
 class StoreError(ParameterError):
@@ -122,7 +126,14 @@ def probe_writable(directory) -> bool:
 CLOSURE_INPUT_ATTRS = {**{k: (ci.units, ci.long_name) for k, ci in CLOSURE_INPUTS.items()},
                        **{name: (units, long_name) for name, units, long_name in BED_INPUTS.values()}}
 VARIANT_ARRAYS = ("variant_name", "variant_law", "variant_shape_factor", "variant_refailure_min_rest",
-                  "variant_t_max_factor")
+                  "variant_t_max_factor", "variant_viscosity", "variant_viscosity_nu",
+                  "variant_steady_depth_rate")
+# the arrays schema version 5 added (ADDED_IN): readers key off whether a store has them
+SCHEMA_5_ARRAYS = ("variant_viscosity", "variant_viscosity_nu", "variant_steady_depth_rate", "viscosity")
+# the per-member nu as the solver uses it: lock units, nu' = nu / (x0 (K g cos(theta))^(1/2))
+VISCOSITY_LOCK_UNITS = "x0 (K g cos(theta))^(1/2)"
+# SI units of a viscosity nu (m^(3/2)/s), spelled so that pint parses it
+VISCOSITY_SI_UNITS = "m^1.5/s"
 
 CASE_ARRAYS = ("case_name", "case_material", "case_slope_deg", "case_aspect_ratio",
                "case_members", "case_first_member")
@@ -226,6 +237,12 @@ def create_template(path: str | Path, spec: EnsembleSpec, samples: Samples, grid
         _array(root, name, (n,), (b,), "float64", np.nan, ["member"],
                {"long_name": long_name + " (NaN: not used by the member's law)", "units": units,
                 "role": "input"})
+    if spec.is_viscous:  # like the closure inputs: stored only when some variant uses it
+        _array(root, "viscosity", (n,), (b,), "float64", np.nan, ["member"],
+               {"long_name": "viscosity nu in lock units as the solver uses it, nu [m^(3/2)/s] / "
+                             "(x0 (K g cos(theta))^(1/2)) (0: the member's variant is inviscid)",
+                "units": "1", "si_units": VISCOSITY_SI_UNITS, "dimensionless_units": VISCOSITY_LOCK_UNITS,
+                "role": "input"})
     if spec.has_variants:
         _array(root, "variant", (n,), (b,), "int32", -1, ["member"],
                {"long_name": "index of the member's closure variant along dimension variant",
@@ -239,7 +256,18 @@ def create_template(path: str | Path, spec: EnsembleSpec, samples: Samples, grid
                 ("variant_refailure_min_rest", "float64", np.nan,
                  {"long_name": "rest time before a cell counts as deposited", "units": TIME_UNITS}),
                 ("variant_t_max_factor", "float64", np.nan,
-                 {"long_name": "time limit / default time limit", "units": "1"})):
+                 {"long_name": "time limit / default time limit", "units": "1"}),
+                ("variant_viscosity", str, "",
+                 {"long_name": "viscosity closure (slumpwarp.core.viscosity.VISCOSITY_FORMS: none, "
+                               "constant, gray_edwards)"}),
+                ("variant_viscosity_nu", "float64", np.nan,
+                 {"long_name": "the constant closure's viscosity nu (NaN unless viscosity = constant)",
+                  "units": VISCOSITY_SI_UNITS}),
+                ("variant_steady_depth_rate", "float64", np.nan,
+                 {"long_name": "depth change per unit time below which a depth counts as unchanged "
+                               "(no_mass_moving rule; Rheology.depth_rate_tolerance, in h0 per "
+                               "x0/sqrt(K g cos(theta) h0))", "units": "1",
+                  "dimensionless_units": "h0 / (x0/sqrt(K g cos(theta) h0))"})):
             _array(root, name, (n_var,), (n_var,), dtype, fill, ["variant"], attrs)
     for name, (dtype, fill, units, long_name) in RESULTS.items():
         attrs = {"long_name": long_name, "units": units, "role": "result"}
@@ -296,6 +324,11 @@ def coordinate_values(spec: EnsembleSpec, grid: Grid) -> dict[str, np.ndarray]:
         out["variant_shape_factor"] = np.array([v.rheology.shape_factor for v in variants])
         out["variant_refailure_min_rest"] = np.array([v.rheology.refailure_min_rest for v in variants])
         out["variant_t_max_factor"] = np.array([v.t_max_factor for v in variants])
+        out["variant_viscosity"] = np.array([v.viscosity.form for v in variants])
+        out["variant_viscosity_nu"] = np.array([v.viscosity.nu if v.viscosity.form == "constant" else np.nan
+                                                for v in variants], dtype=np.float64)
+        out["variant_steady_depth_rate"] = np.array([v.rheology.depth_rate_tolerance for v in variants],
+                                                    dtype=np.float64)
     if spec.snapshots is not None:
         out["time"] = np.asarray(spec.snapshots.times, dtype=np.float64)
     return out
@@ -305,6 +338,8 @@ def input_values(spec: EnsembleSpec, samples: Samples) -> dict[str, np.ndarray]:
     """The (member,) input arrays of ``samples`` as the store holds them, name -> values."""
     out = {name: getattr(samples, name) for name in INPUTS}
     out.update({name: samples.closure[name] for name in spec.closure_inputs})
+    if spec.is_viscous:
+        out["viscosity"] = samples.viscosity
     if spec.has_variants:
         out["variant"] = samples.variant
     if spec.snapshots is not None:
@@ -327,18 +362,22 @@ def write_coordinates(root: zarr.Group, spec: EnsembleSpec, grid: Grid, names=No
 
 
 def rewrite_inputs(root: zarr.Group, spec: EnsembleSpec, samples: Samples, rows: slice) -> None:
-    """Write the seeded inputs of ``rows`` again (repair of damaged input chunks)."""
+    """Write the seeded inputs of ``rows`` again (repair of damaged input chunks); only those
+    the store has (a version-4 store has no ``viscosity``)."""
     for name, values in input_values(spec, samples).items():
-        root[name][rows] = values
+        if name in root:
+            root[name][rows] = values
 
 
 # --------------------------------------------------------------------------- the schema's arrays
 
 # arrays that stores of older schema versions never had: name -> the version that added it
-# (version 3: refailure results, closure inputs and variants; 4: surge_count)
+# (version 3: refailure results, closure inputs and variants; 4: surge_count; 5: the variants'
+# viscosity and steady-depth tolerance, the members' viscosity)
 ADDED_IN = {**{name: 3 for name in list(RESULTS)[list(RESULTS).index("refailure_count"):]},
             **{name: 3 for name in list(CLOSURE_INPUT_ATTRS) + ["variant", *VARIANT_ARRAYS]},
-            "surge_count": 4}
+            "surge_count": 4,
+            **{name: 5 for name in SCHEMA_5_ARRAYS}}
 
 
 def store_grid(root: zarr.Group, spec: EnsembleSpec) -> Grid:
@@ -569,9 +608,10 @@ def batch_slice(root: zarr.Group, batch: int) -> slice:
 
 
 def input_names(root: zarr.Group) -> list[str]:
-    """The (member,) input arrays of the store: the sampled inputs, the closure inputs and the
-    variant index when the ensemble uses them, the snapshot flag when present."""
-    extra = [n for n in list(CLOSURE_INPUT_ATTRS) + ["variant"] if n in root]
+    """The (member,) input arrays of the store: the sampled inputs, the closure inputs, the
+    members' viscosity and the variant index when the ensemble uses them (and the store's
+    schema has them), the snapshot flag when present."""
+    extra = [n for n in list(CLOSURE_INPUT_ATTRS) + ["viscosity", "variant"] if n in root]
     return list(INPUTS) + extra + (["has_snapshots"] if "has_snapshots" in root else [])
 
 

@@ -12,7 +12,8 @@ the digest it wrote (any changed, deleted or truncated chunk fails), must hold
 a status and a step count (and a refailure count) for each member, and its stored
 ``eps3`` must be the F - G recomputed from the stored inputs (with the friction law's base
 angle, ensemble.solve_inputs). For every member, stored inputs (closure, bed and
-variant inputs included) must equal a fresh sample from the stored ensemble text and seed, and ``K`` and
+variant inputs and the members' ``viscosity`` included) must equal a fresh sample from the stored
+ensemble text and seed, and ``K`` and
 ``eps`` must equal eq. 2.11 and 2.10 recomputed from the stored delta, phi,
 theta, x0 and h0.
 """
@@ -82,6 +83,9 @@ def _consistency(root, spec, batch: int, inputs: dict, expected) -> str | None:
             return f"input {name} differs from the sample of the stored seed"
     if spec.has_variants and ("variant" not in inputs or not np.array_equal(inputs["variant"], expected.variant)):
         return "input variant differs from the ensemble's variant layout"
+    # a version-4 store of a viscous ensemble has no viscosity array (its schema does not require it)
+    if "viscosity" in inputs and not np.array_equal(inputs["viscosity"], expected.viscosity):
+        return "input viscosity differs from the nu the stored seed's sample gives its variant"
     if "has_snapshots" in inputs and not np.array_equal(
             inputs["has_snapshots"], spec.snapshot_mask(expected.member).astype(np.uint8)):
         return "input has_snapshots differs from the ensemble's snapshot request"

@@ -57,6 +57,7 @@ import numpy as np
 import xarray as xr
 
 from ..core.boundaries import Boundaries
+from ..core.contract import json_float
 from ..core.parameters import GRAVITY
 from ..core.solver import Status
 
@@ -131,9 +132,9 @@ class QuantityStatistics:
         return self.quantiles[p]
 
     def to_dict(self, units: str, members: str, histogram: bool = True) -> dict:
-        out = {"count": self.count, "mean": _num(self.mean), "std": _num(self.std),
-               "min": _num(self.min), "max": _num(self.max)}
-        out.update({_qname(p): _num(v) for p, v in self.quantiles.items()})
+        out = {"count": self.count, "mean": json_float(self.mean), "std": json_float(self.std),
+               "min": json_float(self.min), "max": json_float(self.max)}
+        out.update({_qname(p): json_float(v) for p, v in self.quantiles.items()})
         out["units"] = units
         out["members"] = members
         if histogram and self.histogram is not None:
@@ -188,7 +189,7 @@ class GroupStatistics:
             out.update(material=self.material, slope_deg=self.slope_deg, aspect_ratio=self.aspect_ratio)
         for name, q in self.quantities.items():
             out[name] = q.to_dict(QUANTITIES[name].units, QUANTITIES[name].members, histogram)
-        out["sensitivity"] = {t: {i: {"S1": _num(s.S1), "r2": _num(s.r2), "bins": s.bins}
+        out["sensitivity"] = {t: {i: {"S1": json_float(s.S1), "r2": json_float(s.r2), "bins": s.bins}
                                   for i, s in per.items()} for t, per in self.sensitivity.items()}
         out["quantile_method"] = self.quantile_method
         return out
@@ -245,11 +246,6 @@ class Summary:
                 **{k: self.attrs[k] for k in ("seed", "precision", "device", "cells_per_lock",
                                               "case_initial_states", "boundaries") if k in self.attrs},
                 **({"theory_note": self.theory_note} if self.theory_note else {})}
-
-
-def _num(v) -> float | None:
-    v = float(v)
-    return v if math.isfinite(v) else None
 
 
 def _qname(p: float) -> str:
@@ -635,8 +631,8 @@ class RefailureStatistics:
 
     def to_dict(self) -> dict:
         out = {"case": self.case, "members_run": self.members, "refailed": self.refailed,
-               "probability": _num(self.probability), "standard_error": _num(self.standard_error),
-               "interval": [_num(v) for v in self.interval], "interval_level": PROBABILITY_LEVEL,
+               "probability": json_float(self.probability), "standard_error": json_float(self.standard_error),
+               "interval": [json_float(v) for v in self.interval], "interval_level": PROBABILITY_LEVEL,
                "interval_method": "Clopper-Pearson",
                "runout_extension": self.extension.to_dict(EXTENSION.units, EXTENSION.members, False)}
         if self.variant is not None:

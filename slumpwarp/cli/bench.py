@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import json
-import math
 import sys
 
 from ..bench import workloads
+from ..core.contract import json_float
 from .options import add_device, add_json
 
 
@@ -34,7 +34,7 @@ def json_safe(value):
         return [json_safe(v) for v in value]
     if isinstance(value, float) or type(value).__module__ == "numpy" and hasattr(value, "dtype") \
             and value.dtype.kind == "f":
-        return float(value) if math.isfinite(value) else None
+        return json_float(value)
     return value
 
 

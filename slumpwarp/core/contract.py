@@ -129,6 +129,13 @@ SOLVE_SI_FIELDS = {name: (SI_NAMES[name], kind) for name, kind in RESULT_KINDS.i
 SUMMARY_SI_NAMES = {name: SI_NAMES[name] for name in ("h_inf", "runout", "t_stop", "runout_extension")}
 
 
+def json_float(value) -> float | None:
+    """``value`` as a float, or None where it is not finite (NaN: not measured), which JSON
+    writes as null (NaN and Infinity are not JSON): the one JSON-safe float of the package."""
+    value = float(value)
+    return value if math.isfinite(value) else None
+
+
 def json_safe(value):
     """``value`` as plain JSON data: dicts (str keys), lists (from lists, tuples and arrays),
     bool, int and float from their NumPy kinds, and every non-finite float (NaN: not measured)
@@ -142,5 +149,5 @@ def json_safe(value):
     if isinstance(value, (int, np.integer)):
         return int(value)
     if isinstance(value, (float, np.floating)):
-        return float(value) if math.isfinite(value) else None
+        return json_float(value)
     return value

@@ -4,11 +4,11 @@ reads a solver's device state into a SolveResult."""
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from .contract import json_float
 from .parameters import Scales
 from .state import layer_mass
 from .status import Reason, Status
@@ -139,8 +139,8 @@ class SolveResult:
                 "h_inf": float(self.h_inf[k]) * depth,
                 "runout": float(self.runout[k]) * length,
                 "runout_mass99": float(self.runout_mass99[k]) * length,
-                "t_wall_arrest": _json_float(self.t_wall_arrest[k] * time),
-                "t_stop": _json_float(self.t_stop[k] * time),
+                "t_wall_arrest": json_float(self.t_wall_arrest[k] * time),
+                "t_stop": json_float(self.t_stop[k] * time),
                 "mass_error": float(self.mass_error[k]),
                 "mass_left": float(self.mass_left[k]),
                 "steps": int(self.steps[k]),
@@ -177,14 +177,9 @@ class Snapshots:
                         "x": (self.x[inside] * length).tolist(),
                         "h": (self.h[k, j][inside] * depth).tolist(),
                         "u": (self.u[k, j][inside] * velocity).tolist(),
-                        "front": _json_float(self.front[k, j] * length),
-                        "tip": _json_float(self.tip[k, j] * length)})
+                        "front": json_float(self.front[k, j] * length),
+                        "tip": json_float(self.tip[k, j] * length)})
         return out
-
-
-def _json_float(v) -> float | None:
-    v = float(v)
-    return v if math.isfinite(v) else None
 
 
 

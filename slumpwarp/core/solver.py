@@ -29,7 +29,7 @@ from . import kernels
 from .initial_states import InitialCondition, grid_cells, solver_arguments
 from .device import _native_stderr_logged, init_warp, resolve_device, warp_dtype  # noqa: F401
 from .parameters import MemberParameters, Numerics, ParameterError
-from .results import (Snapshots, SolveResult, _json_float, assemble_result,  # noqa: F401
+from .results import (Snapshots, SolveResult, assemble_result,  # noqa: F401
                       assemble_snapshots, deposit_interior_maximum, mass_quantile_position,
                       refailure_results, threshold_runout, wall_depth)
 from .rheology import BedFriction, ClosureParameters, Rheology

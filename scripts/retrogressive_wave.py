@@ -145,7 +145,7 @@ def theory_lines(viscosities=(0.0, 1e-4, 1e-3, 0.01, 0.03, 0.1, 0.3), kappas=(1.
     return lines
 
 
-def static_dynamic_lines(viscosities=(0.0, 0.003, 0.03), grids=(20, 40, 80)) -> list[str]:
+def static_dynamic_lines(viscosities=(0.0, 0.001, 0.003), grids=(20, 40, 80)) -> list[str]:
     """The same layer with law static_dynamic (static friction F_s(h0) of the hysteresis law at
     h0 = 1, dynamic friction S mu_1 below G): the head x_b at t = 2 and 6, its speed between
     them, and the largest velocity at t = 6 (the flow behind keeps accelerating: no steady

@@ -39,19 +39,19 @@ u falling with h). A saddle is reached along one trajectory, so c is an eigenval
 
 **The head, kappa > 0.** Where the static layer starts to move u = 0, w = 0 (w is continuous,
 and zero in the layer), so the wave leaves (h0, 0) at a finite xi_0. There F(h0, 0+) = F_s(h0)
-(the intermediate branch H5 is continuous at rest for kappa > 0) and w' = h0 (F_s(h0) - G) >= 0:
+(the intermediate branch H5 is continuous at rest for kappa > 0) and w' = h0 (F_s(h0) - G) > 0:
 the viscous pull of the moving material behind overcomes the static friction's excess, and
-u grows as (xi - xi_0)^2. As a function of h (h decreases through the wave), P = w^2 obeys
-
-    dP/ds = -2 (h - m^2 / h^2) P^(1/2) - 2 m nu h^(1/2) (G - F(h, u(h))),  s = h0 - h,   (R3)
-
-P(0) = 0, P ~ 2 m nu h0^(1/2) (F_s(h0) - G) s. Shooting: c too small, P returns to 0 above h_-
-(the flow stops); too large, P > 0 at h_- (it overshoots). The sign change is c(nu)
-(``viscous_speed``). The profile: d xi / ds = m nu / (h^(1/2) P^(1/2)), finite at the head,
-logarithmic at h_- (an exponential approach). With kappa -> 0 (the literature's 10^-3) the
-friction drops from F_s to F_d(h0, beta_*) < G at Fr ~ beta_* (1/2)^(1/kappa): P' < 0 at the
-head, no trajectory leaves (h0, 0) at finite xi, and this construction does not apply
-(``viscous_speed`` raises ParameterError).
+u grows as (xi - xi_0)^2: a regular point, one trajectory per c. So c(nu) is where the
+trajectory from the head meets the saddle's stable manifold. The shooting (R3)
+(``viscous_speed``, ``_shoot``) integrates (R2) forward from the head where the flow is
+subcritical (h^3 > m^2) and backward from the saddle where it is supercritical, and matches
+w at the sonic depth m^(2/3) (or at the head itself when c >= h0^(1/2) and the whole wave is
+supercritical). Each half runs in the direction in which the fast viscous mode (rate
+~ |h - m^2/h^2| h^(1/2) / (m nu)) decays; a single forward shot would need c to about
+exp(-1/nu): it gave a wrong profile at nu = 10^-3 here. With kappa -> 0 (the literature's 10^-3) the
+friction drops from F_s to F_d(h0, beta_*) < G at Fr ~ beta_* (1/2)^(1/kappa): w' < 0 at the
+head, no trajectory leaves (h0, 0) at finite xi, and this construction does not apply; the
+same holds for ``static_dynamic``, whose friction drops at u = 0+ to a value below G.
 
 **The inviscid wave (nu = 0).** (R2) is h' = h^3 (G - F) / (h^3 - m^2), as for the deposition
 wave. Behind the head G - F < 0 (static friction's excess) and h falls only if the flow is
@@ -66,7 +66,7 @@ characteristic u - h^(1/2) of the layer), with a corner at the head and the prof
 ``RetrogressiveWave.profile``. As kappa -> 0, h_e -> h0 and c_0 -> h0^(1/2): the static layer's
 sound speed, the speed the inviscid retrogressive failure of docs/refailure.md has.
 
-Numbers: scipy's solve_ivp (DOP853) and brentq (scipy is a dependency); the friction is
+Numbers: scipy's solve_ivp (DOP853, rtol 1e-11) and brentq (scipy is a dependency); the friction is
 evaluated by ``_friction``, a scalar copy of HysteresisLaw.friction (tests/test_retrogressive_wave.py
 compares them). The solver is not used here (scripts/retrogressive_wave.py compares the two).
 """

@@ -323,8 +323,8 @@ class RetrogressiveWave:
 
     def profile(self, n: int = 400):
         """(xi, h, u, w) from the head (xi = 0, h = h0, u = 0) to where h - h_- is PROFILE_TAIL
-        of h0 - h_-; w = nu h^(3/2) u' (0 when inviscid). Viscous: (R3) integrated with its
-        dense output at n + 1 depths; inviscid: d xi / dh = (h^3 - m^2) / (h^3 (G - F)) by an
+        of h0 - h_-; w = nu h^(3/2) u' (0 when inviscid). Viscous: the two halves of the shooting (R3)
+        read at n + 1 depths; inviscid: d xi / dh = (h^3 - m^2) / (h^3 (G - F)) by an
         8-point Gauss-Legendre rule on n intervals, split at the sonic point (the integrand is
         finite there and is never evaluated at it)."""
         h_end = self.flow_depth + PROFILE_TAIL * (self.layer_depth - self.flow_depth)

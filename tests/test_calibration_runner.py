@@ -1,7 +1,8 @@
 """`slumpwarp calibrate` through the ensemble runner (issue 28 item 1; calibration/forward.py,
 calibration/rounds.py): each round solved in chunks, on dask workers or in this process, the
 same posterior bitwise whatever the workers and the chunks; a calibration killed (SIGKILL)
-mid-round resumes to the uninterrupted posterior bitwise; progress with the time left; bad
+mid-round resumes to the uninterrupted posterior bitwise (a deposit profile observed: its
+points are stored per chunk too); progress with the time left; bad
 --workers / --scheduler refused in one line. Coarse grid (12 cells per lock), tens of members."""
 
 import logging
@@ -36,6 +37,8 @@ def _obs_text(members=40, rounds_=2, seed=3, cells=12) -> str:
         text += (f'[[experiment]]\nname = "slope {slope:g}deg"\nslope_deg = {slope}\nlock_length = 0.1\n'
                  f"lock_height = 0.05\nchute_length = 1.5\nh_inf_m = {{ value = {h}, sigma = 0.002 }}\n"
                  f"runout_m = {{ value = {r}, sigma = 0.03 }}\n")
+        if slope == 15.0:  # a deposit profile too: its points go through the chunks and the resume
+            text += "profile = { x_m = [0.1, 0.3, 0.5], h_m = [0.015, 0.0066, 0.0022], sigma_m = [0.002, 0.002, 0.002] }\n"
     return text
 
 
@@ -85,10 +88,13 @@ def test_chunks_in_this_process_give_the_one_batch_posterior(reference, tmp_path
     np.testing.assert_array_equal(stored["weight"], post.weights)
     np.testing.assert_array_equal(stored["delta_deg"], post.delta_deg)
     np.testing.assert_array_equal(stored["runout_m"], post.simulated["runout_m"])
+    np.testing.assert_array_equal(stored["profile_m"], post.simulated["profile_m"])
+    assert stored["profile_m"].shape == (40, 2, 3) and np.isnan(stored["profile_m"][:, 1]).all()
     root = zarr.open_group(str(out), mode="r")
     assert sorted(root["rounds/coulomb"].group_keys()) == ["0", "1"]
     r1 = root["rounds/coulomb/1"]
     assert r1["theta"].chunks == (10, 2) and r1["h_inf_m"].chunks == (10, 2) and r1["chunk_done"].chunks == (1,)
+    assert r1["profile_m"].chunks == (10, 2, 3)
     assert r1["theta"].attrs["parameters"] == ["delta_deg", "phi_deg"]
     np.testing.assert_array_equal(r1["theta"][:, 0], post.delta_deg)
     assert root.attrs["state"] == "complete" and not partial_path(out).exists()

@@ -27,6 +27,7 @@ import math
 import numpy as np
 
 from ..core.contract import json_safe
+from .observations import observation_terms
 from .sampler import Posterior
 
 ESTIMATOR = ("importance sampling of the last PMC round: Z = (1/N) sum L prior / proposal (Gaussian "
@@ -64,27 +65,28 @@ def mixture_quantiles(centres, weights, s, qs=PREDICTIVE_QUANTILES) -> list[floa
 
 def predictive_coverage(post: Posterior, replicate: dict | None = None) -> list[dict]:
     """Per experiment and observation: the posterior predictive (module docstring) quantiles,
-    the observation's PIT and whether the central 50% / 90% intervals cover it. With
+    the observation's PIT and whether the central 50% / 90% intervals cover it (a profile
+    point is a row of its own, observable ``profile_m[i]`` with its ``x_m``). With
     ``replicate`` ({(experiment index, observable): value}), the PIT and coverage are those of
     that value instead (a fresh measurement of the same truth: the validation's check)."""
     obs = post.observations
     rows = []
-    for j, e in enumerate(obs.experiments):
-        for key, o in e.observed.items():
-            s = float(math.hypot(o.sigma, obs.numerical_error[key] * o.value))
-            x = post.simulated[key][:, j]
-            keep = np.isfinite(x) & (post.weights > 0)
-            y = o.value if replicate is None else float(replicate[(j, key)])
-            row = {"experiment": e.name, "observable": key, "observed": y, "sigma_total": s}
-            if not np.any(keep):
-                row.update(pit=float("nan"), quantiles=[float("nan")] * len(PREDICTIVE_QUANTILES),
-                           **{f"in{round(100 * p)}": False for p in INTERVALS})
-            else:
-                w = post.weights[keep] / post.weights[keep].sum()
-                pit = mixture_cdf(y, x[keep], w, s)
-                row.update(pit=pit, quantiles=mixture_quantiles(x[keep], w, s),
-                           **{f"in{round(100 * p)}": bool(abs(pit - 0.5) <= p / 2) for p in INTERVALS})
-            rows.append(row)
+    for term in observation_terms(obs):
+        s = term.sigma_total
+        x = term.simulated(post.simulated)
+        keep = np.isfinite(x) & (post.weights > 0)
+        y = term.value if replicate is None else float(replicate[(term.experiment, term.label)])
+        row = {"experiment": obs.experiments[term.experiment].name, "observable": term.label, "observed": y,
+               "sigma_total": s, **({} if term.x_m is None else {"x_m": term.x_m})}
+        if not np.any(keep):
+            row.update(pit=float("nan"), quantiles=[float("nan")] * len(PREDICTIVE_QUANTILES),
+                       **{f"in{round(100 * p)}": False for p in INTERVALS})
+        else:
+            w = post.weights[keep] / post.weights[keep].sum()
+            pit = mixture_cdf(y, x[keep], w, s)
+            row.update(pit=pit, quantiles=mixture_quantiles(x[keep], w, s),
+                       **{f"in{round(100 * p)}": bool(abs(pit - 0.5) <= p / 2) for p in INTERVALS})
+        rows.append(row)
     return rows
 
 

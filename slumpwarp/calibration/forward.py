@@ -276,7 +276,8 @@ class _Rounds:
         def solve_round(theta: np.ndarray, round_index: int):
             group = round_store.open_round(self.root, model.name, round_index, theta, model.parameters,
                                            ["degree", "degree"] + [p.units for p in model.extra],
-                                           len(self.obs.experiments), self.plan.chunk_members)
+                                           len(self.obs.experiments), self.plan.chunk_members,
+                                           self.obs.profile_points)
             todo = np.flatnonzero(~round_store.done_chunks(group)).tolist()
             if todo:
                 self._run(model.name, model_index, round_index, todo)

@@ -33,7 +33,7 @@ normalised density and the marginal likelihoods of different models are comparab
               shock the scheme does not fit, so a thin sheet runs ahead and leaves any
               chute (docs/runout.md): it predicts the back-wall deposit only. A member counts
               when it stopped with material past the chute's end. Observing runout_m,
-              runout_mass99_m or t_stop_s with it is refused (:func:`check_applies`).
+              runout_mass99_m, t_stop_s or a deposit profile with it is refused (:func:`check_applies`).
 
 :func:`parse_models` turns ``--models a,b,c`` into models and refuses (ParameterError, one
 line, exit status 2) an unknown name or a model that cannot apply to the observations.
@@ -167,7 +167,8 @@ def check_applies(model: Model, obs) -> None:
     if model.predicts is None:
         return
     for i, e in enumerate(obs.experiments):
-        bad = sorted(set(e.observed) - model.predicts)
+        bad = sorted(set(e.observed) - model.predicts) + (["profile"] if getattr(e, "profile", None) is not None
+                                                           and "profile_m" not in model.predicts else [])
         if bad:
             raise ParameterError(f"--models: model {model.name!r} cannot apply to experiment[{i}].{bad[0]}: "
                                  f"it predicts only {', '.join(sorted(model.predicts))} (its front sheds a "

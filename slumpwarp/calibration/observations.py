@@ -3,8 +3,9 @@
 One material (a Table I key), an optional prior on delta and phi (default: Table I's value
 and uncertainty, each an independent normal), the sampler and numerics settings, the
 relative numerical error of each observable, and one or more ``[[experiment]]`` tables
-(slope, lock, chute, and the observed ``h_inf_m`` and/or ``runout_m`` with 1-sigma errors,
-in metres). Every error names the parameter (ParameterError, exit status 2 on the CLI).
+(slope, lock, chute, and the observed ``h_inf_m``, ``runout_m``, ... with 1-sigma errors, in
+metres or seconds, and/or a deposit ``profile``: points x_m with depths h_m and errors
+sigma_m). Every error names the parameter (ParameterError, exit status 2 on the CLI).
 """
 
 from __future__ import annotations
@@ -39,10 +40,32 @@ SOLVER_FIELDS = {"h_inf_m": ("h_inf", "depth"), "runout_m": ("runout", "length")
 #: t_stop has no convergence study: 5%, an assumption)
 DEFAULT_NUMERICAL_ERROR = {"h_inf_m": 0.005, "runout_m": 0.05, "runout_mass99_m": 0.03, "t_wall_arrest_s": 0.01,
                            "t_stop_s": 0.05}
+#: the deposit profile h(x_i) (``[[experiment]] profile``): its simulated values in the
+#: rounds and the posterior, (member, experiment, point) [m], NaN past an experiment's points
+PROFILE = "profile_m"
+#: default 1-sigma numerical error of each profile point, as a fraction of lock_height
+#: (absolute, not relative to h: at the front h -> 0 while the error of the front's position
+#: does not), at PROFILE_ERROR_CELLS cells per lock, and in proportion to 1 / cells_per_lock
+#: at other resolutions (first order): scripts/calibration_profile_error.py measures
+#: |h(x_i) - h(x_i) at 400 cells per lock| / h0 over the example's geometries and models at
+#: their prior means: at most 0.0100 at 25 cells (collapse, 10 deg; the others <= 0.0049),
+#: halving with each doubling (0.0182, 0.0100, 0.0056, 0.0027 at 12, 25, 50, 100)
+DEFAULT_PROFILE_NUMERICAL_ERROR = 0.01
+PROFILE_ERROR_CELLS = 25
+
+
+def default_profile_numerical_error(cells_per_lock: int) -> float:
+    """The default numerical error of a profile point at ``cells_per_lock`` (fraction of h0)."""
+    return DEFAULT_PROFILE_NUMERICAL_ERROR * PROFILE_ERROR_CELLS / cells_per_lock
+
+
+#: points per profile: more than this is refused (a typo of a whole scan, not a profile)
+MAX_PROFILE_POINTS = 1000
 
 TOP_KEYS = {"name", "description", "material", "prior", "sampler", "numerics", "numerical_error", "experiment",
             "models"}
-EXPERIMENT_KEYS = {"name", "slope_deg", "lock_length", "lock_height", "chute_length", *OBSERVABLES}
+EXPERIMENT_KEYS = {"name", "slope_deg", "lock_length", "lock_height", "chute_length", "profile", *OBSERVABLES}
+PROFILE_KEYS = ("x_m", "h_m", "sigma_m")
 SAMPLER_KEYS = {"members", "rounds", "seed", "df"}
 #: members per round, from the file or --members: fewer cannot fit a proposal; more than
 #: MAX_MEMBERS is refused before anything is drawn (a round of 1e8 members held ~18 GB of
@@ -60,6 +83,19 @@ class Observation:
 
 
 @dataclass(frozen=True)
+class Profile:
+    """Observed deposit depths h_m at points x_m (distance from the back wall) with 1-sigma
+    errors sigma_m, metres; x_m strictly increasing inside the chute."""
+
+    x_m: tuple[float, ...]
+    h_m: tuple[float, ...]
+    sigma_m: tuple[float, ...]
+
+    def __len__(self) -> int:
+        return len(self.x_m)
+
+
+@dataclass(frozen=True)
 class Experiment:
     name: str
     slope_deg: float
@@ -67,6 +103,7 @@ class Experiment:
     lock_height: float
     chute_length: float
     observed: dict[str, Observation]
+    profile: Profile | None = None
 
 
 @dataclass(frozen=True)
@@ -85,14 +122,67 @@ class Observations:
     cfl: float = 0.45
     K_mode: str = "active"
     numerical_error: dict[str, float] = field(default_factory=lambda: dict(DEFAULT_NUMERICAL_ERROR))
+    #: 1-sigma numerical error of each profile point as a fraction of the lock height
+    profile_numerical_error: float = DEFAULT_PROFILE_NUMERICAL_ERROR
     #: priors of models' extra parameters set in [prior] (name -> (mean, sd)); others: models.py
     prior_extra: dict[str, tuple[float, float]] = field(default_factory=dict)
     #: the file's ``models`` (default of --models); None: coulomb only
     models: tuple[str, ...] | None = None
 
     @property
+    def profile_points(self) -> int:
+        """The most profile points of any experiment (0: no profile observed)."""
+        return max((len(e.profile) for e in self.experiments if e.profile is not None), default=0)
+
+    @property
     def numerics(self) -> Numerics:
         return Numerics(cells_per_lock=self.cells_per_lock, cfl=self.cfl, precision=self.precision)
+
+
+@dataclass(frozen=True)
+class Term:
+    """One Gaussian term of the likelihood: an observation of an experiment (``point`` None)
+    or one point of its deposit profile (``key`` PROFILE, ``point`` its index), with the
+    observation's sigma and the variance that the likelihood uses, sigma^2 + (numerical
+    error)^2."""
+
+    experiment: int
+    key: str
+    point: int | None
+    value: float
+    sigma: float
+    variance: float
+    sigma_total: float  # the same as variance^(1/2), computed as hypot (the reports' value)
+    x_m: float | None = None  # a profile point's position
+
+    @property
+    def label(self) -> str:
+        return self.key if self.point is None else f"{self.key}[{self.point}]"
+
+    def simulated(self, sim: dict):
+        """This term's simulated values, (member,), from simulated observables as
+        sampler.simulate returns them."""
+        if self.point is None:
+            return sim[self.key][:, self.experiment]
+        return sim[self.key][:, self.experiment, self.point]
+
+
+def observation_terms(obs: "Observations") -> list[Term]:
+    """Every term of the likelihood, experiment by experiment: its observations in the file's
+    order, then its profile points. The numerical error of an observation is relative to its
+    value (``numerical_error[key]``), that of a profile point a fraction of the lock height
+    (``profile_numerical_error``)."""
+    terms = []
+    for j, e in enumerate(obs.experiments):
+        for key, o in e.observed.items():
+            r = obs.numerical_error[key]
+            terms.append(Term(j, key, None, o.value, o.sigma, o.sigma ** 2 + (r * o.value) ** 2,
+                              float(math.hypot(o.sigma, r * o.value))))
+        if e.profile is not None:
+            s_num = obs.profile_numerical_error * e.lock_height
+            for i, (x, h, s) in enumerate(zip(e.profile.x_m, e.profile.h_m, e.profile.sigma_m)):
+                terms.append(Term(j, PROFILE, i, h, s, s ** 2 + s_num ** 2, float(math.hypot(s, s_num)), x))
+    return terms
 
 
 def _number(table: dict, key: str, where: str, default=None, *, required=True) -> float:
@@ -133,6 +223,45 @@ def _observed(e: dict, where: str, x0: float, h0: float, chute: float) -> dict[s
               "t_stop_s": (0.0, float("inf"), True, "seconds after the release, positive")}
     return {k: _observation(e[k], f"{where}{k}", lo, hi, low_open=lo_open, why=why)
             for k, (lo, hi, lo_open, why) in bounds.items() if k in e}
+
+
+def _profile(raw, where: str, h0: float, chute: float) -> Profile:
+    """An observed deposit profile {x_m, h_m, sigma_m}: lists of one length (1 to
+    MAX_PROFILE_POINTS), x_m strictly increasing in [0, chute_length], h_m in [0, lock_height]
+    (0: beyond the deposit), sigma_m > 0."""
+    if not isinstance(raw, dict):
+        raise ParameterError(f"{where} must be a table {{x_m = [...], h_m = [...], sigma_m = [...]}}, not {raw!r}")
+    check_keys(f"{where}.", raw, set(PROFILE_KEYS))
+    lists = {}
+    for key in PROFILE_KEYS:
+        if key not in raw:
+            raise ParameterError(f"{where}.{key} is missing (give x_m, h_m and sigma_m, lists of one length)")
+        v = raw[key]
+        if not isinstance(v, list) or not v:
+            raise ParameterError(f"{where}.{key} = {v!r} must be a non-empty list of numbers")
+        for i, x in enumerate(v):
+            if isinstance(x, bool) or not isinstance(x, (int, float)):
+                raise ParameterError(f"{where}.{key}[{i}] = {x!r} must be a number")
+        lists[key] = [float(x) for x in v]
+    n = len(lists["x_m"])
+    for key in PROFILE_KEYS[1:]:
+        if len(lists[key]) != n:
+            raise ParameterError(f"{where}.{key} has {len(lists[key])} values but {where}.x_m has {n}: "
+                                 "give one depth and one sigma per point")
+    if n > MAX_PROFILE_POINTS:
+        raise ParameterError(f"{where}.x_m has {n} points; allowed: 1 to {MAX_PROFILE_POINTS}")
+    x, h, sigma = lists["x_m"], lists["h_m"], lists["sigma_m"]
+    for i in range(n):
+        check_range(f"{where}.x_m[{i}]", x[i], 0.0, chute, low_open=False, high_open=False,
+                    unit=f"m (from the back wall x = 0 to chute_length = {chute:g} m)")
+        if i and x[i] <= x[i - 1]:
+            raise ParameterError(f"{where}.x_m must be strictly increasing: x_m[{i}] = {x[i]:g} follows "
+                                 f"x_m[{i - 1}] = {x[i - 1]:g}")
+        check_range(f"{where}.h_m[{i}]", h[i], 0.0, h0, low_open=False, high_open=False,
+                    unit=f"m (0, beyond the deposit, to lock_height = {h0:g} m: the deposit cannot be "
+                         "deeper than the lock)")
+        check_range(f"{where}.sigma_m[{i}]", sigma[i], 0.0, None, unit="m")
+    return Profile(tuple(x), tuple(h), tuple(sigma))
 
 
 def parse_observations(data: dict, name: str = "observations") -> Observations:
@@ -185,10 +314,13 @@ def parse_observations(data: dict, name: str = "observations") -> Observations:
         raise ParameterError(f"numerics.K_mode = {K_mode!r} is unknown; allowed: active, passive")
     nerr = dict(DEFAULT_NUMERICAL_ERROR)
     raw_nerr = data.get("numerical_error", {})
-    check_keys("numerical_error.", raw_nerr, set(OBSERVABLES))
+    check_keys("numerical_error.", raw_nerr, {*OBSERVABLES, "profile"})
     for key in OBSERVABLES:
         nerr[key] = _number(raw_nerr, key, "numerical_error.", nerr[key])
         check_range(f"numerical_error.{key}", nerr[key], 0.0, 1.0, low_open=False)
+    profile_nerr = _number(raw_nerr, "profile", "numerical_error.", default_profile_numerical_error(max(cells, 1)))
+    check_range("numerical_error.profile", profile_nerr, 0.0, 1.0, low_open=False,
+                unit="(a fraction of lock_height)")
     raw_exps = data.get("experiment")
     if not raw_exps:
         raise ParameterError("experiment is missing: give at least one [[experiment]] table")
@@ -207,14 +339,17 @@ def parse_observations(data: dict, name: str = "observations") -> Observations:
         check_range(f"{where}lock_height", h0, 0.0, None, unit="m")
         check_range(f"{where}chute_length", chute, x0, None, unit=f"m (longer than lock_length = {x0:g} m)")
         observed = _observed(e, where, x0, h0, chute)
-        if not observed:
+        profile = _profile(e["profile"], f"{where}profile", h0, chute) if "profile" in e else None
+        if not observed and profile is None:
             raise ParameterError(f"{where}h_inf_m / runout_m: the experiment observes nothing; "
-                                 f"give at least one of {', '.join(OBSERVABLES)} as {{value = ..., sigma = ...}}")
-        exps.append(Experiment(str(e.get("name", f"experiment {i}")), slope, x0, h0, chute, observed))
+                                 f"give at least one of {', '.join(OBSERVABLES)} as {{value = ..., sigma = ...}} "
+                                 "or a profile = {x_m = [...], h_m = [...], sigma_m = [...]}")
+        exps.append(Experiment(str(e.get("name", f"experiment {i}")), slope, x0, h0, chute, observed, profile))
     obs = Observations(name=str(data.get("name", name)), material=mat.key, prior_mean=tuple(mean),
                        prior_sd=tuple(sd), experiments=tuple(exps), members=members, rounds=rounds,
                        seed=seed, df=df, cells_per_lock=cells, precision=precision, cfl=cfl,
-                       K_mode=K_mode, numerical_error=nerr, prior_extra=prior_extra)
+                       K_mode=K_mode, numerical_error=nerr, prior_extra=prior_extra,
+                       profile_numerical_error=profile_nerr)
     obs.numerics  # validates cells_per_lock, cfl, precision
     if "models" in data:
         models = data["models"]

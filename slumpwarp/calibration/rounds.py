@@ -10,6 +10,8 @@ Layout, group ``rounds/MODEL/ROUND`` of the calibration store (ROUND = 0, 1, ...
   attr ``theta_complete = true``;
 * one array per observable of OBSERVABLES (member, experiment) float64 [m or s], NaN where
   the member's deposit is not usable (sampler.simulate);
+* ``profile_m`` (member, experiment, point) float64 [m], only where some experiment observes a
+  deposit profile: the simulated depth at each of its points (NaN past an experiment's points);
 * ``ok`` (member,) bool: usable in every experiment;
 * ``chunk_done`` (chunk,) int8, one zarr chunk per flag, set to 1 by the task of that chunk
   after its rows of every other array.
@@ -25,7 +27,7 @@ import numpy as np
 import zarr
 
 from ..ensemble.storage import StoreError
-from .observations import OBSERVABLES
+from .observations import OBSERVABLES, PROFILE
 
 GROUP = "rounds"
 
@@ -44,9 +46,10 @@ def chunk_rows(members: int, chunk_members: int, chunk: int) -> slice:
 
 
 def open_round(root: zarr.Group, model: str, round_index: int, theta: np.ndarray, parameters, units,
-               n_experiments: int, chunk_members: int) -> zarr.Group:
+               n_experiments: int, chunk_members: int, profile_points: int = 0) -> zarr.Group:
     """The group of round ``round_index`` of ``model``, holding ``theta`` (member, parameter):
-    the ``parameters`` (names) in ``units``.
+    the ``parameters`` (names) in ``units``; ``profile_points`` > 0: the simulated profile too
+    (member, experiment, point).
 
     A round whose draws are stored already (a resumed calibration) must hold exactly these
     draws (the sampler replays its rounds from the seed): any difference refuses the resume
@@ -72,6 +75,11 @@ def open_round(root: zarr.Group, model: str, round_index: int, theta: np.ndarray
         group.create_array(key, shape=(n, n_experiments), chunks=(chunk_members, n_experiments), dtype="float64",
                            fill_value=np.nan, dimension_names=["member", "experiment"],
                            attributes={"units": "s" if key.endswith("_s") else "m"})
+    if profile_points:
+        group.create_array(PROFILE, shape=(n, n_experiments, profile_points),
+                           chunks=(chunk_members, n_experiments, profile_points), dtype="float64",
+                           fill_value=np.nan, dimension_names=["member", "experiment", "point"],
+                           attributes={"units": "m"})
     group.create_array("ok", shape=(n,), chunks=rows, dtype="bool", fill_value=False, dimension_names=["member"])
     group.create_array("chunk_done", shape=(n_chunks(n, chunk_members),), chunks=(1,), dtype="int8",
                        fill_value=0, dimension_names=["chunk"])
@@ -102,6 +110,8 @@ def write_chunk(group: zarr.Group, chunk: int, simulated: dict, ok: np.ndarray) 
     rows = chunk_rows(n, c, chunk)
     for key in OBSERVABLES:
         group[key][rows] = np.asarray(simulated[key], dtype=np.float64)
+    if PROFILE in group:
+        group[PROFILE][rows] = np.asarray(simulated[PROFILE], dtype=np.float64)
     group["ok"][rows] = np.asarray(ok, dtype=bool)
     group["chunk_done"][chunk] = 1
 
@@ -112,4 +122,5 @@ def read_round(group: zarr.Group) -> tuple[dict, np.ndarray]:
     flags = done_chunks(group)
     if not flags.all():
         raise StoreError(f"{group.path}: chunks {np.flatnonzero(~flags).tolist()} are not written yet")
-    return {key: group[key][...] for key in OBSERVABLES}, group["ok"][...]
+    keys = OBSERVABLES if PROFILE not in group else (*OBSERVABLES, PROFILE)
+    return {key: group[key][...] for key in keys}, group["ok"][...]

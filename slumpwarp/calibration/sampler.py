@@ -38,7 +38,8 @@ from ..core.parameters import (GRAVITY, MemberParameters, ParameterError, check_
 from ..core.solver import Status, solve
 from ..ensemble.distributions import weighted_quantile
 from .models import MODELS, Model
-from .observations import MAX_MEMBERS, MIN_MEMBERS, OBSERVABLES, SOLVER_FIELDS, Observations
+from .observations import (MAX_MEMBERS, MIN_MEMBERS, OBSERVABLES, PROFILE, SOLVER_FIELDS, Observations,
+                           observation_terms)
 
 log = logging.getLogger(__name__)
 
@@ -67,7 +68,10 @@ def simulate(obs: Observations, delta, phi, device: str | None = "cpu", model: M
     ``extra``: its extra parameters, name -> (member,) array. Returns ({observable: array
     (member, experiment)} for every observable of OBSERVABLES, ok (member,)): ``ok`` is False
     for a member whose deposit is not usable in some experiment (not arrested inside the
-    chute; for ``beta``, not stopped) or whose extra parameters give no law."""
+    chute; for ``beta``, not stopped) or whose extra parameters give no law. Where an
+    experiment observes a profile, ``PROFILE`` (member, experiment, point) holds the final
+    deposit at its points (:func:`profile_at`), NaN past an experiment's points; the key is
+    present only when some experiment has a profile."""
     model = MODELS["coulomb"] if model is None else model
     extra = {} if extra is None else extra
     delta = np.atleast_1d(np.asarray(delta, dtype=float))
@@ -92,6 +96,8 @@ def simulate(obs: Observations, delta, phi, device: str | None = "cpu", model: M
     # delta <= theta never arrests: keep it out of the batch (it would run to the chute end)
     run = np.tile(valid, E) & (eps3 > 0)
     out = {k: np.full((n, E), np.nan) for k in OBSERVABLES}
+    if obs.profile_points:
+        out[PROFILE] = np.full((n, E, obs.profile_points), np.nan)
     ok = np.zeros(n * E, dtype=bool)
     if np.any(run):
         members = MemberParameters.from_dimensional(c["slope"][run], c["x0"][run], c["h0"][run],
@@ -110,7 +116,36 @@ def simulate(obs: Observations, delta, phi, device: str | None = "cpu", model: M
             flat = np.full(n * E, np.nan)
             flat[idx] = np.where(good, getattr(res, name) * scale[kind], np.nan)
             out[key] = flat.reshape(E, n).T
+        for j, e in enumerate(obs.experiments):
+            if e.profile is None:
+                continue
+            mine = (idx // n) == j  # this experiment's members among those solved
+            if not np.any(mine):
+                continue
+            points = np.asarray(e.profile.x_m) / e.lock_length
+            h = profile_at(res.x, res.deposit[mine], res.h_inf[mine], points, res.runout_threshold)
+            out[PROFILE][idx[mine] - j * n, j, :points.size] = np.where(good[mine, None], h * e.lock_height, np.nan)
     return out, ok.reshape(E, n).all(axis=0)
+
+
+def profile_at(x: np.ndarray, deposit: np.ndarray, h_wall: np.ndarray, points: np.ndarray,
+               threshold: float) -> np.ndarray:
+    """The final deposit at ``points`` (x / x0), (member, point), in units of h0, from the
+    solver's cell averages ``deposit`` (member, cell) on the cell centres ``x`` (NaN past the
+    chute's end; every member here shares the chute) and the depth at the back wall
+    ``h_wall`` (the solver's h_inf: from the two wall cells): linear between x = 0 (h_wall)
+    and the cell centres, the last cell's value from its centre to the chute's end. A cell
+    average is the depth at its centre to second order, as linear interpolation is; cells
+    no deeper than the runout ``threshold`` count as 0, so h = 0 beyond the deposit (the
+    threshold runout's definition of the front), and between the front cell's centre and the
+    next centre h falls linearly to 0."""
+    inside = np.isfinite(deposit[0])
+    xc = np.concatenate([[0.0], np.asarray(x, dtype=float)[inside]])
+    depth = np.concatenate([np.asarray(h_wall, dtype=float)[:, None], deposit[:, inside]], axis=1)
+    depth = np.where(depth > threshold, depth, 0.0)
+    i = np.clip(np.searchsorted(xc, points, side="right") - 1, 0, xc.size - 2)
+    w = np.clip((points - xc[i]) / (xc[i + 1] - xc[i]), 0.0, 1.0)
+    return (1.0 - w) * depth[:, i] + w * depth[:, i + 1]
 
 
 def model_extra_mean(model: Model, name: str) -> float:
@@ -170,10 +205,8 @@ def check_round_fits(obs: Observations, members: int, device: str | None = "cpu"
 def log_likelihood(obs: Observations, sim: dict, ok: np.ndarray) -> np.ndarray:
     """Gaussian log-likelihood per member (up to a constant); -inf where not ``ok``."""
     ll = np.zeros(ok.size)
-    for j, e in enumerate(obs.experiments):
-        for key, o in e.observed.items():
-            var = o.sigma ** 2 + (obs.numerical_error[key] * o.value) ** 2
-            ll += -0.5 * (sim[key][:, j] - o.value) ** 2 / var
+    for term in observation_terms(obs):
+        ll += -0.5 * (term.simulated(sim) - term.value) ** 2 / term.variance
     return np.where(ok & np.isfinite(ll), ll, -np.inf)
 
 
@@ -183,9 +216,8 @@ def log_likelihood_constant(obs: Observations) -> float:
     likelihood is a density of the observed values in their SI units. Models fitted to the
     same observations share it, so it cancels in every Bayes factor."""
     total = 0.0
-    for e in obs.experiments:
-        for key, o in e.observed.items():
-            total += -0.5 * np.log(2.0 * np.pi * (o.sigma ** 2 + (obs.numerical_error[key] * o.value) ** 2))
+    for term in observation_terms(obs):
+        total += -0.5 * np.log(2.0 * np.pi * term.variance)
     return float(total)
 
 
@@ -328,19 +360,19 @@ def predictive_check(post: Posterior) -> list[dict]:
     value or zero weight are left out (none left: mean, sd and sigma NaN)."""
     obs = post.observations
     rows = []
-    for j, e in enumerate(obs.experiments):
-        for key, o in e.observed.items():
-            x = post.simulated[key][:, j]
-            keep = np.isfinite(x) & (post.weights > 0)
-            s_total = float(np.hypot(o.sigma, obs.numerical_error[key] * o.value))
-            mean = sd = z = float("nan")
-            if np.any(keep):
-                w = post.weights[keep] / post.weights[keep].sum()
-                mean = float(w @ x[keep])
-                sd = float(np.sqrt(w @ (x[keep] - mean) ** 2))
-                z = abs(mean - o.value) / float(np.hypot(s_total, sd))
-            rows.append({"experiment": e.name, "observable": key, "observed": o.value, "sigma_total": s_total,
-                         "predictive_mean": mean, "predictive_sd": sd, "sigma": z})
+    for term in observation_terms(obs):
+        x = term.simulated(post.simulated)
+        keep = np.isfinite(x) & (post.weights > 0)
+        s_total = term.sigma_total
+        mean = sd = z = float("nan")
+        if np.any(keep):
+            w = post.weights[keep] / post.weights[keep].sum()
+            mean = float(w @ x[keep])
+            sd = float(np.sqrt(w @ (x[keep] - mean) ** 2))
+            z = abs(mean - term.value) / float(np.hypot(s_total, sd))
+        rows.append({"experiment": obs.experiments[term.experiment].name, "observable": term.label,
+                     "observed": term.value, "sigma_total": s_total, "predictive_mean": mean,
+                     "predictive_sd": sd, "sigma": z, **({} if term.x_m is None else {"x_m": term.x_m})})
     return rows
 
 

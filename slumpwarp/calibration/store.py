@@ -3,7 +3,8 @@
 Arrays (dim ``member``; ``experiment`` second where there is one): ``delta_deg``,
 ``phi_deg``, the model's extra parameters, ``eps``, ``weight`` (normalised),
 ``log_likelihood``, and the simulated observables ``h_inf_m``, ``runout_m``,
-``runout_mass99_m``, ``t_wall_arrest_s``, ``t_stop_s``. Attrs: the observations, the sampler
+``runout_mass99_m``, ``t_wall_arrest_s``, ``t_stop_s`` (and ``profile_m``, member x experiment x
+point, where a deposit profile is observed). Attrs: the observations, the sampler
 settings, the per-round ESS, proposals and evidence estimates, the posterior summary, the
 sampler's ``warnings``, the ``model`` and ``"kind": "slumpwarp-posterior"``; the root's
 ``model_evidence`` compares the models fitted (calibration/evidence.py), and a store of
@@ -206,8 +207,8 @@ def _write(root, post: Posterior, sub: bool = False):
               "eps": (post.eps, ["member", "experiment"], "1"),
               "weight": (post.weights, ["member"], "1"),
               "log_likelihood": (post.log_likelihood, ["member"], "1"),
-              **{key: (post.simulated[key], ["member", "experiment"], "s" if key.endswith("_s") else "m")
-                 for key in post.simulated}}
+              **{key: (post.simulated[key], ["member", "experiment", "point"][:np.ndim(post.simulated[key])],
+                       "s" if key.endswith("_s") else "m") for key in post.simulated}}
     for name, (data, dims, units) in arrays.items():
         data = np.asarray(data, dtype=np.float64)
         a = root.create_array(name, shape=data.shape, dtype="float64", dimension_names=dims)

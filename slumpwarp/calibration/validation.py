@@ -23,7 +23,7 @@ import numpy as np
 from ..core.parameters import ParameterError
 from .evidence import predictive_coverage
 from .models import MODELS
-from .observations import parse_observations
+from .observations import observation_terms, parse_observations
 from .sampler import calibrate_many, simulate, weighted_quantile
 
 GEOMETRY = {"lock_length": 0.1, "lock_height": 0.05, "chute_length": 1.5}
@@ -121,7 +121,7 @@ def model_selection(true_model: str, candidates, n: int, *, material="ballotini-
         rows = []
         for t, p in enumerate(posts):
             if not np.any(p.weights > 0):
-                rows.append([{"in50": False, "in90": False}] * sum(len(e.observed) for e in p.observations.experiments))
+                rows.append([{"in50": False, "in90": False}] * len(observation_terms(p.observations)))
                 continue
             keep = p.weights > 0
             q = weighted_quantile(p.delta_deg[keep], p.weights[keep] / p.weights[keep].sum(),

@@ -10,7 +10,8 @@ the runout see the same experiments (a paired comparison of the posterior sd).
     python scripts/calibration_coverage.py --observe h_inf_m runout_m --json /tmp/hr.json &
     wait; python scripts/calibration_coverage.py --report /tmp/h.json /tmp/hr.json
 
-The numerical error term is 0 here: data and model come from the same solver, so the
+``--observe profile_m`` observes the deposit profile at PROFILE_X instead (or as well). The
+numerical error term is 0 here: data and model come from the same solver, so the
 likelihood is exact and the intervals should cover at their nominal rates.
 """
 
@@ -28,15 +29,23 @@ from slumpwarp.calibration import parse_observations, weighted_quantile
 from slumpwarp.calibration.sampler import calibrate_many, simulate
 
 GEOMETRY = {"slope_deg": 15.0, "lock_length": 0.1, "lock_height": 0.05, "chute_length": 1.5}
-SIGMA = {"h_inf_m": 0.0005, "runout_m": 0.01}  # m, 1-sigma noise added to the synthetic data
+SIGMA = {"h_inf_m": 0.0005, "runout_m": 0.01,  # m, 1-sigma noise added to the synthetic data
+         "profile_m": 0.0005}  # per point of the deposit profile (its noise is drawn last: the others' stay)
+#: the profile's points [m]: inside the deposit of every prior draw at 15 deg (front ~0.6-0.75 m,
+#: h >= ~2 mm at 0.45 m), so the noisy depth is positive (the file refuses h < 0)
+PROFILE_X = [0.05, 0.15, 0.25, 0.35, 0.45]
 
 
 def base(observe, values, cells, members, rounds, seed) -> dict:
     exp = dict(GEOMETRY, name="synthetic")
     for k in observe:
-        exp[k] = {"value": float(values[k]), "sigma": SIGMA[k]}
+        if k == "profile_m":
+            exp["profile"] = {"x_m": PROFILE_X, "h_m": [float(v) for v in values[k]],
+                              "sigma_m": [SIGMA[k]] * len(PROFILE_X)}
+        else:
+            exp[k] = {"value": float(values[k]), "sigma": SIGMA[k]}
     return {"material": "ballotini-100", "numerics": {"cells_per_lock": cells},
-            "numerical_error": {"h_inf_m": 0.0, "runout_m": 0.0},
+            "numerical_error": {"h_inf_m": 0.0, "runout_m": 0.0, "profile": 0.0},
             "sampler": {"members": members, "rounds": rounds, "seed": seed}, "experiment": [exp]}
 
 
@@ -46,13 +55,15 @@ def run(args) -> dict:
     n = args.experiments
     true_delta = rng.normal(21.0, 0.5, n)
     true_phi = rng.normal(25.5, 0.5, n)
-    noise = {k: rng.normal(0.0, s, n) for k, s in SIGMA.items()}
-    probe = parse_observations(base(["h_inf_m"], {"h_inf_m": 0.02}, args.cells, args.members, args.rounds, 0))
+    noise = {k: rng.normal(0.0, s, n if k != "profile_m" else (n, len(PROFILE_X))) for k, s in SIGMA.items()}
+    probe = parse_observations(base(["h_inf_m", "profile_m"], {"h_inf_m": 0.02, "profile_m": [0.0] * len(PROFILE_X)},
+                                    args.cells, args.members, args.rounds, 0))
     sim, ok = simulate(probe, true_delta, true_phi, args.device)
     assert ok.all(), "a synthetic truth did not arrest in the chute"
     obs_list = []
     for i in range(n):
-        values = {k: max(sim[k][i, 0] + noise[k][i], 1e-6) for k in SIGMA}
+        values = {k: max(sim[k][i, 0] + noise[k][i], 1e-6) for k in SIGMA if k != "profile_m"}
+        values["profile_m"] = np.maximum(sim["profile_m"][i, 0] + noise["profile_m"][i], 0.0)
         obs_list.append(parse_observations(base(args.observe, values, args.cells, args.members, args.rounds,
                                                 args.seed * 100_000 + i + 1)))
     posts = []
@@ -79,7 +90,9 @@ def report(paths) -> str:
              f"{r0['geometry']['lock_length']:g} m x {r0['geometry']['lock_height']:g} m, chute "
              f"{r0['geometry']['chute_length']:g} m, {r0['cells_per_lock']} cells per lock, float64, "
              f"{r0['members']} members x {r0['rounds']} rounds, device {r0['device']}; noise sd "
-             f"h_inf {SIGMA['h_inf_m']*1e3:g} mm, runout {SIGMA['runout_m']*1e3:g} mm; numerical error term 0.",
+             f"h_inf {SIGMA['h_inf_m']*1e3:g} mm, runout {SIGMA['runout_m']*1e3:g} mm, profile "
+             f"{SIGMA['profile_m']*1e3:g} mm per point at x = {', '.join(f'{x:g}' for x in PROFILE_X)} m; "
+             "numerical error term 0.",
              "",
              "| observed | experiments | 50% CI covers (nominal 0.50 +- SE) | 90% CI covers (nominal 0.90 +- SE) | "
              "median posterior sd of delta [deg] | median ESS | wall s |",

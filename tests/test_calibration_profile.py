@@ -122,9 +122,10 @@ def test_profile_at_interpolates_cell_averages_linearly_with_the_wall_depth_and_
     np.testing.assert_allclose(out[1], 2 * line, rtol=0, atol=1e-15)
 
 
-def test_the_simulated_profile_starts_at_h_inf_and_is_zero_past_the_runout():
+@pytest.mark.parametrize("precision", ["float32", "float64"])
+def test_the_simulated_profile_starts_at_h_inf_and_is_zero_past_the_runout(precision):
     obs = parse_observations(_file({"x_m": [0.0, 0.2, 0.4, 1.2, 1.5], "h_m": [0.02, 0.01, 0.005, 0.0, 0.0],
-                                    "sigma_m": [0.001] * 5}))
+                                    "sigma_m": [0.001] * 5}, numerics={"cells_per_lock": 12, "precision": precision}))
     sim, ok = simulate(obs, [20.6, 21.4], [25.5, 25.5], "cpu")
     assert ok.all()
     p = sim[PROFILE][:, 0, :]
@@ -171,3 +172,27 @@ def test_a_profile_only_calibration_recovers_delta():
     e = post.summary()["eps[slope 15deg]"]
     assert e["sd"] < 0.5 * prior_eps_sd and abs(e["mean"] - true_eps) < 2 * e["sd"], (e, prior_eps_sd, true_eps)
     assert post.simulated[PROFILE].shape == (60, 1, 6)
+
+
+def test_the_profile_error_script_converges_and_the_default_bounds_it():
+    """scripts/calibration_profile_error.py (docs/calibration.md's measurement), small: the
+    largest |h_N(x_i) - h_48(x_i)| / h0 over every model, delta and point on the 15 deg slope
+    falls with each doubling of the cells, and at 12 cells per lock the default numerical error
+    (0.01 x 25 / 12 of h0) bounds it."""
+    import argparse
+    import sys
+    from pathlib import Path
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+    import calibration_profile_error as script
+    res = script.run(argparse.Namespace(cells=[6, 12, 24, 48], slopes=[15.0], precision="float64"))
+    assert all(c["ok"] for c in res["cases"]) and len(res["cases"]) == 4 * 3
+    worst = {n: max(np.max(np.abs(np.array(c["h_m"][n]) - np.array(c["h_m"][48]))) / H0 for c in res["cases"])
+             for n in (6, 12, 24)}
+    assert worst[6] > worst[12] > worst[24] > 0, worst
+    assert worst[12] < default_profile_numerical_error(12), worst
+    assert "| coulomb | 15 | 12 |" in script.report(json_roundtrip(res))
+
+
+def json_roundtrip(res):
+    import json
+    return json.loads(json.dumps(res))

@@ -71,6 +71,20 @@ CASES = (Case("Γ = 0, β* = β (Pouliquen & Forterre 2002), κ = 1", 0.0, 0.136
          Case("Γ = 0, β* = β, κ = 10⁻³ (the literature's)", 0.0, 0.136, 1.0e-3, 1.0))
 
 
+def solve_shut_off(case: Case, cells_per_lock: int, viscosity: float, snapshot_times, chute: float):
+    """The steady flow at Fr = beta_* filling a chute of ``chute`` lock lengths and entering it
+    until t_off, then shut off (x = 0 a wall), solved to the last snapshot time (float64, CPU)."""
+    law = case.law()
+    wave = deposition_wave(law)
+    members = MemberParameters(law.gravity_term, law.friction_term, chute, float(snapshot_times[-1]))
+    inflow = Boundaries(left="inflow", inflow_depth=wave.flow_depth, inflow_velocity=wave.flow_velocity,
+                        inflow_until=T_OFF)
+    return solve(members, Numerics(cells_per_lock=cells_per_lock, boundaries=inflow), device="cpu",
+                 rheology=Rheology(law="hysteresis"), closure=law.closure().with_viscosity(viscosity),
+                 initial=UniformLayer(depth=wave.flow_depth, velocity=wave.flow_velocity),
+                 snapshot_times=snapshot_times)
+
+
 def measure(case: Case, cells_per_lock: int, viscosity: float = 0.0) -> dict:
     """Deposit depth, wave speed and the deposit's fraction at rest, measured (see module
     docstring), with the theory's values and the relative errors; ``viscosity``: nu of the
@@ -78,16 +92,9 @@ def measure(case: Case, cells_per_lock: int, viscosity: float = 0.0) -> dict:
     ``refailures``: rest-to-motion transitions of deposit cells between successive snapshots
     (a cell in 0.4 x_m < x < 0.8 x_m at both, at rest at the first, moving at the second);
     ``depth_spread``: the deposit's standard deviation of depth over its mean at t_off + T."""
-    law = case.law()
-    wave: DepositionWave = deposition_wave(law)
+    wave: DepositionWave = deposition_wave(case.law())
     times = T_OFF + np.linspace(0.5 * DURATION, DURATION, 41)
-    members = MemberParameters(law.gravity_term, law.friction_term, CHUTE, T_OFF + DURATION)
-    inflow = Boundaries(left="inflow", inflow_depth=wave.flow_depth, inflow_velocity=wave.flow_velocity,
-                        inflow_until=T_OFF)
-    r = solve(members, Numerics(cells_per_lock=cells_per_lock, boundaries=inflow), device="cpu",
-              rheology=Rheology(law="hysteresis"), closure=law.closure().with_viscosity(viscosity),
-              initial=UniformLayer(depth=wave.flow_depth, velocity=wave.flow_velocity),
-              snapshot_times=times)
+    r = solve_shut_off(case, cells_per_lock, viscosity, times, CHUTE)
     h, u = r.snapshots.h[0], r.snapshots.u[0]
     x = (np.arange(h.shape[1]) + 0.5) / cells_per_lock
     middle = 0.5 * (wave.deposit_depth + wave.flow_depth)
@@ -152,16 +159,9 @@ def front_track(case: Case, cells_per_lock: int, viscosity: float, duration: flo
                 chute: float = PULLED_CHUTE):
     """(times since the shut-off, positions x_m where h crosses (h_d + h_*)/2) of the wave
     behind the shut-off flow, snapshots every 0.25 time units from t_off + 2."""
-    law = case.law()
-    wave = deposition_wave(law)
+    wave = deposition_wave(case.law())
     times = T_OFF + np.arange(2.0, duration + 1e-9, 0.25)
-    members = MemberParameters(law.gravity_term, law.friction_term, chute, T_OFF + duration)
-    inflow = Boundaries(left="inflow", inflow_depth=wave.flow_depth, inflow_velocity=wave.flow_velocity,
-                        inflow_until=T_OFF)
-    r = solve(members, Numerics(cells_per_lock=cells_per_lock, boundaries=inflow), device="cpu",
-              rheology=Rheology(law="hysteresis"), closure=law.closure().with_viscosity(viscosity),
-              initial=UniformLayer(depth=wave.flow_depth, velocity=wave.flow_velocity),
-              snapshot_times=times)
+    r = solve_shut_off(case, cells_per_lock, viscosity, times, chute)
     x = (np.arange(r.snapshots.h.shape[2]) + 0.5) / cells_per_lock
     middle = 0.5 * (wave.deposit_depth + wave.flow_depth)
     return times - T_OFF, np.array([_crossing(x, hk, middle) for hk in r.snapshots.h[0]])

@@ -175,7 +175,7 @@ def test_refailure_summary_equals_numpy(store):
     ref = summary.refailure
     assert ref is not None and ref.variants == ("sd", "mu_i")
     root = zarr.open_group(str(store), mode="r")
-    status, count = root["status"][:], root["refailure_count"][:]
+    status, count, surges = root["status"][:], root["refailure_count"][:], root["surge_count"][:]
     ext = root["runout_extension"][:] * root["lock_length"][:]
     rows = [slice(3 * g, 3 * g + 3) for g in range(4)] + [slice(0, 12)]
     for g, r in zip(list(ref.groups) + [ref.all], rows):
@@ -183,6 +183,9 @@ def test_refailure_summary_equals_numpy(store):
         assert g.members == run.sum()
         p = np.mean(count[r][run] > 0)
         assert g.probability == pytest.approx(p, abs=1e-15) and g.refailed == np.sum(count[r][run] > 0)
+        for (mean, se), events in ((g.refailures, count[r][run]), (g.surges, surges[r][run])):
+            assert mean == pytest.approx(events.mean(), abs=1e-15)
+            assert se == pytest.approx(events.std(ddof=1) / np.sqrt(events.size), abs=1e-15)
         e = ext[r][run & np.isfinite(ext[r])]
         assert g.extension.count == e.size
         if e.size:
@@ -196,7 +199,9 @@ def test_refailure_summary_equals_numpy(store):
     # drain of resting cells; issue 29 brings cases that refail by their physics
     assert ref.all.refailed == 0
     text = format_summary(summary)
-    assert "P(refail)" in text and "rough / mu_i" in text
+    assert "P(refail)" in text and "rough / mu_i" in text and "surges/member" in text
+    assert summary.to_dict()["refailure"]["all"]["surges_per_member"]["mean"] == pytest.approx(
+        surges[status >= 0].mean(), abs=1e-15)
     assert summary.to_dict()["refailure"]["all"]["members_run"] == 12
 
 

@@ -604,7 +604,7 @@ def median_intervals(ds: xr.Dataset, quantities=MEDIAN_INTERVAL_QUANTITIES, **kw
 
 # --------------------------------------------------------------------------- refailure
 
-REFAILURE_COLUMNS = ("refailed", "runout_extension")
+REFAILURE_COLUMNS = ("refailed", "runout_extension", "refailure_count", "surge_count")
 EXTENSION = Quantity("m", "runout extension after the front's first arrest", "run")
 
 
@@ -618,7 +618,9 @@ class RefailureStatistics:
     probability, which stays honest where the standard error does not: at p = 0 its upper
     bound is 1 - ((1 - level)/2)^(1/n) (about 3.7/n at 95%; the rule of three's 3/n is the
     one-sided bound); ``extension``: runout_extension [m] over the members run with a finite
-    value."""
+    value; ``refailures`` and ``surges``: (mean, standard error) per member run of
+    refailure_count and surge_count (NaN where the store has no surge_count); their 95%
+    interval is mean +- 1.96 se (the counts' own spread, not the grid's: docs/refailure.md)."""
 
     case: str
     variant: str | None
@@ -628,13 +630,18 @@ class RefailureStatistics:
     standard_error: float
     extension: QuantityStatistics
     interval: tuple[float, float] = (math.nan, math.nan)
+    refailures: tuple[float, float] = (math.nan, math.nan)
+    surges: tuple[float, float] = (math.nan, math.nan)
 
     def to_dict(self) -> dict:
         out = {"case": self.case, "members_run": self.members, "refailed": self.refailed,
                "probability": json_float(self.probability), "standard_error": json_float(self.standard_error),
                "interval": [json_float(v) for v in self.interval], "interval_level": PROBABILITY_LEVEL,
                "interval_method": "Clopper-Pearson",
-               "runout_extension": self.extension.to_dict(EXTENSION.units, EXTENSION.members, False)}
+               "runout_extension": self.extension.to_dict(EXTENSION.units, EXTENSION.members, False),
+               "extension_mean_standard_error": json_float(_standard_error(self.extension)),
+               "refailures_per_member": _mean_and_interval(*self.refailures),
+               "surges_per_member": _mean_and_interval(*self.surges)}
         if self.variant is not None:
             out["variant"] = self.variant
         return out
@@ -648,6 +655,17 @@ class RefailureSummary:
 
     def to_dict(self) -> dict:
         return {"groups": [g.to_dict() for g in self.groups], "all": self.all.to_dict()}
+
+
+def _standard_error(stats: QuantityStatistics) -> float:
+    """The standard error of a mean, std / n^(1/2) (NaN below two values)."""
+    return stats.std / math.sqrt(stats.count) if stats.count > 1 else math.nan
+
+
+def _mean_and_interval(mean: float, se: float) -> dict:
+    return {"mean": json_float(mean), "standard_error": json_float(se),
+            "interval": [json_float(mean - 1.96 * se), json_float(mean + 1.96 * se)],
+            "interval_method": "normal approximation, mean +- 1.96 se"}
 
 
 #: level of the refailure probability's interval (``binomial_interval``)
@@ -667,20 +685,24 @@ def binomial_interval(k: int, n: int, level: float = PROBABILITY_LEVEL) -> tuple
     return (lo, hi)
 
 
-def _refailure_block(status, count, extension, x0) -> np.ndarray:
-    """One chunk -> (member, 2): refailed (1/0) and runout extension [m], NaN if not run."""
+def _refailure_block(status, count, extension, x0, surges) -> np.ndarray:
+    """One chunk -> (member, 4): refailed (1/0), runout extension [m], refailures and surges
+    (counts), NaN if not run."""
     run = status >= 0
     refailed = np.where(run, (count > 0).astype(float), np.nan)
     ext = np.where(run, extension * x0, np.nan)
-    return np.stack([refailed, ext], axis=1)
+    return np.stack([refailed, ext, np.where(run, count, np.nan), np.where(run, surges, np.nan)], axis=1)
 
 
 def refailure_table(ds: xr.Dataset) -> da.Array:
-    """Lazy (member, 2) table of REFAILURE_COLUMNS (one task per member chunk)."""
+    """Lazy (member, 4) table of REFAILURE_COLUMNS (one task per member chunk); surge_count
+    NaN in a store that predates it (schema version 3)."""
     arrays = [_dask(ds[n]) for n in ("status", "refailure_count", "runout_extension", "lock_length")]
     chunks = arrays[0].chunks[0]
     arrays = [a.rechunk((chunks,)) for a in arrays]
-    return da.map_blocks(_refailure_block, *arrays, new_axis=1, chunks=(chunks, (2,)), dtype=float)
+    surges = (_dask(ds["surge_count"]).rechunk((chunks,)).astype(float) if "surge_count" in ds
+              else da.full(arrays[0].shape, np.nan, chunks=(chunks,)))
+    return da.map_blocks(_refailure_block, *arrays, surges, new_axis=1, chunks=(chunks, (4,)), dtype=float)
 
 
 def summarize_refailure(ds: xr.Dataset, *, quantile_method: QuantileMethod = "auto") -> RefailureSummary | None:
@@ -710,7 +732,7 @@ def summarize_refailure(ds: xr.Dataset, *, quantile_method: QuantileMethod = "au
     rows.append(slice(0, ds.sizes["member"]))
     exact = [quantile_method == "exact" or (quantile_method == "auto" and r.stop - r.start
                                             <= EXACT_QUANTILE_MAX_MEMBERS) for r in rows]
-    quantiles = [_quantiles(table[r, 1:], e) for r, e in zip(rows, exact)]
+    quantiles = [_quantiles(table[r, 1:2], e) for r, e in zip(rows, exact)]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         m, quantiles = dask.compute(dask.delayed(_combine_moments)(parts), quantiles)
@@ -737,4 +759,14 @@ def _refailure_group(m, g, name, variant, quantiles) -> RefailureStatistics:
     refailed = int(round(p * n)) if n else 0
     return RefailureStatistics(case=name, variant=variant, members=n, refailed=refailed,
                                probability=p, standard_error=math.sqrt(p * (1 - p) / n) if n else math.nan,
-                               extension=ext, interval=binomial_interval(refailed, n))
+                               extension=ext, interval=binomial_interval(refailed, n),
+                               refailures=_count_mean(m, g, 2), surges=_count_mean(m, g, 3))
+
+
+def _count_mean(m, g, column) -> tuple[float, float]:
+    """(mean, standard error) of a per-member count column of the refailure table."""
+    n = int(m["n"][g, column])
+    if n == 0:
+        return (math.nan, math.nan)
+    se = math.sqrt(m["M2"][g, column] / (n - 1)) / math.sqrt(n) if n > 1 else math.nan
+    return (float(m["mean"][g, column]), se)

@@ -4,6 +4,8 @@ the refailure summary equals NumPy on the stored fields."""
 
 import hashlib
 
+import json
+
 import numpy as np
 import pytest
 import zarr
@@ -211,3 +213,14 @@ def test_figures_include_refailure_probability(store, tmp_path):
     rep = report.write_store_figures(storage.open_results(store), tmp_path, full_model=False)
     assert tmp_path / "refailure_probability" in rep.written
     assert (tmp_path / "refailure_probability.png").is_file()
+    # the sidecar holds what the panels draw: the summary's values, the events per member
+    side = json.loads((tmp_path / "refailure_probability.json").read_text())
+    summary = statistics.summarize(storage.open_results(store), quantile_method="exact").refailure
+    by_group = {(g.case, g.variant): g for g in summary.groups}
+    for row in side["groups"]:
+        g = by_group[row["case"], row["variant"]]
+        assert row["surges_per_member"] == pytest.approx(list(g.surges), nan_ok=True)
+        assert row["refailures_per_member"] == pytest.approx(list(g.refailures), nan_ok=True)
+        e = g.extension
+        if e.count > 1:
+            assert row["extension_mean_standard_error_m"] == pytest.approx(e.std / np.sqrt(e.count))

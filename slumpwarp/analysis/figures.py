@@ -406,11 +406,13 @@ def histograms(summary: Summary, quantity: str) -> Figure:
 
 @styled
 def refailure_probability(refailure: RefailureSummary) -> Figure:
-    """Probability of refailure per case (one series per variant), bars the 95% Clopper-Pearson
-    interval (``statistics.binomial_interval``): where no member refailed the bar still reaches
-    the upper bound 1 - 0.025^(1/n), not zero. Sidecar: every group's p, n and interval."""
-    fig = _figure(max(6.0, 0.5 * len(refailure.groups) + 2.0), 4.5)
-    ax = fig.add_subplot()
+    """Refailure per case (one series per variant), in three panels: the probability of
+    refailure, bars the 95% Clopper-Pearson interval (``statistics.binomial_interval``: where no
+    member refailed the bar still reaches the upper bound 1 - 0.025^(1/n), not zero); the mean
+    runout extension [m]; the refailures and surges per member; the last two with bars of
+    +- 1.96 standard errors (the ensemble's sampling error). Sidecar: every group's values."""
+    fig = _figure(max(6.0, 0.5 * len(refailure.groups) + 2.0), 9.0)
+    ax, ax_ext, ax_events = fig.subplots(3, 1, sharex=True)
     cases = list(dict.fromkeys(g.case for g in refailure.groups))
     variants = list(refailure.variants) if refailure.variants is not None else [None]
     width = 0.8 / len(variants)
@@ -421,20 +423,46 @@ def refailure_probability(refailure: RefailureSummary) -> Figure:
         p = np.array([g.probability for g in sel])
         lo = np.array([g.interval[0] for g in sel])
         hi = np.array([g.interval[1] for g in sel])
-        ax.errorbar(x, p, yerr=[np.maximum(p - lo, 0.0), np.maximum(hi - p, 0.0)], fmt="o", capsize=3,
-                    label=variant)
+        line = ax.errorbar(x, p, yerr=[np.maximum(p - lo, 0.0), np.maximum(hi - p, 0.0)], fmt="o", capsize=3,
+                           label=variant)
+        color = line[0].get_color()
+        ext_mean = np.array([g.extension.mean for g in sel])
+        ext_se = np.array([_mean_standard_error(g.extension.std, g.extension.count) for g in sel])
+        ax_ext.errorbar(x, ext_mean, yerr=1.96 * ext_se, fmt="o", capsize=3, color=color)
+        for k, (name, marker) in enumerate((("refailures", "o"), ("surges", "s"))):
+            mean = np.array([getattr(g, name)[0] for g in sel])
+            se = np.array([getattr(g, name)[1] for g in sel])
+            ax_events.errorbar(x + (k - 0.5) * 0.3 * width, mean, yerr=1.96 * se, fmt=marker, capsize=3,
+                               color=color, mfc="none" if k else color,
+                               label=f"{name}" + (f" ({variant})" if variant is not None else ""))
         groups += [{"case": g.case, "variant": g.variant, "members_run": g.members, "refailed": g.refailed,
                     "probability": g.probability, "interval": list(g.interval),
-                    "standard_error": g.standard_error} for g in sel]
-    ax.set_xticks(range(len(cases)), cases, rotation=45, ha="right", fontsize=8)
+                    "standard_error": g.standard_error, "extension_mean_m": g.extension.mean,
+                    "extension_mean_standard_error_m": float(e_se),
+                    "refailures_per_member": list(g.refailures), "surges_per_member": list(g.surges)}
+                   for g, e_se in zip(sel, ext_se)]
+    ax_events.set_xticks(range(len(cases)), cases, rotation=45, ha="right", fontsize=8)
     ax.set_ylim(-0.05, 1.05)
     ax.set_ylabel("P(refailure)")
+    ax_ext.set_ylabel("mean runout extension [m]")
+    ax_events.set_ylabel("events per member")
     level = f"{100 * PROBABILITY_LEVEL:g}%"
-    ax.set_title(f"Probability of refailure per case (bars: {level} Clopper-Pearson interval; "
-                 "at P = 0 the bar is the upper bound)", fontsize=8)
+    chars = int(14 * fig.get_figwidth())  # a title's line at fontsize 8
+    for axis, title in (
+            (ax, f"Probability of refailure per case (bars: {level} Clopper-Pearson interval; at P = 0 "
+                 "the bar is the upper bound)"),
+            (ax_ext, "Runout extension after the front's first arrest (bars: mean ± 1.96 se)"),
+            (ax_events, "Refailures (after the front's first arrest, filled) and surges (before it, open) "
+                        "per member (bars: mean ± 1.96 se; the counts grow with the grid on rough beds)")):
+        axis.set_title("\n".join(textwrap.wrap(title, chars)), fontsize=8)
     if refailure.variants is not None:
         ax.legend(title="variant", fontsize=8)
+    ax_events.legend(fontsize=7, ncol=2)
     fig.sidecar = {"figure": "refailure_probability", "interval": {"method": "Clopper-Pearson",
                                                                    "level": PROBABILITY_LEVEL},
-                   "groups": groups}
+                   "event_interval": "mean +- 1.96 standard errors", "groups": groups}
     return fig
+
+
+def _mean_standard_error(std: float, count: int) -> float:
+    return std / np.sqrt(count) if count > 1 else np.nan

@@ -11,7 +11,11 @@ computed, and every interface flux computed once (the operations of scheme.inter
 its order: bitwise equal to the "cell" shapes). Causality (kernels.causality) is evaluated
 only at faces between a resting and a moving cell (``face_disturbances``), from the step's
 start state; nothing is stored between the stages. Planar and axisymmetric members get
-their own loops (the geometry a literal: its division per cell becomes one per sweep).
+their own loops (the geometry a literal: its division per cell becomes one per sweep). A
+viscous member (kernels.viscosity, nu > 0) has no resting prefix: its stage two
+(``viscous_stage_two``, one out-of-line copy for both geometries) stores each cell's h*, p
+and T in the sweep, takes the viscous step with the friction after it, and then records and
+writes every cell (``finish_cell``, as the inviscid sweep does).
 
 Measured per change in docs/performance.md (issue 26)."""
 

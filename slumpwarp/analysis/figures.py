@@ -427,7 +427,7 @@ def refailure_probability(refailure: RefailureSummary) -> Figure:
                            label=variant)
         color = line[0].get_color()
         ext_mean = np.array([g.extension.mean for g in sel])
-        ext_se = np.array([_mean_standard_error(g.extension.std, g.extension.count) for g in sel])
+        ext_se = np.array([g.extension.mean_standard_error for g in sel])
         ax_ext.errorbar(x, ext_mean, yerr=1.96 * ext_se, fmt="o", capsize=3, color=color)
         for k, (name, marker) in enumerate((("refailures", "o"), ("surges", "s"))):
             mean = np.array([getattr(g, name)[0] for g in sel])
@@ -438,9 +438,9 @@ def refailure_probability(refailure: RefailureSummary) -> Figure:
         groups += [{"case": g.case, "variant": g.variant, "members_run": g.members, "refailed": g.refailed,
                     "probability": g.probability, "interval": list(g.interval),
                     "standard_error": g.standard_error, "extension_mean_m": g.extension.mean,
-                    "extension_mean_standard_error_m": float(e_se),
+                    "extension_mean_standard_error_m": g.extension.mean_standard_error,
                     "refailures_per_member": list(g.refailures), "surges_per_member": list(g.surges)}
-                   for g, e_se in zip(sel, ext_se)]
+                   for g in sel]
     ax_events.set_xticks(range(len(cases)), cases, rotation=45, ha="right", fontsize=8)
     ax.set_ylim(-0.05, 1.05)
     ax.set_ylabel("P(refailure)")
@@ -462,7 +462,3 @@ def refailure_probability(refailure: RefailureSummary) -> Figure:
                                                                    "level": PROBABILITY_LEVEL},
                    "event_interval": "mean +- 1.96 standard errors", "groups": groups}
     return fig
-
-
-def _mean_standard_error(std: float, count: int) -> float:
-    return std / np.sqrt(count) if count > 1 else np.nan

@@ -131,6 +131,11 @@ class QuantityStatistics:
     def q(self, p: float) -> float:
         return self.quantiles[p]
 
+    @property
+    def mean_standard_error(self) -> float:
+        """The standard error of the mean, std / count^(1/2); NaN where count < 2."""
+        return self.std / math.sqrt(self.count) if self.count > 1 else math.nan
+
     def to_dict(self, units: str, members: str, histogram: bool = True) -> dict:
         out = {"count": self.count, "mean": json_float(self.mean), "std": json_float(self.std),
                "min": json_float(self.min), "max": json_float(self.max)}
@@ -639,7 +644,7 @@ class RefailureStatistics:
                "interval": [json_float(v) for v in self.interval], "interval_level": PROBABILITY_LEVEL,
                "interval_method": "Clopper-Pearson",
                "runout_extension": self.extension.to_dict(EXTENSION.units, EXTENSION.members, False),
-               "extension_mean_standard_error": json_float(_standard_error(self.extension)),
+               "extension_mean_standard_error": json_float(self.extension.mean_standard_error),
                "refailures_per_member": _mean_and_interval(*self.refailures),
                "surges_per_member": _mean_and_interval(*self.surges)}
         if self.variant is not None:
@@ -655,11 +660,6 @@ class RefailureSummary:
 
     def to_dict(self) -> dict:
         return {"groups": [g.to_dict() for g in self.groups], "all": self.all.to_dict()}
-
-
-def _standard_error(stats: QuantityStatistics) -> float:
-    """The standard error of a mean, std / n^(1/2) (NaN below two values)."""
-    return stats.std / math.sqrt(stats.count) if stats.count > 1 else math.nan
 
 
 def _mean_and_interval(mean: float, se: float) -> dict:

@@ -238,11 +238,11 @@ def format_refailure(refailure) -> list[str]:
         label = g.case if g.variant is None else f"{g.case} / {g.variant}"
         e = g.extension
         ci = f"{_fmt(g.interval[0])}-{_fmt(g.interval[1])}"
-        ext_se = e.std / e.count ** 0.5 if e.count > 1 else float("nan")
         events = [f"{_fmt(mean)} ± {_fmt(1.96 * se)}" for mean, se in (g.refailures, g.surges)]
         lines.append(f"  {label[:44]:<44} {g.members:>6} {_fmt(g.probability):>10} {_fmt(g.standard_error):>7} "
-                     f"{ci:>15} {e.count:>6} {_fmt(e.mean):>10} {_fmt(ext_se):>9} {_fmt(e.q(0.05)):>10} "
-                     f"{_fmt(e.q(0.5)):>10} {_fmt(e.q(0.95)):>10} {events[0]:>17} {events[1]:>17}")
+                     f"{ci:>15} {e.count:>6} {_fmt(e.mean):>10} {_fmt(e.mean_standard_error):>9} "
+                     f"{_fmt(e.q(0.05)):>10} {_fmt(e.q(0.5)):>10} {_fmt(e.q(0.95)):>10} {events[0]:>17} "
+                     f"{events[1]:>17}")
     lines.append("95% CI: Clopper-Pearson (exact binomial); where no member refailed it is 0 to an upper "
                  "bound, not 0. Per member: mean ± 1.96 se (refailures after the front's first arrest; "
                  "surges before it); ext se: the standard error of the mean extension.")

@@ -83,6 +83,7 @@ def store_refailure_reductions(members: Members, m: int, moving_end: int, front_
     members.moving_end[m] = moving_end
     members.front_next[m] = front_next
 
+
 @wp.func
 def finish_refailure_step(members: Members, m: int, c: StepConstants, t: wp.float64):
     """Refailure events and the front's first arrest, from this step's cell reductions.

@@ -110,12 +110,9 @@ class HysteresisLaw:
     def friction(self, h, u):
         """F(h, Fr): dynamic for Fr >= beta_*, intermediate for 0 < Fr < beta_*, static at rest (H5)."""
         h, fr = np.broadcast_arrays(np.asarray(h, dtype=float), self.froude(h, u))
-        b = self.transition_froude
-        f_s, f_meet = self.static(h), self.dynamic(h, b)
-        ratio = np.where(fr > 0, fr / b, 0.0) ** self.hysteresis_exponent
         with np.errstate(divide="ignore"):  # F_d at Fr = 0 with Gamma = 0: a branch not taken
             dynamic = self.dynamic(h, fr)
-        return np.where(fr >= b, dynamic, f_s + ratio * (f_meet - f_s))
+        return np.where(fr >= self.transition_froude, dynamic, self.intermediate(h, u))
 
     # ------------------------------------------------------------------ thicknesses
 

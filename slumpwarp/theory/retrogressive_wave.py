@@ -94,16 +94,14 @@ PROFILE_TAIL = 1e-3
 
 
 def _friction(law: HysteresisLaw, h: float, u: float) -> float:
-    """F(h, u) of HysteresisLaw.friction for one moving state (u > 0), in plain floats: the
-    shooting evaluates it some 10^4 times per speed."""
+    """F(h, u) of HysteresisLaw.friction for one moving state (u > 0), in plain floats (its
+    branch chosen here, not by np.where): the shooting evaluates it some 10^4 times per speed."""
     fr = law.froude_scale * u / math.sqrt(h)
     b = law.transition_froude
     if fr >= b:
-        return law.friction_term + law.friction_increment / (
-            1.0 + law.flow_rule_beta * h / (law.stop_length * (fr + law.flow_rule_offset)))
-    f_s = law.friction_term + law.static_increment + law.friction_increment / (1.0 + h / law.stop_length)
-    f_meet = law.friction_term + law.friction_increment / (
-        1.0 + law.flow_rule_beta * h / (law.stop_length * (b + law.flow_rule_offset)))
+        return law.dynamic(h, fr)  # the law's branches are plain arithmetic on floats
+    f_s = law.static(h)
+    f_meet = law.dynamic(h, b)
     if fr <= 0.0:
         return f_s
     return f_s + (fr / b) ** law.hysteresis_exponent * (f_meet - f_s)

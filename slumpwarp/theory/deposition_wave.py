@@ -258,19 +258,15 @@ def pulled_front_speed(law: HysteresisLaw, viscosity: float,
         a = f_u - viscosity * h ** (depth_exponent - 1.0) * lam ** 2
         return u + (-a + np.sqrt(a * a + 4 * h * lam * lam - 4 * h * f_h * lam)) / (2 * lam)
 
-    # v(lambda) is convex near its minimum: a coarse logarithmic scan, then golden sections
+    # v(lambda) is convex near its minimum: a coarse logarithmic scan, then scipy's bounded
+    # minimisation between the scan's neighbours of its smallest value
+    from scipy.optimize import minimize_scalar
     lam = np.geomspace(1e-3, 1e6, 4001)
     i = int(np.argmin(v(lam)))
     lo, hi = lam[max(i - 1, 0)], lam[min(i + 1, lam.size - 1)]
-    golden = (np.sqrt(5.0) - 1.0) / 2.0
-    for _ in range(200):
-        a_, b_ = hi - golden * (hi - lo), lo + golden * (hi - lo)
-        if v(a_) < v(b_):
-            hi = b_
-        else:
-            lo = a_
-    lam_star = 0.5 * (lo + hi)
-    return PulledFront(float(v(lam_star)), float(lam_star), f_u, f_h)
+    lam_star = float(minimize_scalar(v, bounds=(lo, hi), method="bounded",
+                                     options={"xatol": 1e-12 * hi}).x)
+    return PulledFront(float(v(lam_star)), lam_star, f_u, f_h)
 
 
 __all__ = ["HysteresisLaw", "DepositionWave", "deposition_wave", "PulledFront", "pulled_front_speed"]

@@ -21,11 +21,11 @@ import time
 
 import numpy as np
 
+from calibration_profile_error import MODEL_NAMES  # the same models as the profile's error study
 from slumpwarp.calibration.models import MODELS
 from slumpwarp.calibration.observations import DEFAULT_NUMERICAL_ERROR, OBSERVABLES, parse_observations
 from slumpwarp.calibration.sampler import simulate
 
-MODEL_NAMES = ("coulomb", "mu_i", "pouliquen", "collapse")
 DELTAS = np.array([20.5, 21.0, 21.5])  # Table I: 21 +- 0.5 deg
 
 

@@ -397,7 +397,7 @@ def warm_kernel_cache(spec: EnsembleSpec, device: str) -> None:
     worker processes sharing the kernel cache only load them."""
     t0 = time.perf_counter()
     probe = MemberParameters.from_eps([1.0], domain_length=1.5, t_max=0.01)
-    viscous = {"closure": ClosureParameters(viscosity=0.01)} if spec_is_viscous(spec) else {}
+    viscous = {"closure": ClosureParameters(viscosity=0.01)} if spec.is_viscous else {}
     solve(probe, spec.numerics.numerics, device=device, **viscous)  # the viscous kernel too
     log.debug("kernel cache warm in %.2f s", time.perf_counter() - t0)
 
@@ -410,11 +410,6 @@ def _as_spec(spec_or_path) -> EnsembleSpec:
     if isinstance(spec_or_path, str) and "\n" in spec_or_path:
         return parse_spec(spec_or_path)
     return load_spec(spec_or_path)
-
-
-def spec_is_viscous(spec: EnsembleSpec) -> bool:
-    """Does a variant have a viscosity closure (its solves hold the viscous step's rows)?"""
-    return spec.is_viscous
 
 
 def auto_batch_size(spec, store_path, sample, device: str, workers: int | None, overwrite: bool) -> int:
@@ -431,7 +426,7 @@ def auto_batch_size(spec, store_path, sample, device: str, workers: int | None, 
     num = spec.numerics.numerics
     n_snap = 0 if spec.snapshots is None else len(spec.snapshots.times)
     by_memory = memory.max_batch_size(n_x, num.precision, device, n_snapshots=n_snap,
-                                      viscous=spec_is_viscous(spec))
+                                      viscous=spec.is_viscous)
     itemsize = 4 if num.precision == "float32" else 8
     by_chunk = max(1, (256 << 20) // (n_x * itemsize))
     on_cuda = device.startswith("cuda")
@@ -457,7 +452,7 @@ def plan_tasks(spec: EnsembleSpec, root, todo: list[int], device: str, n_workers
     n_x = storage.store_grid(root, spec).n_x
     fit = memory.max_task_members(n_x, num.precision, device, n_snapshots=n_snap, n_workers=n_workers,
                                   kernel_shape="cell_split" if num.kernel_shape == "cell_split" else "cell",
-                                  viscous=spec_is_viscous(spec))
+                                  viscous=spec.is_viscous)
     tasks = group_batches(todo, batch_tails(root, spec)[todo], max(1, fit // spec.batch_size), n_workers)
     log.info("%d batches in %d task%s (up to %d members solved together)", len(todo), len(tasks),
              "s" if len(tasks) != 1 else "", fit)
@@ -712,7 +707,7 @@ def run_estimate(spec: EnsembleSpec, probe_members: int = 2048) -> dict:
     from .columns import N_UNIFORMS
     sampling = float(n) * 8 * (N_UNIFORMS + 2 * n_inputs + 4)
     batch = spec.batch_size if spec.batch_size != AUTO_BATCH else None
-    per_batch_member = memory.bytes_per_member(n_x, num.precision, n_t, viscous=spec_is_viscous(spec)) \
+    per_batch_member = memory.bytes_per_member(n_x, num.precision, n_t, viscous=spec.is_viscous) \
         + n_x * (8 * memory.HOST_ARRAYS_PER_CELL + 2 * itemsize * n_t)
     return {"members": n, "n_x": n_x, "sampling_bytes": sampling, "store_bytes": store,
             "batch_bytes": None if batch is None else float(batch) * per_batch_member,

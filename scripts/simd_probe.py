@@ -35,7 +35,9 @@ Variants, each in its own Warp module (the kernel cache holds each one's generat
 - ``lane_loop``: ``lane_where`` with the module's max_unroll = 0, so that the lane loop stays
   a loop (over vector components by a run-time index) for clang's loop vectorizer.
 - ``lane_branch``: the same lane loop calling the reference's scalar wp.funcs with their
-  branches (does clang if-convert them?); ``lane_branch_loop`` that with max_unroll = 0.
+  branches (does clang if-convert them?); ``lane_branch_loop`` that with max_unroll = 0;
+  ``lane_physics`` that with slumpwarp.core.physics's own functions (limited_slope,
+  hll_flux, rest_flux, resting_pressures, coulomb_friction, velocity, wave_speed).
 
 Flag sets (the module option cpu_compiler_flags): ``default`` is Warp's CPU flags
 (wp.config.cpu_compiler_flags: -march=native, inlining thresholds,
@@ -80,7 +82,7 @@ def build(wp, variant: str, np_dtype, lanes: int, flag_set: str):
     V = wp.types.vector(length=L, dtype=T)
     module = f"simd_probe_{variant}_{np.dtype(np_dtype).name}_{L}_{flag_set}"
     options = {"enable_backward": False}
-    if variant in ("lane_loop", "lane_branch_loop"):  # the lane loop kept a loop, for clang's loop vectorizer
+    if variant in ("lane_loop", "lane_branch_loop", "lane_physics"):  # kept a loop, for the loop vectorizer
         options["max_unroll"] = 0
     if FLAG_SETS[flag_set] is not None:
         options["cpu_compiler_flags"] = FLAG_SETS[flag_set]
@@ -508,6 +510,53 @@ def build(wp, variant: str, np_dtype, lanes: int, flag_set: str):
     face_s = face_w if branch_free else face_b
     update_s = update_w if branch_free else update_b
     velocity_s = velocity_w if branch_free else velocity_b
+    if variant == "lane_physics":
+        from slumpwarp.core import physics
+
+        @wp.func(module=module)
+        def face_p(ha: T, hb: T, hc: T, hd: T, qb: T, qc: T, ua: T, ub: T, uc: T, ud: T,
+                   h_dry: T, theta: T):
+            """face_b from slumpwarp.core.physics's own functions (generic, with branches)."""
+            zero = T(0.0)
+            half = T(0.5)
+            if qb == zero and qc == zero:
+                return physics.rest_flux(hb, hc)
+            if (qb == zero and hb > h_dry) or (qc == zero and hc > h_dry):
+                fm = zero
+                um = ub
+                if qb == zero:
+                    um = uc
+                    if uc < zero:
+                        fm = hc * uc
+                elif ub > zero:
+                    fm = hb * ub
+                adv = fm * um
+                pb, pc = physics.resting_pressures(hb, hc)
+                return fm, adv + pb, adv + pc
+            hl = hb + half * physics.limited_slope(hb - ha, hc - hb, theta)
+            ul = ub + half * physics.limited_slope(ub - ua, uc - ub, theta)
+            hr = hc - half * physics.limited_slope(hc - hb, hd - hc, theta)
+            ur = uc - half * physics.limited_slope(uc - ub, ud - uc, theta)
+            if hb > h_dry and hl <= h_dry:
+                hl = hb
+                ul = ub
+            if hc > h_dry and hr <= h_dry:
+                hr = hc
+                ur = uc
+            fm, fq = physics.hll_flux(hl, ul, hr, ur, h_dry)
+            return fm, fq, fq
+
+        @wp.func(module=module)
+        def update_p(h_c: T, q_c: T, fm_left: T, fm_right: T, fq_left: T, fq_right: T, r: T,
+                     dt_g: T, dt_f: T, h_dry: T):
+            h_new = h_c - r * (fm_right - fm_left)
+            d = -r * (fq_right - fq_left) + dt_g * h_c
+            q_new = physics.coulomb_friction(q_c + d, dt_f * h_c)
+            if h_new <= h_dry:
+                q_new = T(0.0)
+            return h_new, q_new, physics.wave_speed(h_new, q_new, h_dry)
+
+        face_s, update_s, velocity_s = face_p, update_p, physics.velocity
 
     @wp.kernel(module=module)
     def step(h: wp.array2d(dtype=V), q: wp.array2d(dtype=V), gravity: wp.array(dtype=V),

@@ -20,7 +20,7 @@ def test_lane_variants_are_bitwise_equal_to_the_scalar_step(precision):
     data = probe.states(2 * lanes, 48, precision, "mixed", seed=3)
     reference = probe.Runner(wp, probe.build(wp, "scalar", precision, lanes, "default"),
                              "scalar", lanes, precision, data).result(3)
-    for variant in ("lane_loop", "lane_branch_loop", "vec"):
+    for variant in ("lane_loop", "lane_branch_loop", "lane_physics", "vec"):
         kernel = probe.build(wp, variant, precision, lanes, "default")
         out = probe.Runner(wp, kernel, variant, lanes, precision, data).result(3)
         for a, b in zip(out, reference):

@@ -162,11 +162,17 @@ def add_numerics_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--cells-per-lock", type=int, default=100, help="grid cells per lock length")
     p.add_argument("--cfl", type=float, default=0.45, help="CFL number, in (0, 0.5]")
     p.add_argument("--precision", choices=("float32", "float64"), default="float64")
+    p.add_argument("--start-refinement", type=int, default=1, metavar="N",
+                   help="step a lock release on N times finer cells up to t0 = START_CELLS dx and "
+                        "average it onto the grid (1: no refined start; docs/numerics.md)")
+    p.add_argument("--start-cells", type=float, default=10.0,
+                   help="t0 of the refined start in cells: t0 = START_CELLS dx (default 10)")
     add_device(p)
 
 
 def numerics_from(args) -> Numerics:
-    return Numerics(cells_per_lock=args.cells_per_lock, cfl=args.cfl, precision=args.precision)
+    return Numerics(cells_per_lock=args.cells_per_lock, cfl=args.cfl, precision=args.precision,
+                    start_refinement=args.start_refinement, start_cells=args.start_cells)
 
 
 def add_boundary_arguments(p: argparse.ArgumentParser) -> None:

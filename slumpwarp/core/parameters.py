@@ -205,6 +205,10 @@ class Scales:
 # --------------------------------------------------------------------------- numerics
 
 
+# Bounds of Numerics.start_refinement and start_cells (the refined start's grid and duration).
+MAX_START_REFINEMENT = 64
+MAX_START_CELLS = 1000.0
+
 # Generalized minmod parameter of the reconstruction (physics.limited_slope); see Numerics.
 DEFAULT_LIMITER_THETA = 1.3
 
@@ -243,6 +247,12 @@ class Numerics:
     # What lies behind x = 0 and beyond the chute end (core/boundaries.py); the default is the
     # paper's chute: a wall at the back, an open end.
     boundaries: Boundaries = Boundaries()
+    # The refined start of a lock release (core/refined_start.py, docs/numerics.md "The dry
+    # tip"): the release is stepped on start_refinement x cells_per_lock cells up to
+    # t0 = start_cells * dx and its h, q averaged onto the grid, which then goes on from t0.
+    # 1: no refined start (the solver as before, bit for bit).
+    start_refinement: int = 1
+    start_cells: float = 10.0
 
     def __post_init__(self):
         if not isinstance(self.cells_per_lock, (int, np.integer)):
@@ -271,6 +281,23 @@ class Numerics:
             raise ParameterError(f"boundaries = {self.boundaries!r} must be a Boundaries "
                                  "(slumpwarp.core.boundaries)")
         self.boundaries.check_geometry(self.geometry)
+        if (isinstance(self.start_refinement, (bool, np.bool_))
+                or not isinstance(self.start_refinement, (int, np.integer))):
+            raise ParameterError(f"start_refinement = {self.start_refinement!r} must be an integer "
+                                 f"in [1, {MAX_START_REFINEMENT}]")
+        check_range("start_refinement", self.start_refinement, 1, MAX_START_REFINEMENT,
+                    low_open=False, high_open=False)
+        check_range("start_cells", self.start_cells, 0.0, MAX_START_CELLS, high_open=False,
+                    unit="cells (t0 = start_cells dx)")
+        if self.start_refinement > 1 and self.start_refinement * self.cells_per_lock > 100_000:
+            raise ParameterError(f"start_refinement * cells_per_lock = "
+                                 f"{self.start_refinement * self.cells_per_lock} is outside the "
+                                 "allowed range [4, 100000] (the refined start's grid)")
+
+    @property
+    def t_start(self) -> float:
+        """t0 of the refined start, start_cells * dx (dimensionless; 0 without one)."""
+        return self.start_cells * self.dx if self.start_refinement > 1 else 0.0
 
     @property
     def dx(self) -> float:

@@ -26,12 +26,13 @@ import numpy as np
 import warp as wp
 
 from . import kernels
-from .initial_states import InitialCondition, grid_cells, solver_arguments
+from .initial_states import InitialCondition, grid_cells, lock_depth, solver_arguments
 from .device import _native_stderr_logged, init_warp, resolve_device, warp_dtype  # noqa: F401
 from .parameters import MemberParameters, Numerics, ParameterError
 from .results import (Snapshots, SolveResult, assemble_result,  # noqa: F401
                       assemble_snapshots, deposit_interior_maximum, mass_quantile_position,
                       refailure_results, threshold_runout, wall_depth)
+from .refined_start import StartState, apply_start, eligible_members, run_refined_start
 from .rheology import BedFriction, ClosureParameters, Rheology
 from .state import (InitialState, SnapshotBuffers, _device_array, _f64, _i32,  # noqa: F401
                     add_bed_fields, add_refailure_fields, add_snapshot_fields, assemble_members,
@@ -122,13 +123,51 @@ class SlumpSolver:
         if shape == "auto":
             shape = "cell" if self.device.startswith("cuda") else "member"
         self.kernel_shape = shape
-        state = build_initial_state(members, numerics, initial_depth, initial_discharge, collapsing)
-        self._allocate_cells(state)
-        self._build_member_state(state, collapsing, initial_deposit, snapshot_times)
         self.compact_at = float(compact_at)
+        lock_release = initial_depth is None and initial_discharge is None and not np.any(initial_deposit)
+        start, bed = self._refined_start(eligible_members(members, numerics, lock_release, collapsing),
+                                         snapshot_times)
+        if start is None:
+            state = build_initial_state(members, numerics, initial_depth, initial_discharge, collapsing)
+        else:
+            state = build_initial_state(members, numerics, start.h, start.q, collapsing)
+            # the mass given is the lock's (the averaged state holds it to round-off)
+            lock_mass = layer_mass(start.lock, state.cell_volume, numerics.dx)
+            state.lock_mass = np.where(start.started, lock_mass, state.lock_mass)
+        #: per member: did it start from the refined start at t0 (Numerics.start_refinement),
+        #: and the start's fine steps (counted in the result's steps too)
+        self.started = np.zeros(members.n_members, dtype=bool) if start is None else start.started
+        self.start_steps = np.zeros(members.n_members, dtype=np.int64) if start is None else start.steps
+        self._allocate_cells(state)
+        self._build_member_state(state, collapsing, initial_deposit, snapshot_times, bed)
+        if start is not None:
+            apply_start(self, start, self.snapshot_times)
         self.recompactions = 0
         self._graph = None
         self._launch_members(np.arange(members.n_members))
+
+    def _refined_start(self, started: np.ndarray, snapshot_times):
+        """The refined start of the members ``started`` (core.refined_start), or None; and the
+        grid's bed fields when they were drawn for it (bed_fields' (part, slip events))."""
+        if not np.any(started):
+            return None, None
+        members, numerics = self.members, self.numerics
+        n_cells = grid_cells(members.domain_length, numerics.cells_per_lock)
+        bed = None
+        if self.bed is not None:
+            bed = bed_fields(self.bed, self.closure, members, n_cells, numerics.dx, self.device)
+        npdt = np.float32 if numerics.precision == "float32" else np.float64
+        lock = lock_depth(members.n_members, int(n_cells.max()), numerics.cells_per_lock, npdt)
+        times = np.sort(np.atleast_1d(np.asarray([] if snapshot_times is None else snapshot_times,
+                                                 dtype=np.float64)))
+        start = run_refined_start(
+            SlumpSolver, members, numerics, started, kernel_shape=self.kernel_shape, device=self.device,
+            rheology=self.rheology, closure=self.closure, bed_part=None if bed is None else bed[0],
+            n_slip=0 if bed is None else bed[1], snapshot_times=times, n_max=int(n_cells.max()),
+            lock=lock, compact_at=self.compact_at)
+        if start is not None:
+            start.lock = lock.astype(np.float64)
+        return start, bed
 
     def _allocate_cells(self, state: InitialState) -> None:
         """The grid, the (member, cell) state and the stage (and, for "cell_split", flux) arrays."""
@@ -147,12 +186,14 @@ class SlumpSolver:
             self.f_mom_left_cell = wp.zeros((n, n_max + 1), dtype=self.dtype, device=d)
 
     def _build_member_state(self, state: InitialState, collapsing, initial_deposit: bool,
-                            snapshot_times) -> None:
-        """The Members struct (from its parts), the snapshot buffers and the step constants."""
+                            snapshot_times, bed=None) -> None:
+        """The Members struct (from its parts), the snapshot buffers and the step constants
+        (``bed``: bed_fields' output when already drawn, for the refined start)."""
         members, numerics, d = self.members, self.numerics, self.device
         first_dt = first_time_step(members, numerics, state, collapsing)
-        bed_part, self.n_slip_events = bed_fields(self.bed, self.closure, members, state.n_cells,
-                                             numerics.dx, d)
+        if bed is None:
+            bed = bed_fields(self.bed, self.closure, members, state.n_cells, numerics.dx, d)
+        bed_part, self.n_slip_events = bed
         snapshots = snapshot_fields(snapshot_times, state, first_dt, self.dtype, d)
         self.snapshot_times, self.snapshot_h, self.snapshot_q = snapshots.times, snapshots.h, snapshots.q
         self.member_state = assemble_members(

@@ -226,7 +226,8 @@ TOP_KEYS = ("name", "description", "seed", "members", "batch_size", "numerics", 
 CASE_KEYS = ("name", "material", "members", "slope_deg", "lock_length", "lock_height", "area",
              "aspect_ratio", "chute_length", "delta_deg", "phi_deg", "bed", "initial") + tuple(CLOSURE_INPUTS)
 NUMERICS_KEYS = ("cells_per_lock", "cfl", "precision", "K_mode", "K", "runout_threshold", "h_dry",
-                 "max_steps", "t_max", "steps_per_sync", "kernel_shape", "boundaries", "causality")
+                 "max_steps", "t_max", "steps_per_sync", "kernel_shape", "boundaries", "causality",
+                 "start_refinement", "start_cells")
 OUTPUT_KEYS = ("deposit", "snapshots")
 SNAPSHOT_KEYS = ("times", "members_per_case")
 MAX_SNAPSHOTS = 10_000
@@ -332,7 +333,8 @@ def _parse_snapshots(table) -> SnapshotSpec:
 NUMERIC_KINDS = {"cells_per_lock": "integer", "max_steps": "integer", "steps_per_sync": "integer",
                  "cfl": "number", "runout_threshold": "number", "h_dry": "number", "t_max": "number",
                  "precision": "string", "kernel_shape": "string", "K_mode": "string", "K": "number",
-                 "boundaries": "table", "causality": "boolean"}
+                 "boundaries": "table", "causality": "boolean",
+                 "start_refinement": "integer", "start_cells": "number"}
 
 
 def _parse_numerics(table) -> NumericsSpec:

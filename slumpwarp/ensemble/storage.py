@@ -183,6 +183,10 @@ def provenance(spec: EnsembleSpec, device: str) -> dict:
         "ensemble_dir": spec.base_dir,
         "precision": spec.numerics.numerics.precision,
         "cells_per_lock": spec.numerics.numerics.cells_per_lock,
+        # the refined start of lock releases (Numerics.start_refinement; 1: none); a store
+        # written before these attrs had none (its text has no start_refinement: 1 on resume)
+        "start_refinement": spec.numerics.numerics.start_refinement,
+        "start_cells": spec.numerics.numerics.start_cells,
         "K_mode": spec.numerics.K_mode,
         "device": device, "package_version": __version__, "warp_version": warp.__version__,
         "numpy_version": np.__version__, "zarr_version": zarr.__version__,

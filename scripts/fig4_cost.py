@@ -3,6 +3,7 @@
     python scripts/fig4_cost.py work [--every 256]     # member-cell updates of Fig. 4
     python scripts/fig4_cost.py rate                   # Warp vs numba, resting film vs moving cells
     python scripts/fig4_cost.py grid [--every 128]     # h_inf, runout and cost against the grid
+    python scripts/fig4_cost.py start [--every 128]    # the same with the refined start
 
 ``work``: every K-th member of ensembles/fig4.toml (sampled as `slumpwarp run` samples it)
 solved step by step, summing each step's active cells (kernels.active_cells: the wet end
@@ -13,6 +14,10 @@ resting film ahead of a lock: most cells rest) and on the same layer with fricti
 gravity (every cell moves), one core, best of 3, both precisions. ``grid``: the same
 sampled members at 10/20/40/80 cells per lock: the relative differences of h_inf and
 runout from 80 cells per lock, and the thread-CPU time of each grid.
+``start``: the same sampled members at (cells/lock, Numerics.start_refinement) = (20, 1),
+(20, 4), (20, 8), (40, 1), (40, 8), (80, 1) against (80, 8): h_inf, runout and runout_mass99
+differences and thread-CPU time (the refined start's fine run included; best of two solves,
+after a solve that loads the kernels).
 Thread-CPU time (time.thread_time) rather than wall time: the machine is shared.
 """
 
@@ -136,9 +141,45 @@ def grid(every: int) -> None:
     print(f"spread of h_inf over these members (std / mean): {np.nanstd(h_inf) / np.nanmean(h_inf):.2f}")
 
 
+START_GRIDS = ((20, 1), (20, 4), (20, 8), (40, 1), (40, 8), (80, 1), (80, 8))
+
+
+def start(every: int) -> None:
+    spec, members, kwargs = sampled_members(every)
+    results, seconds, started = {}, {}, {}
+    SlumpSolver(members, dataclasses.replace(spec.numerics.numerics, cells_per_lock=8,
+                                             start_refinement=2), "cpu", **kwargs).run()
+    for cells, r in START_GRIDS:  # (the kernels loaded above; the best of two solves)
+        numerics = dataclasses.replace(spec.numerics.numerics, cells_per_lock=cells, start_refinement=r)
+        seconds[cells, r] = np.inf
+        for _ in range(2):
+            t0 = time.thread_time()
+            solver = SlumpSolver(members, numerics, "cpu", **kwargs)
+            results[cells, r] = solver.run()
+            seconds[cells, r] = min(seconds[cells, r], time.thread_time() - t0)
+        started[cells, r] = int(solver.started.sum())
+    finest = results[START_GRIDS[-1]]
+    print(f"{members.n_members} members (every {every}th of {FIG4.name}), "
+          f"{spec.numerics.numerics.precision}, relative difference from 80 cells/lock with the "
+          "8x start:")
+    print("| cells/lock | start_refinement | members started | thread-CPU s | h_inf median / 90% / max "
+          "| runout median / 90% / max | runout_mass99 median / 90% / max |")
+    print("|---|---|---|---|---|---|---|")
+    for key in START_GRIDS:
+        cols = []
+        for name in ("h_inf", "runout", "runout_mass99"):
+            a, b = np.asarray(getattr(results[key], name)), np.asarray(getattr(finest, name))
+            ok = np.isfinite(a) & np.isfinite(b) & (b != 0)
+            d = np.abs(a[ok] / b[ok] - 1.0)
+            cols.append(f"{np.median(d):.1e} / {np.quantile(d, 0.9):.1e} / {d.max():.1e}"
+                        if key != START_GRIDS[-1] else "–")
+        print(f"| {key[0]} | {key[1]} | {started[key]} | {seconds[key]:.2f} | " + " | ".join(cols) + " |",
+              flush=True)
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("what", choices=("work", "rate", "grid"))
+    ap.add_argument("what", choices=("work", "rate", "grid", "start"))
     ap.add_argument("--every", type=int, default=None,
                     help="every K-th member of fig4.toml (default 256 for work, 128 for grid)")
     args = ap.parse_args(argv)
@@ -146,6 +187,8 @@ def main(argv=None) -> None:
         work(args.every or 256)
     elif args.what == "rate":
         rate()
+    elif args.what == "start":
+        start(args.every or 128)
     else:
         grid(args.every or 128)
 

@@ -209,3 +209,65 @@ def test_short_time_limit_falls_back():
     alone = solve(members.subset([0]), Numerics(cells_per_lock=20), device="cpu")
     for name in ("runout", "h_inf", "steps", "status"):
         assert getattr(res, name)[0] == getattr(alone, name)[0], name
+
+
+# --------------------------------------------------------------------------- ensembles and the store
+
+
+def test_ensemble_numerics_parse_start_refinement():
+    import sys
+    from pathlib import Path
+    sys.path.insert(0, str(Path(__file__).parent))
+    from ensemble_fixtures import tiny_text
+    from slumpwarp.ensemble import parse_spec
+
+    old = parse_spec(tiny_text(4))
+    assert old.numerics.numerics.start_refinement == 1  # a text written before the field
+    text = tiny_text(4).replace('precision = "float64"', 'precision = "float64"\nstart_refinement = 4\nstart_cells = 5')
+    new = parse_spec(text).numerics.numerics
+    assert (new.start_refinement, new.start_cells) == (4, 5.0)
+    for bad, match in (("start_refinement = 0", "numerics.start_refinement"),
+                       ("start_refinement = 100", r"numerics.start_refinement = 100 .*\[1, 64\]"),
+                       ("start_cells = -1", "numerics.start_cells")):
+        with pytest.raises(ParameterError, match=match):
+            parse_spec(tiny_text(4).replace('precision = "float64"', f'precision = "float64"\n{bad}'))
+
+
+def test_store_records_and_resumes_the_start(tmp_path):
+    import sys
+    from pathlib import Path
+    sys.path.insert(0, str(Path(__file__).parent))
+    import zarr
+    from ensemble_fixtures import store_arrays, tiny_text
+    from slumpwarp.ensemble import parse_spec, sample_members
+    from slumpwarp.ensemble import storage
+    from slumpwarp.ensemble.runner import run_ensemble
+
+    text = tiny_text(4).replace('precision = "float64"', 'precision = "float64"\nstart_refinement = 4')
+    spec = parse_spec(text)
+    path = tmp_path / "start.zarr"
+    run_ensemble(spec, path, device="cpu", workers=0, progress="none")
+    root = zarr.open_group(str(path), mode="r")
+    assert root.attrs["start_refinement"] == 4 and root.attrs["start_cells"] == 10.0
+    assert storage.spec_of(root).numerics.numerics.start_refinement == 4
+    ds = storage.open_results(path).load()
+    s = sample_members(spec)
+    for k in (0, 13):  # member k alone equals member k of its batch
+        one = MemberParameters.from_dimensional(s.slope_deg[k], s.lock_length[k], s.lock_height[k],
+                                                s.delta_deg[k], s.chute_length[k], s.K[k])
+        r = solve(one, spec.numerics.numerics, device="cpu")
+        for name in ("h_inf", "runout", "runout_mass99", "t_wall_arrest", "steps", "status"):
+            np.testing.assert_array_equal(ds[name].values[k], getattr(r, name)[0], err_msg=name)
+    before = store_arrays(path)
+    run_ensemble(spec, path, device="cpu", workers=0, progress="none")  # resume: nothing to do
+    after = store_arrays(path)
+    for name in before:
+        np.testing.assert_array_equal(before[name], after[name], err_msg=name)
+    # a store written before the fields: its text has none, so it resumes without a start
+    old = tmp_path / "old.zarr"
+    run_ensemble(parse_spec(tiny_text(4)), old, device="cpu", workers=0, progress="none")
+    old_root = zarr.open_group(str(old), mode="r+")
+    del old_root.attrs["start_refinement"], old_root.attrs["start_cells"]
+    assert storage.spec_of(old_root).numerics.numerics.start_refinement == 1
+    run_ensemble(parse_spec(tiny_text(4)), old, device="cpu", workers=0, progress="none")
+    assert not np.array_equal(storage.open_results(old).runout.values, ds.runout.values)

@@ -28,11 +28,11 @@ from slumpwarp.core.solver import SlumpSolver
 QUANTITIES = ("runout", "runout_mass99", "h_inf", "t_wall_arrest")
 
 
-def run(eps: float, cells: int, r: int, min_seconds: float = 1.0) -> dict:
-    """One solve; its thread-CPU time the best of repeats (at least 3, and until
+def run(eps: float, cells: int, r: int, min_seconds: float = 2.0) -> dict:
+    """One solve; its thread-CPU time the best of repeats (up to 5, until
     ``min_seconds`` in all, once for a solve longer than that)."""
     best, total, repeats = np.inf, 0.0, 0
-    while repeats < 3 and total < min_seconds or repeats == 0:
+    while repeats < 5 and total < min_seconds or repeats == 0:
         t0 = time.thread_time()
         solver = SlumpSolver(MemberParameters.from_eps([eps]),
                              Numerics(cells_per_lock=cells, start_refinement=r), "cpu")
@@ -65,7 +65,7 @@ def table(eps_values, cells_values, refinements, reference: int) -> list[dict]:
 
 def markdown(rows: list[dict], reference: int) -> str:
     lines = [f"| eps | cells/lock | r | runout | runout_mass99 | h_inf | t_wall_arrest | "
-             f"thread-CPU s | steps (start's) |", "|---|---|---|---|---|---|---|---|---|"]
+             f"thread-CPU ms | steps (start's) |", "|---|---|---|---|---|---|---|---|---|"]
     for row in rows:
         if row["reference"]:
             vals = [f"{row[q]:.4f}" for q in QUANTITIES]
@@ -74,7 +74,7 @@ def markdown(rows: list[dict], reference: int) -> str:
             vals = [f"{row[q + '_error'] * 100:+.2f}%" for q in QUANTITIES]
             label = str(row["cells"])
         lines.append(f"| {row['eps']} | {label} | {row['r']} | " + " | ".join(vals)
-                     + f" | {row['seconds']:.2f} | {row['steps']} ({row['start_steps']}) |")
+                     + f" | {row['seconds'] * 1e3:.3g} | {row['steps']} ({row['start_steps']}) |")
     return "\n".join(lines)
 
 

@@ -217,7 +217,9 @@ class Numerics:
     ``h_dry`` None picks 1e-6 for float32 and 1e-10 for float64: below it a
     cell's velocity is taken as zero (its mass is kept, so mass is still
     conserved to round-off). ``runout_threshold``: the runout is the far edge
-    of the last cell deeper than this (relative to h0).
+    of the last cell deeper than this (relative to h0). ``stop_discharge``: t_bulk_stop is
+    the end of the last step in which some cell's discharge |q| = h |u| exceeded this
+    (relative to h0 (K g cos(theta) h0)^(1/2)); 0: the last step with any motion.
     """
 
     cells_per_lock: int = 100
@@ -225,6 +227,9 @@ class Numerics:
     precision: Precision = "float64"
     h_dry: float | None = None
     runout_threshold: float = 1e-3
+    # 1e-3, the runout's fraction of the lock's depth applied to its discharge scale: 1/300 of the
+    # dam break's discharge 8/27 at the gate (docs/calibration.md, "A grid-converged stop time")
+    stop_discharge: float = 1e-3
     max_steps: int = 5_000_000
     t_max: float | None = None  # None: per-member limit from eps (see default_t_max)
     steps_per_sync: int = 256
@@ -258,6 +263,7 @@ class Numerics:
         if self.geometry not in ("planar", "axisymmetric"):
             raise ParameterError(f"geometry = {self.geometry!r} is unknown; allowed: planar, axisymmetric")
         check_range("runout_threshold", self.runout_threshold, 0.0, 1.0)
+        check_range("stop_discharge", self.stop_discharge, 0.0, 1.0, low_open=False)
         check_range("max_steps", self.max_steps, 0, None)
         check_range("steps_per_sync", self.steps_per_sync, 0, None)
         if self.t_max is not None:

@@ -27,6 +27,9 @@ class SolveResult:
     * ``t_wall_arrest``: the end of the last step that changed the back-wall cell's
       depth or velocity (NaN if none did);
     * ``t_stop``: time the whole layer came to rest (NaN if it did not);
+    * ``t_bulk_stop``: the end of the last step in which some cell's discharge |q| exceeded
+      ``Numerics.stop_discharge`` (0 if none did; NaN where ``t_stop`` is): grid-converged
+      where ``t_stop`` is not, a rate law's deposit creeping to rest (docs/calibration.md);
     * ``mass_error``: (mass in chute + mass out - supplied) / supplied, supplied = the
       initial mass plus what an inflow boundary brought;
     * ``mass_left``: fraction of the supplied mass that passed the open ends (the chute end,
@@ -85,6 +88,7 @@ class SolveResult:
     runout_extension: np.ndarray | None = None  # runout - runout_first_arrest
     deposit_peak_x: np.ndarray | None = None  # x of the deposit's largest interior rise (NaN: none)
     deposit_peak_rise: np.ndarray | None = None  # that rise (deposit_interior_maximum)
+    t_bulk_stop: np.ndarray | None = None  # end of the last step with |q| > stop_discharge somewhere
 
     REFAILURE_FIELDS = ("refailure_count", "surge_count", "t_refailure", "x_refailure",
                         "refailure_x_min", "refailure_x_max", "t_refailure_end", "runout_first_arrest",
@@ -262,13 +266,15 @@ def assemble_result(solver, rows: slice | None = None) -> SolveResult:
     t_wall_arrest = _host(ms.t_wall_arrest, rows)
     wall_moved = np.isfinite(t_wall_arrest) | (_host(ms.wall_moving, rows) == 1)
     runout = threshold_runout(h_inside, dx, num.runout_threshold)
+    t_stop = _host(ms.t_stop, rows)
     return SolveResult(
         eps3=solver.members.eps3[rows].copy(),
         h_inf=wall_depth(h, wall_moved, num.geometry),
         runout=runout,
         runout_mass99=mass_quantile_position(h_inside * solver.cell_volume, dx, 0.99),
         t_wall_arrest=t_wall_arrest,
-        t_stop=_host(ms.t_stop, rows),
+        t_stop=t_stop,
+        t_bulk_stop=np.where(np.isfinite(t_stop), _host(ms.t_bulk_stop, rows), np.nan),
         mass_error=(mass_in_chute + mass_out - supplied) / supplied,
         mass_left=mass_left,
         steps=_host(ms.step, rows),

@@ -139,6 +139,7 @@ def member_fields(members: MemberParameters, numerics: Numerics, closure: Closur
         was_at_rest=i32(np.all(q0 == 0, axis=1)), rest_since=f64(zeros),
         wall_moving=i32(q0[:, 0] != 0), wall_changed=i32(zeros),
         t_wall_arrest=f64(np.full(n, np.nan)), t_stop=f64(np.full(n, np.nan)),
+        t_bulk_stop=f64(zeros),
         depth_changed=i32(zeros), depth_steady_since=f64(zeros),
         speed_next=f64(zeros), q_abs_max=f64(zeros), h_min=f64(zeros), wet_next=i32(zeros),
         moving_since=f64(np.where(q0 != 0, kernels.MOVING_BEFORE_START.value,
@@ -325,6 +326,7 @@ def build_step_constants(numerics: Numerics, rheology: Rheology, bed: BedFrictio
     c.track_refailure = int(rheology.track_refailure)
     c.refailure_min_rest = float(rheology.refailure_min_rest)
     c.runout_threshold = float(numerics.runout_threshold)
+    c.stop_discharge = float(numerics.stop_discharge)
     c.collapse_cells = int(numerics.cells_per_lock)
     c.mu_i_cutoff = float(rheology.mu_i_cutoff)
     c.steady_depth_time = float(rheology.steady_depth_time)

@@ -50,6 +50,7 @@ def finish_member_step(members: Members, m: int, c: StepConstants):
     if left == BOUNDARY_OPEN:
         members.mass_out[m] = members.mass_out[m] + members.outflow_back_step[m]
     record_wall_arrest(members, m, t)
+    record_bulk_motion(members, m, c, t)
     if c.track_refailure != 0:
         finish_refailure_step(members, m, c, t)
     status, reason = rest_status(members, m, c, t)
@@ -98,6 +99,18 @@ def record_wall_arrest(members: Members, m: int, t: wp.float64):
     elif members.wall_moving[m] == 1:
         members.wall_moving[m] = 0
         members.t_wall_arrest[m] = t
+
+
+@wp.func
+def record_bulk_motion(members: Members, m: int, c: StepConstants, t: wp.float64):
+    """t_bulk_stop: the end of the last step in which some cell's discharge |q| exceeded
+    stop_discharge, from the step's largest |q| (the reduction rest_status reads). Exact rest
+    (t_stop) asks for |q| = 0, which a rate law's deposit reaches only as the steady-depth
+    tolerance allows (it creeps towards rest exponentially), so t_stop depends on the grid
+    there; a discharge threshold ends that tail where it carries no mass to speak of
+    (docs/calibration.md, "A grid-converged stop time")."""
+    if members.q_abs_max[m] > c.stop_discharge:
+        members.t_bulk_stop[m] = t
 
 
 @wp.func

@@ -39,6 +39,7 @@ class Members:
     wall_changed: wp.array(dtype=wp.int32)  # did the back-wall cell's h or q change this step
     t_wall_arrest: wp.array(dtype=wp.float64)  # end of the last step that changed it (NaN: none)
     t_stop: wp.array(dtype=wp.float64)  # time the whole layer came to rest (NaN: not yet)
+    t_bulk_stop: wp.array(dtype=wp.float64)  # end of the last step with some |q| > stop_discharge (0: none)
     depth_changed: wp.array(dtype=wp.int32)  # per step: did any cell's depth change
     depth_steady_since: wp.array(dtype=wp.float64)  # end of the last step that changed a depth
     # reductions over the cells of the step in progress
@@ -116,6 +117,7 @@ class StepConstants:
     track_refailure: wp.int32
     refailure_min_rest: wp.float64
     runout_threshold: wp.float64
+    stop_discharge: wp.float64  # |q| above which a cell counts as moving for t_bulk_stop (Numerics)
     collapse_cells: wp.int32  # cells of the lock fed by the collapse source
     mu_i_cutoff: wp.float64  # I / (I0 + I) below which mu(I) = mu_s (see physics.mu_i_friction)
     steady_depth_time: wp.float64  # no depth change for this long: arrested (0: off)

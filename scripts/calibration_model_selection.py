@@ -30,7 +30,8 @@ from slumpwarp.calibration.models import MODELS
 from slumpwarp.calibration.sampler import calibrate_many
 from slumpwarp.calibration.validation import binomial, model_selection
 
-NOISE = {"h_inf_m": 5e-4, "runout_m": 0.01, "runout_mass99_m": 0.01, "t_wall_arrest_s": 0.05, "t_stop_s": 0.05}
+NOISE = {"h_inf_m": 5e-4, "runout_m": 0.01, "runout_mass99_m": 0.01, "t_wall_arrest_s": 0.05, "t_stop_s": 0.05,
+         "t_bulk_stop_s": 0.05}
 START, END = "<!-- model-selection tables: start (scripts/calibration_model_selection.py) -->", \
     "<!-- model-selection tables: end -->"
 

@@ -48,8 +48,8 @@ import numpy as np
 
 from ..core.materials import get_material
 from ..core.parameters import ParameterError
-from ..core.rheology import (JOP_I0, JOP_MU_2_DEG, JOP_MU_S_DEG, POULIQUEN_A, POULIQUEN_BETA, ClosureParameters,
-                             Rheology, collapse_time_free_fall)
+from ..core.rheology import (JOP_I0, JOP_MU_2_DEG, JOP_MU_S_DEG, POULIQUEN_A, POULIQUEN_BETA, RATE_DEPENDENT_LAWS,
+                             ClosureParameters, Rheology, collapse_time_free_fall)
 from ..core.status import Status
 
 LITERATURE_SPREAD_DEG = JOP_MU_2_DEG - JOP_MU_S_DEG  # 11.86 deg, Jop et al. (2005) glass beads
@@ -160,6 +160,17 @@ def get_model(name: str) -> Model:
         return MODELS[name]
     except KeyError:
         raise ParameterError(f"--models: model {name!r} is unknown; allowed: {', '.join(MODELS)}") from None
+
+
+def stop_time_warnings(models, obs) -> list[str]:
+    """One line per rate law of ``models`` that is to predict t_stop_s: not grid-converged for
+    it (its deposit creeps to rest, and where the creep ends depends on the grid:
+    docs/calibration.md, "A grid-converged stop time"); t_bulk_stop_s is."""
+    if not any("t_stop_s" in e.observed for e in obs.experiments):
+        return []
+    return [f"model {m.name!r} is calibrated against t_stop_s, which is not grid-converged for a rate law "
+            "(its deposit creeps to rest); observe t_bulk_stop_s instead (docs/calibration.md)"
+            for m in models if m.law in RATE_DEPENDENT_LAWS]
 
 
 def check_applies(model: Model, obs) -> None:

@@ -26,20 +26,38 @@ OBSERVABLES = {
     "runout_mass99_m": "distance from the back wall holding 99% of the mass [m] (solver runout_mass99 x x0)",
     "t_wall_arrest_s": "time the back-wall cell last came to rest [s] (solver t_wall_arrest x time scale)",
     "t_stop_s": "time the whole layer came to rest [s] (solver t_stop x time scale)",
+    "t_bulk_stop_s": "time after which no discharge |hu| exceeds stop_discharge [s] (solver t_bulk_stop x time scale)",
 }
 #: observable -> (the solver's result field, the kind of its scale: "depth" h0, "length" x0,
 #: "time" x0 / (K g cos(theta) h0)^(1/2))
 SOLVER_FIELDS = {"h_inf_m": ("h_inf", "depth"), "runout_m": ("runout", "length"),
                  "runout_mass99_m": ("runout_mass99", "length"), "t_wall_arrest_s": ("t_wall_arrest", "time"),
-                 "t_stop_s": ("t_stop", "time")}
+                 "t_stop_s": ("t_stop", "time"), "t_bulk_stop_s": ("t_bulk_stop", "time")}
 
-#: default relative 1-sigma numerical error of each observable at the default 25 cells per
-#: lock (docs/validation.md: h_inf within 0.5% of the finest grid from 25 cells per lock;
-#: the threshold runout at 25 cells lies 4-15% below its Richardson limit: see docs/calibration.md;
-#: runout_mass99 at 25 cells 1.6-3% below its limit, t_wall_arrest within 0.3%: docs/validation.md;
-#: t_stop has no convergence study: 5%, an assumption)
-DEFAULT_NUMERICAL_ERROR = {"h_inf_m": 0.005, "runout_m": 0.05, "runout_mass99_m": 0.03, "t_wall_arrest_s": 0.01,
-                           "t_stop_s": 0.05}
+#: the default relative 1-sigma numerical error of each observable: C (NUMERICAL_ERROR_CELLS /
+#: cells_per_lock)^p, {observable: (C, p)}, from the convergence study of
+#: scripts/calibration_observable_error.py (docs/calibration.md, "The numerical-error terms
+#: against a convergence study"): each model at its prior mean on the example's geometry, the
+#: error against the limit (the measured one against 400 cells per lock plus the 400-cell
+#: grid's own, estimated by |y_200 / y_400 - 1|), p its least-squares order over 12-200 cells,
+#: C the smallest value for which the power law bounds it at every resolution, times 1.5 (a
+#: prior draw away from the prior mean). t_stop_s: over coulomb and collapse only; a rate
+#: law's t_stop is not grid-converged (its deposit creeps to rest) and no power law bounds it:
+#: observe t_bulk_stop_s for mu_i and pouliquen
+NUMERICAL_ERROR_MODEL = {"h_inf_m": (0.023, 0.8), "runout_m": (0.11, 1.0), "runout_mass99_m": (0.053, 0.95),
+                         "t_wall_arrest_s": (0.035, 0.5), "t_stop_s": (0.044, 1.0), "t_bulk_stop_s": (0.023, 0.7)}
+NUMERICAL_ERROR_CELLS = 25
+
+
+def default_numerical_error(cells_per_lock: int) -> dict[str, float]:
+    """The default relative numerical error of each observable at ``cells_per_lock``
+    (NUMERICAL_ERROR_MODEL)."""
+    return {key: c * (NUMERICAL_ERROR_CELLS / cells_per_lock) ** p for key, (c, p) in NUMERICAL_ERROR_MODEL.items()}
+
+
+#: the default numerical errors at the default 25 cells per lock (an Observations built
+#: without parse_observations); parse_observations takes them at the file's cells_per_lock
+DEFAULT_NUMERICAL_ERROR = default_numerical_error(NUMERICAL_ERROR_CELLS)
 #: the deposit profile h(x_i) (``[[experiment]] profile``): its simulated values in the
 #: rounds and the posterior, (member, experiment, point) [m], NaN past an experiment's points
 PROFILE = "profile_m"
@@ -73,7 +91,7 @@ SAMPLER_KEYS = {"members", "rounds", "seed", "df"}
 #: (sampler.check_round_fits)
 MIN_MEMBERS = 10
 MAX_MEMBERS = 10_000_000
-NUMERICS_KEYS = {"cells_per_lock", "precision", "cfl", "K_mode"}
+NUMERICS_KEYS = {"cells_per_lock", "precision", "cfl", "K_mode", "stop_discharge"}
 
 
 @dataclass(frozen=True)
@@ -121,6 +139,8 @@ class Observations:
     precision: str = "float64"
     cfl: float = 0.45
     K_mode: str = "active"
+    #: the discharge threshold of t_bulk_stop_s (Numerics.stop_discharge, h0 (K g cos theta h0)^(1/2))
+    stop_discharge: float = Numerics.stop_discharge
     numerical_error: dict[str, float] = field(default_factory=lambda: dict(DEFAULT_NUMERICAL_ERROR))
     #: 1-sigma numerical error of each profile point as a fraction of the lock height
     profile_numerical_error: float = DEFAULT_PROFILE_NUMERICAL_ERROR
@@ -136,7 +156,8 @@ class Observations:
 
     @property
     def numerics(self) -> Numerics:
-        return Numerics(cells_per_lock=self.cells_per_lock, cfl=self.cfl, precision=self.precision)
+        return Numerics(cells_per_lock=self.cells_per_lock, cfl=self.cfl, precision=self.precision,
+                        stop_discharge=self.stop_discharge)
 
 
 @dataclass(frozen=True)
@@ -220,7 +241,8 @@ def _observed(e: dict, where: str, x0: float, h0: float, chute: float) -> dict[s
                                              f"chute_length = {chute:g} m"),
               "runout_mass99_m": (0.0, chute, True, f"positive and at most chute_length = {chute:g} m"),
               "t_wall_arrest_s": (0.0, float("inf"), True, "seconds after the release, positive"),
-              "t_stop_s": (0.0, float("inf"), True, "seconds after the release, positive")}
+              "t_stop_s": (0.0, float("inf"), True, "seconds after the release, positive"),
+              "t_bulk_stop_s": (0.0, float("inf"), True, "seconds after the release, positive")}
     return {k: _observation(e[k], f"{where}{k}", lo, hi, low_open=lo_open, why=why)
             for k, (lo, hi, lo_open, why) in bounds.items() if k in e}
 
@@ -312,13 +334,18 @@ def parse_observations(data: dict, name: str = "observations") -> Observations:
     K_mode = num.get("K_mode", "active")
     if K_mode not in ("active", "passive"):
         raise ParameterError(f"numerics.K_mode = {K_mode!r} is unknown; allowed: active, passive")
-    nerr = dict(DEFAULT_NUMERICAL_ERROR)
+    stop_discharge = _number(num, "stop_discharge", "numerics.", Numerics.stop_discharge)
+    check_range("numerics.stop_discharge", stop_discharge, 0.0, 1.0, low_open=False,
+                unit="(a fraction of the discharge scale h0 (K g cos(theta) h0)^(1/2))")
+    # cells_per_lock, cfl and precision checked before the default errors that depend on the cells
+    Numerics(cells_per_lock=cells, cfl=cfl, precision=precision)
+    nerr = default_numerical_error(cells)
     raw_nerr = data.get("numerical_error", {})
     check_keys("numerical_error.", raw_nerr, {*OBSERVABLES, "profile"})
     for key in OBSERVABLES:
         nerr[key] = _number(raw_nerr, key, "numerical_error.", nerr[key])
         check_range(f"numerical_error.{key}", nerr[key], 0.0, 1.0, low_open=False)
-    profile_nerr = _number(raw_nerr, "profile", "numerical_error.", default_profile_numerical_error(max(cells, 1)))
+    profile_nerr = _number(raw_nerr, "profile", "numerical_error.", default_profile_numerical_error(cells))
     check_range("numerical_error.profile", profile_nerr, 0.0, 1.0, low_open=False,
                 unit="(a fraction of lock_height)")
     raw_exps = data.get("experiment")
@@ -348,7 +375,7 @@ def parse_observations(data: dict, name: str = "observations") -> Observations:
     obs = Observations(name=str(data.get("name", name)), material=mat.key, prior_mean=tuple(mean),
                        prior_sd=tuple(sd), experiments=tuple(exps), members=members, rounds=rounds,
                        seed=seed, df=df, cells_per_lock=cells, precision=precision, cfl=cfl,
-                       K_mode=K_mode, numerical_error=nerr, prior_extra=prior_extra,
+                       K_mode=K_mode, stop_discharge=stop_discharge, numerical_error=nerr, prior_extra=prior_extra,
                        profile_numerical_error=profile_nerr)
     obs.numerics  # validates cells_per_lock, cfl, precision
     if "models" in data:

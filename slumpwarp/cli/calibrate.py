@@ -5,12 +5,13 @@ deposits, and with several models their evidence (docs/calibration.md)."""
 from __future__ import annotations
 
 import json
+import logging
 import sys
 from pathlib import Path
 
 from ..calibration import load_observations
 from ..calibration.forward import run_calibration
-from ..calibration.models import MODELS, parse_models
+from ..calibration.models import MODELS, parse_models, stop_time_warnings
 from ..calibration.observations import MAX_MEMBERS, MIN_MEMBERS
 from ..calibration.sampler import check_members
 from ..calibration.store import check_posterior_output, partial_path
@@ -19,6 +20,8 @@ from ..ensemble import runner
 from ..ensemble.runner import EnsembleRunError
 from .ensemble import dashboard_options, prepare_cluster_run
 from .options import add_cluster, add_device, add_json, add_output
+
+log = logging.getLogger(__name__)
 
 
 def register(sub) -> None:
@@ -69,6 +72,8 @@ def run_calibrate(args) -> int:
         raise ParameterError(f"--rounds = {args.rounds} must be at least 1")
     obs = load_observations(args.observations)
     models = parse_models(args.models if args.models is not None else (obs.models or ("coulomb",)), obs)
+    for line in stop_time_warnings(models, obs):
+        log.warning("%s", line)
     out = Path(args.out)
     # refused before any sampling (calibrate then sizes its chunks before drawing a round)
     check_posterior_output(out, args.overwrite)

@@ -14,8 +14,8 @@ from slumpwarp.core.solver import SlumpSolver, solve
 from slumpwarp.core.state import layer_mass
 from slumpwarp.core.status import Status
 
-FIELDS = ("h_inf", "runout", "runout_mass99", "t_wall_arrest", "t_stop", "mass_error", "steps",
-          "status", "reason", "deposit")
+FIELDS = ("h_inf", "runout", "runout_mass99", "t_wall_arrest", "t_stop", "t_bulk_stop",
+          "mass_error", "steps", "status", "reason", "deposit")
 
 
 def _same_bits(a, b):
@@ -80,6 +80,7 @@ def test_mass_and_positivity_through_the_average(geometry, precision):
     assert np.all(np.abs(result.mass_error) < tol * 10)
     assert np.all(np.nan_to_num(result.deposit) >= 0.0)
     assert np.all(result.t_wall_arrest > numerics.t_start)
+    assert np.all(result.t_bulk_stop > numerics.t_start) and np.all(result.t_bulk_stop <= result.t_stop)
     assert np.all(result.steps > solver.start_steps)  # the start's fine steps are counted
 
 

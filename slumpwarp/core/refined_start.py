@@ -27,7 +27,8 @@ starts from the lock at t = 0 (logged): the result is then today's solver's for 
 
 Bookkeeping carried from the fine run to the grid's: the clock (t = t0), the steps (the start's
 fine steps are counted in ``steps``: the coarse step counter starts at them; ``start_steps``
-holds them apart), the mass that left, the back wall's record (t_wall_arrest, wall_moving), the
+holds them apart), the mass that left, the back wall's record (t_wall_arrest, wall_moving),
+t_bulk_stop (the last fine step with |q| > stop_discharge), the
 snapshots at times < t0 (averaged onto the grid; times >= t0 come from the grid's run, as
 before). The causality state is rebuilt as for any moving initial state: cells with q != 0 are
 moving since before the start. Refailure cell states start untouched (no cell has deposited
@@ -60,8 +61,8 @@ class StartState:
     """The refined start's outcome, on the grid. ``started``: which members start at t0,
     shape (member,); ``t0``; ``h``, ``q``: the averaged state of the started members (and the
     lock elsewhere), shape (member, cell), float64; ``steps``: fine steps, shape (member,)
-    (0 where not started); ``mass_out``, ``t_wall_arrest``, ``wall_moving``: the fine run's
-    records, shape (member,); ``snapshot_count``: snapshots taken before t0 (member-wide, the
+    (0 where not started); ``mass_out``, ``t_wall_arrest``, ``wall_moving``, ``t_bulk_stop``: the
+    fine run's records, shape (member,); ``snapshot_count``: snapshots taken before t0 (member-wide, the
     times being shared); ``snapshot_h``, ``snapshot_q``: their averages, shape
     (member, snapshot_count, cell) (NaN where not started); ``lock``: the grid's lock (the mass
     the members were given)."""
@@ -74,6 +75,7 @@ class StartState:
     mass_out: np.ndarray
     t_wall_arrest: np.ndarray
     wall_moving: np.ndarray
+    t_bulk_stop: np.ndarray
     snapshot_count: int
     snapshot_h: np.ndarray | None
     snapshot_q: np.ndarray | None
@@ -192,6 +194,7 @@ def run_refined_start(solver_cls, members: MemberParameters, numerics: Numerics,
                       mass_out=per_member(ms.mass_out.numpy(), 0.0),
                       t_wall_arrest=per_member(ms.t_wall_arrest.numpy(), np.nan),
                       wall_moving=per_member(ms.wall_moving.numpy(), 0),
+                      t_bulk_stop=per_member(ms.t_bulk_stop.numpy(), 0.0),
                       snapshot_count=count, snapshot_h=snap_h, snapshot_q=snap_q)
 
 
@@ -238,6 +241,7 @@ def apply_start(solver, start: StartState, snapshot_times: np.ndarray) -> None:
     patch("step", start.steps, wp.int32)
     patch("mass_out", start.mass_out)
     patch("t_wall_arrest", start.t_wall_arrest)
+    patch("t_bulk_stop", start.t_bulk_stop)  # the last fine step with |q| > stop_discharge
     wall = ms.wall_moving.numpy()
     patch("wall_moving", np.where(rows, np.maximum(wall, start.wall_moving), wall), wp.int32)
     for name in ("rest_since", "depth_steady_since"):

@@ -272,3 +272,20 @@ def test_store_records_and_resumes_the_start(tmp_path):
     assert storage.spec_of(old_root).numerics.numerics.start_refinement == 1
     run_ensemble(parse_spec(tiny_text(4)), old, device="cpu", workers=0, progress="none")
     assert not np.array_equal(storage.open_results(old).runout.values, ds.runout.values)
+
+
+def test_the_accuracy_script_runs_quick(tmp_path, capsys):
+    import importlib.util
+    import json
+    from pathlib import Path
+    path = Path(__file__).resolve().parents[1] / "scripts" / "refined_start_accuracy.py"
+    spec = importlib.util.spec_from_file_location("refined_start_accuracy", path)
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    out = tmp_path / "rows.json"
+    script.main(["--eps", "0.8", "--cells", "8", "--refinements", "1", "2", "--reference", "16",
+                 "--json", str(out)])
+    rows = json.loads(out.read_text())
+    assert [(r["cells"], r["r"]) for r in rows] == [(16, 8), (16, 1), (8, 1), (8, 2)]
+    assert rows[3]["start_steps"] > 0 and rows[2]["start_steps"] == 0
+    assert "| 0.8 | 8 | 2 |" in capsys.readouterr().out

@@ -289,3 +289,15 @@ def test_the_accuracy_script_runs_quick(tmp_path, capsys):
     assert [(r["cells"], r["r"]) for r in rows] == [(16, 8), (16, 1), (8, 1), (8, 2)]
     assert rows[3]["start_steps"] > 0 and rows[2]["start_steps"] == 0
     assert "| 0.8 | 8 | 2 |" in capsys.readouterr().out
+
+
+def test_solve_command_start_refinement(capsys):
+    import json
+    from slumpwarp.cli.main import main as cli
+    rc = cli(["solve", "--eps", "0.8", "--cells-per-lock", "20", "--start-refinement", "8", "--json"])
+    assert rc == 0
+    member = json.loads(capsys.readouterr().out)["members"][0]
+    assert member["runout"] == pytest.approx(4.5)
+    assert member["runout_mass99"] == pytest.approx(3.5395, abs=1e-4)
+    assert cli(["solve", "--eps", "0.8", "--start-refinement", "0"]) == 2
+    assert "start_refinement = 0 is outside the allowed range [1, 64]" in capsys.readouterr().err

@@ -224,7 +224,8 @@ def test_ensemble_numerics_parse_start_refinement():
 
     old = parse_spec(tiny_text(4))
     assert old.numerics.numerics.start_refinement == 1  # a text written before the field
-    text = tiny_text(4).replace('precision = "float64"', 'precision = "float64"\nstart_refinement = 4\nstart_cells = 5')
+    text = tiny_text(4).replace('precision = "float64"',
+                                'precision = "float64"\nstart_refinement = 4\nstart_cells = 5')
     new = parse_spec(text).numerics.numerics
     assert (new.start_refinement, new.start_cells) == (4, 5.0)
     for bad, match in (("start_refinement = 0", "numerics.start_refinement"),

@@ -125,6 +125,45 @@ def test_members_on_a_rough_bed_end_exactly_at_rest():
     assert r.steps.sum() < 2 * smooth.steps.sum()
 
 
+def kind_a_window(shape: str = "member", t_max: float = 30.0):
+    """tests/data/kind_a_window.npz (scripts/kind_a_window.py) as a solve: its cells' friction
+    numbers as drops from the largest, walls at both ends; returns (initial depth, result)."""
+    from slumpwarp.core.boundaries import Boundaries
+    from slumpwarp.core.rheology import BedFriction
+    d = np.load(Path(__file__).resolve().parent / "data" / "kind_a_window.npz")
+    n_per_lock, friction = int(d["cells_per_lock"]), d["friction"]
+    top = friction.max()
+    events = [[[0.0, np.inf, i / n_per_lock, (i + 1) / n_per_lock, top - f]
+               for i, f in enumerate(friction) if f < top]]
+    bed = BedFriction(std_deg=0.0, length=0.3, delta_mean_deg=20.0, scale=5.0, events=events,
+                      max_slip_events=friction.size)
+    members = MemberParameters(float(d["gravity"]), np.array([top]), friction.size / n_per_lock,
+                               t_max)
+    numerics = Numerics(cells_per_lock=n_per_lock, kernel_shape=shape,
+                        boundaries=Boundaries(left="wall", right="wall"))
+    return d["h"], solve(members, numerics, device="cpu", initial_depth=d["h"],
+                         initial_discharge=d["q"], bed=bed)
+
+
+@pytest.mark.parametrize("shape", ["member", "cell", "cell_split"])
+def test_a_film_pouring_into_a_marginal_resting_cell_stops(shape):
+    """Kind A of docs/numerics.md ("Rough-bed members at the time limit"): a film on a weak cell
+    (friction below gravity) pours into its resting downslope neighbour, which rests at its
+    Coulomb bound (86 cells of a rough-bed member, 80 cells per lock). Without the static margin
+    that neighbour failed by a fraction of its bound, HLL handed the poured mass back, and the
+    two cells repeated two states for ever: the window reached its time limit of 30 (2029
+    steps). With it the film drains into the resting cells and everything stops, exactly:
+    q = 0 in every cell, mass to round-off, and only the film's cell and the two below it
+    changed."""
+    h0, r = kind_a_window(shape)
+    assert r.status[0] == Status.ARRESTED and r.reason[0] == Reason.NONE
+    assert r.steps[0] < 1000 and r.t_stop[0] < 15.0
+    assert abs(r.mass_error[0]) < 1e-12
+    changed = np.flatnonzero(r.deposit[0] != h0)
+    assert set(changed.tolist()) <= {8, 9, 10} and 8 in changed
+    assert r.deposit[0, 8] < 0.5 * h0[8]  # the film has drained, not been handed back
+
+
 def failure_boundary(cells_per_lock: int, gap: float, t_end: float, causality: bool = True) -> float:
     """scripts/retrogressive_failure.failure_boundary (the table of docs/refailure.md)."""
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))

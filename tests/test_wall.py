@@ -112,6 +112,41 @@ def test_wedge_outside_the_coulomb_bound_fails_in_every_cell_at_the_first_step(n
     assert np.all(q[:wet - 1] > 0.0), np.flatnonzero(q[:wet - 1] <= 0.0)
 
 
+@pytest.mark.parametrize("precision", ["float64", "float32"])
+def test_a_resting_wedge_fails_only_beyond_its_static_margin(precision):
+    """physics.static_friction: a wedge whose drive exceeds its Coulomb bound by 4e-7 of it
+    (below the margin STATIC_FRICTION_FACTOR - 1 = 1e-6) stays exactly at rest; by 4e-6, every
+    cell but the tip fails in the first step (before the margin both failed). The NumPy
+    baseline and the numba loop give the kernels' bits in both cases (float32: the same
+    operations, whichever side of the margin round-off puts a cell)."""
+    from slumpwarp.bench import numba_baseline, numpy_baseline
+    n, eps3, gravity = 20, 0.2, 0.3
+    friction = gravity + eps3
+    dtype = np.float32 if precision == "float32" else np.float64
+    for excess, holds in ((4e-7, True), (4e-6, False)):
+        # drive / bound = (G + s) / F = 1 + excess for the wedge slope s
+        h0 = _wedge(n, eps3 + excess * friction).astype(dtype)
+        members = MemberParameters(gravity, friction, 5.0, 1.0e3)
+        numerics = Numerics(cells_per_lock=n, precision=precision)
+        solver = SlumpSolver(members, numerics, "cpu", initial_depth=h0)
+        solver.advance(1)
+        h, q = solver.h.numpy()[0], solver.q.numpy()[0]
+        if precision == "float64":
+            wet = int(np.count_nonzero(h0))
+            if holds:
+                np.testing.assert_array_equal(h, h0)
+                assert np.all(q == 0.0)
+            else:
+                assert np.all(q[:wet - 1] > 0.0), np.flatnonzero(q[:wet - 1] <= 0.0)
+        baselines = [numpy_baseline] + ([numba_baseline] if numba_baseline.available() else [])
+        for baseline in baselines:
+            h_b, q_b = h0[None, :].copy(), np.zeros((1, h0.size), dtype=dtype)
+            baseline.advance(h_b, q_b, np.array([gravity]), np.array([friction]), numerics.dx,
+                             numerics.cfl, dtype(numerics.dry_depth), 1)
+            np.testing.assert_array_equal(h_b[0], h, err_msg=baseline.__name__)
+            np.testing.assert_array_equal(q_b[0], q, err_msg=baseline.__name__)
+
+
 def test_wall_arrest_time_converges():
     """t_wall_arrest at eps = 0.5 differs by < 0.5% between 50 and 100 cells per lock (with
     the mirrored wall depth: 5.372 and 5.510, 2.5%)."""

@@ -6,7 +6,8 @@ of operations as ``numpy_baseline`` (so the results are bitwise equal to it, and
 solver on the steps workload): generalized-minmod MUSCL on h and u, HLL with dry-front
 speeds, a pressure-only flux between resting cells and no mass out of a resting cell
 beside a moving one, the wall's extrapolated depth ghost, Heun stages with Coulomb friction
-as a bounded impulse (a cell at rest at the step's start stays so through stage one). One member at a time; each stage
+as a bounded impulse (a cell at rest at the step's start stays so through stage one and fails
+only beyond its static bound, physics.static_friction). One member at a time; each stage
 one sweep over the interfaces, every face flux computed once.
 
 Every constant is passed in the state's dtype: a Python float literal would promote a
@@ -18,7 +19,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..core.parameters import DEFAULT_LIMITER_THETA
-from .numpy_baseline import MOVING_BEFORE_START, NOT_MOVING  # kernels.codes' values
+from .numpy_baseline import (MOVING_BEFORE_START, NOT_MOVING,  # kernels.codes' values
+                             STATIC_FRICTION_FACTOR)
 
 
 def available() -> bool:
@@ -166,7 +168,7 @@ def _build():
               consts, crossing, depth_before, moving_since, start_depth, t, t_end):
         """One Heun stage of one member, fluxes from (h_src, q_src); ``crossing``: the cells'
         crossing times at the step's start (numpy_baseline.disturbances)."""
-        half, zero, one, two = consts
+        half, zero, one, two, static = consts
         n = h.shape[0]
         h_a, q_a = cell(h_src, q_src, -2, n, h_dry, zero, one, two)
         h_b, q_b = cell(h_src, q_src, -1, n, h_dry, zero, one, two)
@@ -204,8 +206,11 @@ def _build():
             else:
                 h_new = half * (h_old + h_src[i] - ratio * (fm_right - fm_left))
                 d = -ratio * (fq_right - fq_left) + dt * G * h_src[i]
-                q_new = friction(q[i] + half * (drive[i] + d), dt * F * (half * (h_old + h_src[i])),
-                                 zero)
+                q_driven = q[i] + half * (drive[i] + d)
+                impulse = dt * F * (half * (h_old + h_src[i]))
+                q_new = friction(q_driven, impulse, zero)
+                if q[i] == zero and h_old > h_dry and abs(q_driven) <= impulse * static:
+                    q_new = zero  # physics.static_friction
             if h_new <= h_dry:
                 q_new = zero
             if not first:  # scheme.record_moving_since
@@ -229,8 +234,9 @@ def _build():
 
     @numba.njit(cache=True, fastmath=False)
     def advance(h, q, G, F, dx, cfl, h_dry, theta, n_steps, t, consts, dx_d):
-        """consts: (1/2, 0, 1, 2) and dx_d: dx, in the state's dtype."""
-        half, zero, one, two = consts
+        """consts: (1/2, 0, 1, 2, the static friction factor) and dx_d: dx, in the state's
+        dtype."""
+        half, zero, one, two, static = consts
         n_members, n = h.shape
         h1 = np.empty(n, dtype=h.dtype)
         q1 = np.empty(n, dtype=h.dtype)
@@ -282,7 +288,7 @@ def advance(h, q, gravity_term, friction_term, dx, cfl, h_dry, n_steps,
         _COMPILED["advance"] = _build()
     dtype = h.dtype.type
     t = np.zeros(h.shape[0])
-    consts = (dtype(0.5), dtype(0.0), dtype(1.0), dtype(2.0))
+    consts = (dtype(0.5), dtype(0.0), dtype(1.0), dtype(2.0), dtype(STATIC_FRICTION_FACTOR))
     _COMPILED["advance"](h, q, np.asarray(gravity_term, dtype=h.dtype),
                          np.asarray(friction_term, dtype=h.dtype), float(dx), float(cfl),
                          dtype(h_dry), dtype(theta), int(n_steps), t, consts, dtype(dx))

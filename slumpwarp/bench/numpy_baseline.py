@@ -6,7 +6,8 @@ never calls it. Same scheme as slumpwarp.kernels: MUSCL (generalized minmod, the
 HLL with dry-front speeds, a pressure-only flux between resting cells and no mass out of
 a resting cell beside a moving one (which feels the face as it was before the moving cell moved
 until that cell's motion has crossed it), Heun stages with Coulomb friction as a bounded impulse
-(a cell at rest at the step's start stays so through stage one), reflecting wall, open end.
+(a cell at rest at the step's start stays so through stage one, and fails in stage two only
+beyond its static bound, physics.static_friction), reflecting wall, open end.
 Every member takes its own CFL step; all cells are updated every step.
 
 The functions take the array namespace ``xp`` (NumPy by default), so that
@@ -18,6 +19,10 @@ from __future__ import annotations
 import numpy as np
 
 from ..core.parameters import DEFAULT_LIMITER_THETA
+from ..core.physics import STATIC_FRICTION_MARGIN
+
+#: physics.STATIC_FRICTION_FACTOR: a resting cell's static bound over its Coulomb bound
+STATIC_FRICTION_FACTOR = 1.0 + STATIC_FRICTION_MARGIN
 
 # kernels.codes.NOT_MOVING and MOVING_BEFORE_START (moving_since of a resting cell, of one
 # moving since before the start; also the crossing times "never" and "long ago")
@@ -197,7 +202,12 @@ def heun_step(h, q, motion, t, G, F, dx, cfl, h_dry, theta=DEFAULT_LIMITER_THETA
     fm, fq_b, fq_c = interface_fluxes(h1, q1, crossed, depth_before, h_dry, theta, xp)
     h_new = half * (h + h1 - ratio * (fm[:, 1:] - fm[:, :-1]))
     drive1 = -ratio * (fq_b[:, 1:] - fq_c[:, :-1]) + dt * G * h1
-    q_new = _friction(q + half * (drive0 + drive1), dt * F * (half * (h + h1)), xp)
+    q_driven = q + half * (drive0 + drive1)
+    impulse = dt * F * (half * (h + h1))
+    q_new = _friction(q_driven, impulse, xp)
+    # a cell at rest at the step's start: the static margin (physics.static_friction)
+    q_new = xp.where(held & (xp.abs(q_driven) <= impulse * dtype(STATIC_FRICTION_FACTOR)), 0,
+                     q_new).astype(h.dtype)
     q_new = xp.where(h_new <= h_dry, 0, q_new).astype(h.dtype)
     motion = motion_start_after(h, q, q_new, moving_since, start_depth, crossing, t, t_end, xp)
     return h_new, q_new, motion, dt64

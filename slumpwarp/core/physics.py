@@ -164,6 +164,28 @@ def coulomb_friction(q_driven: Any, friction_impulse: Any):
     return q_driven + friction_impulse
 
 
+#: The static bound of a cell at rest is its Coulomb bound times 1 + 1e-6 (static_friction): far
+#: above round-off (2.2e-16 in float64, 1.2e-7 in float32), far below any modelled difference of
+#: forces (a deposit's force balance changes by O(dx^2) ~ 1e-4 of the bound at 100 cells per lock)
+STATIC_FRICTION_MARGIN = 1.0e-6
+STATIC_FRICTION_FACTOR = wp.constant(wp.float64(1.0 + STATIC_FRICTION_MARGIN))
+
+
+@wp.func
+def static_friction(q_driven: Any, friction_impulse: Any):
+    """Coulomb friction of a cell at rest at the step's start: it stays at rest unless the driving
+    impulse exceeds the bound by more than the relative margin STATIC_FRICTION_FACTOR - 1, and
+    then moves with coulomb_friction's result (the bound itself subtracted).
+
+    Without a margin a resting cell that a thin film pours into can fail by 1e-7 of its bound
+    (the momentum the poured mass carries in), its faces turn to HLL for a step, whose
+    diffusion hands the poured mass back, and the two cells repeat the same two states bit for
+    bit for ever (docs/numerics.md, "Rough-bed members at the time limit", kind A)."""
+    if wp.abs(q_driven) <= friction_impulse * type(friction_impulse)(STATIC_FRICTION_FACTOR):
+        return type(q_driven)(0.0)
+    return coulomb_friction(q_driven, friction_impulse)
+
+
 @wp.func
 def gravity_impulse(h: Any, gravity_term: Any, dt: Any):
     """Downslope gravity over a step, dt h tan(theta) x0/(K h0)."""

@@ -103,7 +103,7 @@ def stage_two_cell(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
         if i == n - 1:
             members.outflow_step[m] = wp.float64(outflow)
         return
-    q_new = stage_two_friction(h_new, q_driven, threshold, h_dry)
+    q_new = stage_two_friction(h_new, q_driven, threshold, h_dry, h[m, i], q[m, i])
     record_cell_update(members, c, m, i, n, h[m, i], h_new, q_new, h_dry, outflow)
     record_motion_start(members, c, m, i, n, h[m, i], q[m, i], q_new, members.t[m],
                         members.t[m] + members.dt[m])

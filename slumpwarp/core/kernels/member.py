@@ -445,7 +445,7 @@ def serial_stage_two(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
                 n, dx, axisymmetric)
             members.outflow_step[m] = wp.float64(outflow)
         if viscous == 0:
-            q_new = stage_two_friction(h_new, q_driven, threshold, h_dry)
+            q_new = stage_two_friction(h_new, q_driven, threshold, h_dry, h_old, q_old)
             (speed_max, q_abs_max, h_min, wet_last, depth_changed, h_rest_max, moving_end,
              front_next, crossing_prev) = finish_cell(
                 h, q, members, c, m, i, n, n_active, h_old, q_old, h_new, q_new, t, t_end, h_dry,

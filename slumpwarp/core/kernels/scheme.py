@@ -9,7 +9,7 @@ from typing import Any
 import warp as wp
 
 from ..physics import (coulomb_friction, friction_threshold, gravity_impulse, hll_flux_shaped,
-                       limited_slope, rest_flux, resting_face_flux, velocity)
+                       limited_slope, rest_flux, resting_face_flux, static_friction, velocity)
 from .boundaries import back_ghost, boundary_mass_flux, end_ghost
 from .causality import crossed_by, disturbance
 from .structs import Members, StepConstants
@@ -164,9 +164,13 @@ def stage_two_impulses(h: Any, q: Any, h_stage: Any, drive_stage_one: Any, f_mas
 
 
 @wp.func
-def stage_two_friction(h_new: Any, q_driven: Any, threshold: Any, h_dry: Any):
-    """The friction of Heun's second stage: the bounded impulse, and no momentum in a dry cell."""
+def stage_two_friction(h_new: Any, q_driven: Any, threshold: Any, h_dry: Any, h: Any, q: Any):
+    """The friction of Heun's second stage: the bounded impulse, with the static margin for a
+    wet cell at rest at the step's start (``h``, ``q``: its state then; physics.static_friction),
+    and no momentum in a dry cell."""
     q_new = coulomb_friction(q_driven, threshold)
+    if q == type(q)(0.0) and h > h_dry:
+        q_new = static_friction(q_driven, threshold)
     if h_new <= h_dry:
         q_new = type(h_new)(0.0)
     return q_new
@@ -183,7 +187,7 @@ def stage_two_update(h: Any, q: Any, h_stage: Any, drive_stage_one: Any, f_mass_
                                                     f_mom_left, f_mass_right, f_mom_right, dt, dx,
                                                     i, axisymmetric, gravity_term, friction_term,
                                                     source)
-    return h_new, stage_two_friction(h_new, q_driven, threshold, h_dry)
+    return h_new, stage_two_friction(h_new, q_driven, threshold, h_dry, h, q)
 
 
 @wp.func

@@ -333,10 +333,11 @@ def status_only(member_index, cells, law="coulomb", sigma=1.0, length_cm=2.0, t_
     out = []
     for j, k in enumerate(member_index):
         rec = {"member": int(k), "status": Status(int(r.status[j])).name.lower(),
+               "reason": Reason(int(r.reason[j])).name.lower(),
                "t_stop": None if not np.isfinite(r.t_stop[j]) else float(r.t_stop[j]),
                "refailures": int(r.refailure_count[j]), "steps": int(r.steps[j]), "runout_lock": float(r.runout[j])}
         out.append(rec)
-        print(f"  member {k}: {rec['status']}, t_stop {rec['t_stop']}, refailures {rec['refailures']}, "
+        print(f"  member {k}: {rec['status']} ({rec['reason']}), t_stop {rec['t_stop']}, refailures {rec['refailures']}, "
               f"steps {rec['steps']}, runout {rec['runout_lock']:.4f} x0")
     return out
 

@@ -1,6 +1,6 @@
 """CPU against CUDA for every feature the CUDA tests do not reach: the causality rule, rough beds,
 the boundaries, the rate laws' steady-depth tolerance, the viscosity closure, the hysteresis law,
-a member whose state goes bad, each in every kernel shape.
+the refined start, t_bulk_stop, a member whose state goes bad, each in every kernel shape.
 
     python scripts/gpu_agreement.py --out DIR        (needs a CUDA device)
 
@@ -68,6 +68,8 @@ CASES = {
                            {"cells_per_lock": 16},
                            dict(rheology=Rheology(law="mu_i"),
                                 closure=ClosureParameters(friction_increment=0.3, inertial_scale=0.05))),
+    "refined_start": lambda: (MemberParameters.from_eps(np.array([0.3, 0.5, 0.8])),
+                              {"cells_per_lock": 20, "start_refinement": 8}, {}),
     "viscous": lambda: (MemberParameters.from_eps(np.array([0.5, 0.8])), {"cells_per_lock": 20},
                         dict(closure=ClosureParameters(viscosity=0.01))),
     "hysteresis": lambda: (MemberParameters(0.0, np.array([0.125, 0.5]), 14.0, 300.0),
@@ -95,6 +97,7 @@ def compare(ref, other) -> dict:
             "steps_equal": bool(np.array_equal(ref.steps, other.steps)),
             "max_rel_h_inf": max_rel(ref.h_inf, other.h_inf),
             "max_rel_runout": max_rel(ref.runout, other.runout),
+            "max_rel_t_bulk_stop": max_rel(ref.t_bulk_stop, other.t_bulk_stop),
             "max_abs_deposit": float(np.nanmax(np.abs(ref.deposit - other.deposit))),
             "status": other.status_names()}
 
@@ -146,14 +149,15 @@ def main(argv=None) -> None:
     rows = case_rows(args.precisions.split(","), args.device)
     faults = fault_rows(args.device)
     Path(args.out, "gpu_agreement.json").write_text(json.dumps({"cases": rows, "faults": faults}, indent=1))
-    print("| case | precision | shape | status/reason/steps equal | max rel h_inf | max rel runout | max abs deposit |")
-    print("|---|---|---|---|---|---|---|")
+    print("| case | precision | shape | status/reason/steps equal | max rel h_inf | max rel runout | max abs deposit"
+          " | max rel t_bulk_stop |")
+    print("|---|---|---|---|---|---|---|---|")
     for r in rows:
         equal = "/".join("yes" if r[k] else "no" for k in ("status_equal", "reason_equal", "steps_equal"))
         print(f"| {r['case']} | {r['precision']} | {r['shape']} | {equal} | {r['max_rel_h_inf']:.1e} |"
-              f" {r['max_rel_runout']:.1e} | {r['max_abs_deposit']:.1e} |")
+              f" {r['max_rel_runout']:.1e} | {r['max_abs_deposit']:.1e} | {r['max_rel_t_bulk_stop']:.1e} |")
     for f in faults:
-        print(f"| {f['case']} | | {f['shape']} | failed with its reason: {f['failed_with_reason']} | | | |")
+        print(f"| {f['case']} | | {f['shape']} | failed with its reason: {f['failed_with_reason']} | | | | |")
 
 
 if __name__ == "__main__":

@@ -302,6 +302,7 @@ def refailure_study_lines() -> list[str]:
     docs = Path(__file__).resolve().parents[1] / "docs"
     cpu = refailure_study.load_records([docs / "refailure_study_cpu.json"])
     gpu = refailure_study.load_records([docs / "refailure_study_h100.json"])
+    after = refailure_study.load_records([docs / "refailure_study_h200.json"])
     return ['## The refailure study (issue 29 item 4)',
             "", "`scripts/refailure_study.py` runs the issue's design: σ ∈ {0.25, 0.5, 1}°, ℓ ∈ {0.5, 2, 5} cm,\nthe laws coulomb, static_dynamic (δs − δ = 0.5°) and hysteresis, ν' ∈ {0, 0.0284}, each point\nat four grids (default 20 / 40 / 80 / 160 cells per lock), `--members` per point (default 256).\nThe case is this page's (350 µm ballotini on 18°, x0 = 0.1 m, a = 0.5, chute 6 m, δ = 19°,\n3 × the default time limit, refailure_min_rest 5). The members of a point differ only by their\nbeds; member k's bed comes from (seed 7, global index k), so it has the same unit field ξ at\nevery σ and the same δ(x) at every grid. One solve per (law, ν, grid) holds all its points'\nmembers; a member's record does not depend on its batch. `--out DIR` writes DIR/study.json,\nevery member's raw results; `--tables FILE…` recomputes and merges the tables from such files.",
             "", 'Choices, and why:',
@@ -318,7 +319,29 @@ def refailure_study_lines() -> list[str]:
             "", *refailure_study.table_lines(gpu),
             "", *refailure_study.convergence_lines(gpu),
             "", '- **The runout extension is 0 for coulomb and static_dynamic in all 256 members at every\n  grid**, the bed resolved or not; the median runout (4.06–4.11 m) moves by 1% from 20 to 160\n  cells per lock. Hysteresis extends some fronts on the coarse grids and less under\n  refinement: at σ = 1° the mean extension falls 0.66 / 0.20 / 0.04 / 0.02 cm at 20 / 40 / 80\n  / 160 cells per lock (members extended 94 / 71 / 47 / 22 of 256), at σ = 0.5° it is 0.00 at\n  80 and 160. So the extensions that exist are numerical and vanish as the grid resolves the\n  bed.\n- **P(refailure) converges on the resolved grids for coulomb and static_dynamic**: 0.79 → 0.82\n  (σ = 0.5°) and 1.00 → 1.00 (σ = 1°) for coulomb, 0.90 → 0.95 and 0.96 → 1.00 for\n  static_dynamic, from 80 to 160 cells per lock, each within or near the other\'s interval.\n  Hysteresis\'s P still rises (0.37 → 0.47, 0.70 → 0.79).\n- **Refailures per member do not converge**: they grow 2.6–3.2× from 80 to 160 cells per lock\n  (coulomb at σ = 1°: 59 → 175). Each event remobilises a few cells on a weak step of the bed\n  and none moves the front; their number counts grid-scale events, not a physical quantity.\n  Members at the time limit grow with the grid too (coulomb at σ = 1°: 26 → 97 of 256 at 80 →\n  160 cells per lock), none with a bed cause. They are not a creep (docs/numerics.md, "Rough-bed members at the\n  time limit with no bed cause"): either a two-cell cycle in which a film pours into a resting\n  neighbour that fails by 1e-7 of its bound and HLL returns the mass, bit for bit, or a\n  deposit at its friction bound that keeps failing and re-arresting, feeding odd–even pairs\n  and single-cell towers the resting pressure cannot see, longer on finer grids; which\n  members of this slow tail reach the limit is decided by round-off (the CPU and the H100\n  differ in 15 of 26 at 80 cells per lock).\n- The cost model overestimated every 160-cell solve by 2.3× (129.5 s and 165.1 s against\n  303 s): `meta.solves` of the JSON holds each solve\'s seconds and steps.',
-            "", "**Item 5, from the 256-member run.** On a resolved bed with σ up to 1° (δ(x) < θ on 16% of it),\nrefailure is nearly certain and never extends the flow under Coulomb or static–dynamic\nfriction: the front's position after its first arrest is its final one, in every one of 2 × 2\n× 256 members at each of four grids. Under the hysteresis law the extensions shrink to 0.02 cm\non the finest grid. The significant extension Hogg reports for 350 µm ballotini on 18° is not\nproduced by a static random bed friction in the shallow-layer model; the other candidates of\nthe paper (slip events on the bed, `BedFriction`'s slip drops, not in this design; a friction\nthat depends on the deposit's history) remain open, and the viscous members (CPU table above)\ncreep to the time limit too often for a verdict."]
+            "", "**Item 5, from the 256-member run.** On a resolved bed with σ up to 1° (δ(x) < θ on 16% of it),\nrefailure is nearly certain and never extends the flow under Coulomb or static–dynamic\nfriction: the front's position after its first arrest is its final one, in every one of 2 × 2\n× 256 members at each of four grids. Under the hysteresis law the extensions shrink to 0.02 cm\non the finest grid. The significant extension Hogg reports for 350 µm ballotini on 18° is not\nproduced by a static random bed friction in the shallow-layer model; the other candidates of\nthe paper (slip events on the bed, `BedFriction`'s slip drops, not in this design; a friction\nthat depends on the deposit's history) remain open, and the viscous members (CPU table above)\ncreep to the time limit too often for a verdict.",
+            "", *after_margin_lines(gpu, after)]
+
+
+def after_margin_lines(before: list[dict], after: list[dict]) -> list[str]:
+    """The GPU study rerun after the static friction margin (docs/numerics.md, "Kind A: the
+    static friction margin"): P(refailure) and the extension, and the members at the time limit
+    with no bed cause before and after, per point and grid."""
+    refailure_study = sibling_script("refailure_study")
+    def limits(records):
+        return {(refailure_study._point_key(r), r["cells_per_lock"]):
+                refailure_study.point_statistics(r)["limit"][2] for r in records}
+    was, now = limits(before), limits(after)
+    grids = sorted({g for _, g in now})
+    lines = [f"| σ [°] | law | no-cause members at the time limit at {' / '.join(map(str, grids))} cells/lock, before → after |",
+             "|---|---|---|"]
+    for key in sorted({k for k, _ in now}, key=lambda k: (refailure_study.LAWS.index(k[2]), k[0])):
+        cells = " / ".join(f"{was.get((key, g), '·')} → {now[(key, g)]}" for g in grids)
+        lines.append(f"| {key[0]:g} | {key[2]} | {cells} |")
+    return ['**After the static friction margin** (2026-12-21 evening; docs/numerics.md, "Kind A: the static\nfriction margin"): the same command on an NVIDIA H200 (Warp 1.19.0, float64, cell shape; 395 s in\ntwo parts, `--part 1/2` and `2/2`; raw results `docs/refailure_study_h200.json`). P(refailure) and\nthe mean extension:',
+            "", *refailure_study.convergence_lines(after),
+            "", *lines,
+            "", "The margin ends the two-cell cycles (kind A): Coulomb friction at σ = 1° has 16 and 78 members\nat the limit at 80 and 160 cells per lock instead of 26 and 97. It leaves the stick-slip cascade\n(kind B), which is nearly all of static_dynamic's (30 and 75 of 256 at σ = 1°) and most of what\nremains for Coulomb: **members at the time limit with no physical cause still grow with the grid**,\nand that still blocks this study's done-when. Every other statistic moved within its interval\n(P(refailure) by at most 0.02; extensions 0 for coulomb and static_dynamic in every member;\nhysteresis's P 0.47 and 0.78 at 160 cells per lock, still rising with the grid)."]
 
 
 def run(members_per_setting: int, cells: int):

@@ -12,7 +12,10 @@ is bitwise the same on a rerun).
 
     PYTHONPATH=. python scripts/calibration_model_selection.py --json /tmp/ms.json
     PYTHONPATH=. python scripts/calibration_model_selection.py --observe h_inf_m runout_m t_stop_s --json /tmp/mst.json
+    PYTHONPATH=. python scripts/calibration_model_selection.py --observe h_inf_m runout_m profile_m --json /tmp/msp.json
     PYTHONPATH=. python scripts/calibration_model_selection.py --report /tmp/ms.json /tmp/mst.json --doc docs/calibration.md
+
+``profile_m`` observes the deposit depth at PROFILE_X[slope] (noise NOISE["profile_m"] per point).
 """
 
 from __future__ import annotations
@@ -30,22 +33,36 @@ from slumpwarp.calibration.models import MODELS
 from slumpwarp.calibration.sampler import calibrate_many
 from slumpwarp.calibration.validation import binomial, model_selection
 
-NOISE = {"h_inf_m": 5e-4, "runout_m": 0.01, "runout_mass99_m": 0.01, "t_wall_arrest_s": 0.05, "t_stop_s": 0.05}
+NOISE = {"h_inf_m": 5e-4, "runout_m": 0.01, "runout_mass99_m": 0.01, "t_wall_arrest_s": 0.05, "t_stop_s": 0.05,
+         "profile_m": 5e-4}
+#: the deposit profile's points [m] per slope [deg]: from half a lock length off the back wall
+#: to the deposit's middle, inside the deposit of every prior draw of every model (the
+#: thinnest of 200 draws per model at 12 cells per lock: 4.1 mm at 0.35 m on 15 deg, 8.3 mm at
+#: 0.2 m on 10 deg, > 8 sigma), so the depth's noise never meets the bound h >= 0 (the front is
+#: the runout's to observe); 0.5 mm per point, as scripts/calibration_coverage.py
+PROFILE_X = {15.0: [0.05, 0.15, 0.25, 0.35], 10.0: [0.05, 0.1, 0.15, 0.2]}
 START, END = "<!-- model-selection tables: start (scripts/calibration_model_selection.py) -->", \
     "<!-- model-selection tables: end -->"
 
 
 def run(args) -> dict:
     observe = {k: NOISE[k] for k in args.observe}
+    profile_x = None
+    if "profile_m" in observe:
+        missing = [s for s in args.slopes if s not in PROFILE_X]
+        if missing:
+            raise SystemExit(f"--observe profile_m: no PROFILE_X for slope(s) {missing}; known: {sorted(PROFILE_X)}")
+        profile_x = [PROFILE_X[s] for s in args.slopes]
     out = {"models": args.models, "n": args.n, "members": args.members, "rounds": args.rounds,
            "cells_per_lock": args.cells, "slopes": args.slopes, "seed": args.seed, "observe": observe,
-           "material": args.material, "device": args.device, "machine": platform.machine(), "true": {}}
+           "material": args.material, "device": args.device, "machine": platform.machine(), "true": {},
+           **({"profile_x": profile_x} if profile_x else {})}
     t0 = time.perf_counter()
     for A in args.models:
         t = time.perf_counter()
         r = model_selection(A, args.models, args.n, material=args.material, slopes=tuple(args.slopes),
                             observe=observe, cells=args.cells, members=args.members, rounds=args.rounds,
-                            seed=args.seed, device=args.device)
+                            seed=args.seed, device=args.device, profile_x=profile_x)
         row = {"selected": r.selected, "log_evidence": r.log_evidence.tolist(),
                "log_evidence_se": r.log_evidence_se.tolist(),
                "delta_covered": {k: v.tolist() for k, v in r.delta_covered.items()},
@@ -79,7 +96,9 @@ def report(results: list[dict]) -> str:
     lines = []
     for res in results:
         models = res["models"]
-        obs = ", ".join(f"{k} (noise {v:g})" for k, v in res["observe"].items())
+        obs = ", ".join(f"{k} (noise {v:g}" + (" per point at x = " + "; ".join(
+            f"{', '.join(f'{x:g}' for x in xs)} m" for xs in res["profile_x"]) if k == "profile_m" else "") + ")"
+            for k, v in res["observe"].items())
         lines.append(f"Observing {obs} on slopes {', '.join(f'{s:g}' for s in res['slopes'])} deg "
                      f"({res['material']}, lock 0.1 m x 0.05 m, chute 1.5 m); N = {res['n']} synthetic data "
                      f"sets per true model, {res['members']} members x {res['rounds']} rounds per calibration, "

@@ -11,6 +11,12 @@ numerics). Selected: the candidate of the highest log evidence. Coverage, for A'
 posterior: the central 50% / 90% weighted credible interval of delta_deg covers the truth; the
 posterior predictive 50% / 90% interval covers the replicate (evidence.predictive_coverage).
 Everything is reproducible from ``seed``: the truths, the noise and each calibration's stream.
+
+A deposit profile is observed with ``observe["profile_m"] = sigma`` (per point, metres) and
+``profile_x``: one list of points x_m per experiment (slope). Its noisy depths are clipped to
+[0, lock_height] (the observations file refuses others); choose points inside every deposit
+of the priors so that the clip never acts (scripts/calibration_model_selection.py's do). The
+replicate of point i is ``(experiment, "profile_m[i]")``, the label of its likelihood term.
 """
 
 from __future__ import annotations
@@ -23,7 +29,7 @@ import numpy as np
 from ..core.parameters import ParameterError
 from .evidence import predictive_coverage
 from .models import MODELS
-from .observations import observation_terms, parse_observations
+from .observations import PROFILE, observation_terms, parse_observations
 from .sampler import calibrate_many, simulate, weighted_quantile
 
 GEOMETRY = {"lock_length": 0.1, "lock_height": 0.05, "chute_length": 1.5}
@@ -43,12 +49,21 @@ class SelectionResult:
     seeds: list = None  # their calibrations' seeds
 
 
-def base_file(material: str, slopes, observe: dict, cells: int, members: int, rounds: int) -> dict:
-    """An observations table without values: the experiments (GEOMETRY at each slope)."""
+def base_file(material: str, slopes, observe: dict, cells: int, members: int, rounds: int,
+              profile_x=None) -> dict:
+    """An observations table without values: the experiments (GEOMETRY at each slope; with
+    ``profile_x``, experiment j's profile points profile_x[j], depths 0 until filled)."""
+    exps = [dict(GEOMETRY, name=f"slope {s:g}deg", slope_deg=float(s)) for s in slopes]
+    if PROFILE in observe:
+        if profile_x is None or len(profile_x) != len(exps):
+            raise ParameterError(f"observing {PROFILE} needs profile_x: one list of points per slope")
+        for e, xs in zip(exps, profile_x):
+            e["profile"] = {"x_m": [float(x) for x in xs], "h_m": [0.0] * len(xs),
+                            "sigma_m": [float(observe[PROFILE])] * len(xs)}
     return {"name": "synthetic", "material": material, "numerics": {"cells_per_lock": cells},
             "sampler": {"members": members, "rounds": rounds, "seed": 0},
-            "numerical_error": {k: 0.0 for k in observe},
-            "experiment": [dict(GEOMETRY, name=f"slope {s:g}deg", slope_deg=float(s)) for s in slopes]}
+            "numerical_error": {("profile" if k == PROFILE else k): 0.0 for k in observe},
+            "experiment": exps}
 
 
 def synthetic_data(base: dict, model_name: str, n: int, observe: dict, seed: int, index: int, device="cpu"):
@@ -57,7 +72,8 @@ def synthetic_data(base: dict, model_name: str, n: int, observe: dict, seed: int
     {(experiment, observable): value}])."""
     model = MODELS[model_name]
     probe = parse_observations(_with_values(base, {(j, k): _placeholder(e, k) for j, e in
-                                                   enumerate(base["experiment"]) for k in observe}, observe))
+                                                   enumerate(base["experiment"]) for k in observe
+                                                   if k != PROFILE}, observe))
     mean, sd = model.prior(probe)
     rng = np.random.default_rng([seed, index])
     truths, sims = [], []
@@ -72,8 +88,14 @@ def synthetic_data(base: dict, model_name: str, n: int, observe: dict, seed: int
     files, replicates = [], []
     for t in range(n):
         values, rep = {}, {}
-        for j in range(len(base["experiment"])):
+        for j, e in enumerate(base["experiment"]):
             for k, s in observe.items():
+                if k == PROFILE:  # one noise draw per point, then the replicate's
+                    y = sims[t][k][j][:len(e["profile"]["x_m"])]
+                    values[(j, k)] = np.clip(y + s * rng.standard_normal(y.size), 0.0, e["lock_height"])
+                    for i, v in enumerate(np.clip(y + s * rng.standard_normal(y.size), 0.0, e["lock_height"])):
+                        rep[(j, f"{k}[{i}]")] = v
+                    continue
                 y = sims[t][k][j]
                 values[(j, k)] = y + s * rng.standard_normal()
                 rep[(j, k)] = y + s * rng.standard_normal()
@@ -91,19 +113,23 @@ def _placeholder(e: dict, key: str) -> float:
 def _with_values(base: dict, values: dict, observe: dict) -> dict:
     out = dict(base, experiment=[dict(e) for e in base["experiment"]])
     for (j, k), v in values.items():
-        out["experiment"][j][k] = {"value": float(v), "sigma": float(observe[k])}
+        if k == PROFILE:
+            out["experiment"][j]["profile"] = dict(out["experiment"][j]["profile"], h_m=[float(x) for x in v])
+        else:
+            out["experiment"][j][k] = {"value": float(v), "sigma": float(observe[k])}
     return out
 
 
 def model_selection(true_model: str, candidates, n: int, *, material="ballotini-100", slopes=(15.0, 10.0),
-                    observe=None, cells=12, members=100, rounds=2, seed=0, device="cpu") -> SelectionResult:
+                    observe=None, cells=12, members=100, rounds=2, seed=0, device="cpu",
+                    profile_x=None) -> SelectionResult:
     """The synthetic experiments of ``true_model`` calibrated with every candidate (module
-    docstring). A synthetic observation that the observations file refuses (e.g. a noisy h_inf
+    docstring; ``profile_x``: the profile's points per slope, when ``observe`` has one). A synthetic observation that the observations file refuses (e.g. a noisy h_inf
     above the lock) is a ParameterError: choose smaller noise."""
     observe = observe or {"h_inf_m": 5e-4, "runout_m": 0.01}
     candidates = tuple(candidates)
     index = list(MODELS).index(true_model)
-    base = base_file(material, slopes, observe, cells, members, rounds)
+    base = base_file(material, slopes, observe, cells, members, rounds, profile_x)
     truths, files, replicates = synthetic_data(base, true_model, n, observe, seed, index, device)
     obs_list = [parse_observations(f) for f in files]
     seeds = [seed * 100_003 + 1_000 * index + t for t in range(n)]

@@ -6,6 +6,11 @@ posterior model probabilities and posterior predictive coverage of the models th
   (:func:`sampler.log_evidence`), Z = mean of L prior / q over that round's N members, with
   the full Gaussian normalisation (a density of the observations in SI units), and
   se(log Z) = sd(u) / (mean(u) sqrt(N)) by the delta method.
+* A cross-check of log Z (not used for the selection): every round's estimate combined by
+  inverse variance (:func:`combined_log_evidence`, ``log_evidence_all_rounds`` = [log Z, se]
+  in each model's row), and, by scripts/calibration_evidence_check.py, a deterministic
+  quadrature of Z for models of 2-3 parameters (:func:`quadrature_log_evidence`,
+  :func:`model_log_target`).
 * log Bayes factor log B_AB = log Z_A - log Z_B, se = (se_A^2 + se_B^2)^(1/2) (the runs are
   independent given their seeds' streams).
 * Posterior model probabilities under equal prior odds, p_m = Z_m / sum Z, with the delta
@@ -123,6 +128,8 @@ def compare_models(posts: list[Posterior], labels: dict | None = None) -> dict:
                      "log_evidence": post.log_evidence, "log_evidence_se": post.log_evidence_se,
                      "round_log_evidence": list(post.round_log_evidence),
                      "round_log_evidence_se": list(post.round_log_evidence_se),
+                     "log_evidence_all_rounds": list(combined_log_evidence(post.round_log_evidence,
+                                                                           post.round_log_evidence_se)),
                      "probability": float(p), "probability_se": float(ps), "ess": post.ess,
                      "members": int(post.weights.size), "coverage": cov,
                      "covered50": sum(r["in50"] for r in cov), "covered90": sum(r["in90"] for r in cov),
@@ -134,3 +141,157 @@ def compare_models(posts: list[Posterior], labels: dict | None = None) -> dict:
     return json_safe({"estimator": ESTIMATOR, "prior_odds": "equal", "selected": selected,
                       "models": rows, "log_bayes_factor": bf,
                       "predictive_quantiles": list(PREDICTIVE_QUANTILES)})
+
+
+# --------------------------------------------------------------------------- cross-checks of log Z
+#
+# Two estimators besides the last round's (docs/calibration.md, "Model evidence: cross-checks"):
+# the combination of every round's importance-sampling estimate, and a deterministic quadrature
+# of Z = integral of L(theta) prior(theta) d theta for models of few parameters.
+
+
+def combined_log_evidence(round_log_z, round_se) -> tuple[float, float]:
+    """The inverse-variance combination of every PMC round's estimate of the same Z:
+
+        Z = sum_r lam_r Z_r,   lam_r = se_r^-2 / sum_k se_k^-2,   se(log Z) = (sum_r se_r^-2)^(-1/2),
+
+    se_r the rounds' relative (log-scale) standard errors. Each Z_r is unbiased given its
+    proposal, so any fixed weights give an unbiased Z; these are the weights of least variance
+    when the se_r are right (relative se: every round estimates the same Z, so var Z_r = Z^2
+    se_r^2). Rounds are not independent (each proposal is fitted to the previous round), but
+    given the proposals their draws are, which is what the se needs. A round with a non-finite
+    estimate or se (no member reached the data) gets weight 0; none left: (-inf, inf). The
+    weights come from the same draws as the estimates, so a round whose se is too small (a tiny
+    ESS) is over-weighted: the se_r here inherit the delta method's optimism."""
+    z = np.asarray(round_log_z, dtype=float)
+    se = np.asarray(round_se, dtype=float)
+    keep = np.isfinite(z) & np.isfinite(se) & (se > 0)
+    if not np.any(keep):
+        return float("-inf"), float("inf")
+    z, se = z[keep], se[keep]
+    prec = se ** -2.0
+    lam = prec / prec.sum()
+    top = float(np.max(z))
+    return top + float(np.log(np.sum(lam * np.exp(z - top)))), float(prec.sum() ** -0.5)
+
+
+#: the quadrature rules of :func:`standard_rule`: each integrates f(z) phi(z) over R^d, phi the
+#: standard normal density
+RULES = ("gauss_hermite", "midpoint")
+#: the midpoint rule's box, |z| <= MIDPOINT_HALF_WIDTH in each direction
+MIDPOINT_HALF_WIDTH = 5.0
+
+
+def standard_rule(rule: str, n: int, dim: int) -> tuple[np.ndarray, np.ndarray]:
+    """Nodes z (n^dim, dim) and log weights (n^dim,) of a tensor-product rule for the
+    integral of f(z) phi(z) dz over R^dim (phi the standard normal density): ``gauss_hermite``,
+    the probabilists' Gauss-Hermite rule (exact for polynomials of degree < 2n in each
+    direction, the best rule for a smooth integrand); ``midpoint``, n equal cells of the box
+    |z| <= MIDPOINT_HALF_WIDTH, weight (cell volume) x phi(z) (first order, but indifferent to
+    steps of the integrand: the quantised runout makes L a step function of theta)."""
+    if rule == "gauss_hermite":
+        from numpy.polynomial.hermite_e import hermegauss
+        x, w = hermegauss(int(n))
+        logw1 = np.log(w) - 0.5 * math.log(2.0 * math.pi)
+    elif rule == "midpoint":
+        h = 2.0 * MIDPOINT_HALF_WIDTH / int(n)
+        x = -MIDPOINT_HALF_WIDTH + h * (np.arange(int(n)) + 0.5)
+        logw1 = math.log(h) - 0.5 * math.log(2.0 * math.pi) - 0.5 * x * x
+    else:
+        raise ValueError(f"rule {rule!r} is unknown; allowed: {', '.join(RULES)}")
+    grids = np.meshgrid(*([x] * dim), indexing="ij")
+    lw = np.meshgrid(*([logw1] * dim), indexing="ij")
+    return np.stack([g.ravel() for g in grids], axis=1), np.sum([g.ravel() for g in lw], axis=0)
+
+
+def quadrature_nodes(mean, cov, rule: str, n: int, scale: float = 2.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The rule's nodes theta in parameter space, the log of what each node's value of
+    L(theta) prior(theta) is multiplied by, and the nodes' standard coordinates z:
+    theta = mean + scale C z (C C^T = cov, by eigendecomposition), so that
+
+        Z = integral L prior d theta = integral [L prior |scale C| / phi(z)] phi(z) dz
+          ~ sum_k exp(logw_k) L(theta_k) prior(theta_k).
+
+    ``mean``, ``cov``: where the integrand lives (a posterior's mean and covariance, or the
+    prior's); ``scale`` > 1 widens the rule beyond it, so that L prior / phi stays bounded (a
+    Gaussian posterior of covariance cov gives exp(-|z|^2 (scale^2 - 1) / 2) times a constant).
+    The estimate depends on ``mean`` and ``cov`` only through where the nodes lie: any choice
+    that covers the posterior gives the same Z as n grows."""
+    mean = np.atleast_1d(np.asarray(mean, dtype=float))
+    cov = np.atleast_2d(np.asarray(cov, dtype=float))
+    evals, evecs = np.linalg.eigh(0.5 * (cov + cov.T))
+    if not np.all(evals > 0):
+        raise ValueError(f"quadrature_nodes: cov must be positive definite (eigenvalues {evals})")
+    sd = np.sqrt(evals) * scale
+    z, logw = standard_rule(rule, n, mean.size)
+    theta = mean[None, :] + (z * sd[None, :]) @ evecs.T
+    logw = logw + float(np.sum(np.log(sd))) + 0.5 * np.sum(z * z, axis=1) + 0.5 * mean.size * math.log(2.0 * math.pi)
+    return theta, logw, z
+
+
+def log_normal_prior(theta, mean, sd) -> np.ndarray:
+    """log of the independent normal prior N(mean, sd^2) at each row of theta (member, parameter)."""
+    theta, mean, sd = (np.asarray(a, dtype=float) for a in (theta, mean, sd))
+    return np.sum(-0.5 * ((theta - mean) / sd) ** 2 - np.log(sd) - 0.5 * math.log(2.0 * math.pi), axis=-1)
+
+
+#: a node with some |z| beyond this counts as the rule's edge (quadrature_log_evidence)
+EDGE_Z = 3.0
+
+
+def quadrature_log_evidence(log_target, mean, cov, rule: str = "midpoint", n: int = 16,
+                            scale: float = 2.0) -> dict:
+    """log Z by the tensor-product rule (:func:`quadrature_nodes`) at n and at 2n nodes per
+    direction; ``log_target(theta)`` is log L + log prior at each row of theta (member,
+    parameter; -inf where L = 0), L with its normalisation as in the PMC's estimate. Returns
+    {"log_evidence": the 2n value, "log_evidence_n": the n value, "error": their difference's
+    magnitude (the refinement's estimate of the n value's error, so an upper estimate of the 2n
+    value's for a converging rule), "edge_fraction": the share of the 2n sum from nodes with
+    some |z| > EDGE_Z, beyond EDGE_Z x scale sd of ``cov`` (a truncation diagnostic: more
+    than ~1e-3 means the nodes do not cover the posterior: widen ``scale``), "nodes"}."""
+    res = {}
+    for m in (int(n), 2 * int(n)):
+        theta, logw, z = quadrature_nodes(mean, cov, rule, m, scale)
+        terms = logw + np.asarray(log_target(theta), dtype=float)
+        top = float(np.max(terms))
+        if not np.isfinite(top):
+            res[m] = (float("-inf"), float("nan"), theta.shape[0])
+            continue
+        u = np.exp(terms - top)
+        edge = np.any(np.abs(z) > EDGE_Z, axis=1)
+        res[m] = (top + float(np.log(u.sum())), float(u[edge].sum() / u.sum()), theta.shape[0])
+    (z1, _, k1), (z2, edge2, k2) = res[int(n)], res[2 * int(n)]
+    err = abs(z2 - z1) if np.isfinite(z1) and np.isfinite(z2) else float("inf")
+    return {"log_evidence": z2, "log_evidence_n": z1, "error": err, "edge_fraction": edge2,
+            "rule": rule, "n": [int(n), 2 * int(n)], "scale": float(scale), "nodes": [k1, k2]}
+
+
+#: members per solve of :func:`model_log_target` (bounds its memory; members are independent
+#: in the solver, so the batch does not change a value)
+QUADRATURE_BATCH = 20_000
+
+
+def model_log_target(obs, model, device: str | None = "cpu", batch: int = QUADRATURE_BATCH):
+    """log L(theta) + log prior(theta) of ``model`` (calibration/models.py) for the
+    observations ``obs``, as a function of theta (member, parameter) in the model's parameter
+    order: solved by sampler.simulate (the forward model of every PMC round; the runner's chunks
+    call it too) in batches of ``batch`` members, the likelihood of sampler.log_likelihood with
+    its normalisation (sampler.log_likelihood_constant), the prior the model's independent
+    normals: the integrand whose integral the PMC's log Z estimates."""
+    from .models import MODELS
+    from .sampler import log_likelihood, log_likelihood_constant, simulate
+    model = MODELS[model] if isinstance(model, str) else model
+    mean, sd = model.prior(obs)
+    const = log_likelihood_constant(obs)
+
+    def log_target(theta):
+        theta = np.atleast_2d(np.asarray(theta, dtype=float))
+        out = np.empty(theta.shape[0])
+        for a in range(0, theta.shape[0], int(batch)):
+            t = theta[a:a + int(batch)]
+            sim, ok = simulate(obs, t[:, 0], t[:, 1], device, model,
+                               {p.name: t[:, 2 + i] for i, p in enumerate(model.extra)})
+            out[a:a + t.shape[0]] = log_likelihood(obs, sim, ok) + const
+        return out + log_normal_prior(theta, mean, sd)
+
+    return log_target

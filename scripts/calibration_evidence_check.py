@@ -35,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-from slumpwarp.calibration.evidence import combined_log_evidence, model_log_target, quadrature_log_evidence
+from slumpwarp.calibration.evidence import RULES, combined_log_evidence, model_log_target, quadrature_log_evidence
 from slumpwarp.calibration.models import MODELS, parse_models
 from slumpwarp.calibration.observations import load_observations, parse_observations
 from slumpwarp.calibration.sampler import calibrate, calibrate_many
@@ -49,7 +49,7 @@ START, END = "<!-- evidence-check table: start (scripts/calibration_evidence_che
     "<!-- evidence-check table: end -->"
 
 
-def check_posterior(post, obs, nodes: dict, device: str) -> dict:
+def check_posterior(post, obs, nodes: dict, device: str, rule: str = "midpoint") -> dict:
     """The three estimates of one posterior's log evidence (module docstring)."""
     model = MODELS[post.model]
     theta = np.column_stack([post.parameters[k] for k in model.parameters])
@@ -59,7 +59,7 @@ def check_posterior(post, obs, nodes: dict, device: str) -> dict:
     dev = theta[keep] - mean
     cov = (w[:, None] * dev).T @ dev
     t0 = time.perf_counter()
-    q = quadrature_log_evidence(model_log_target(obs, model, device), mean, cov, "midpoint",
+    q = quadrature_log_evidence(model_log_target(obs, model, device), mean, cov, rule,
                                 nodes[len(model.parameters)], SCALE)
     comb, comb_se = combined_log_evidence(post.round_log_evidence, post.round_log_evidence_se)
     return {"model": post.model, "pmc": post.log_evidence, "pmc_se": post.log_evidence_se,
@@ -73,7 +73,7 @@ def run_validation(args) -> dict:
     out = {"models": args.models, "sets": args.sets, "members": args.members, "rounds": args.rounds,
            "cells_per_lock": args.cells, "slopes": args.slopes, "seed": args.seed, "observe": observe,
            "material": args.material, "device": args.device, "machine": platform.machine(), "nodes": NODES,
-           "scale": SCALE, "rows": []}
+           "scale": SCALE, "rule": args.rule, "rows": []}
     t0 = time.perf_counter()
     base = base_file(args.material, tuple(args.slopes), observe, args.cells, args.members, args.rounds)
     for name in args.models:
@@ -85,13 +85,16 @@ def run_validation(args) -> dict:
         posts = calibrate_many(obs_list, args.device, members=args.members, rounds=args.rounds, seeds=seeds,
                                model=name, allow_empty=True)
         for t, (post, obs) in enumerate(zip(posts, obs_list)):
-            row = dict(check_posterior(post, obs, NODES, args.device), data_set=t, truth=truths[t].tolist())
+            row = dict(check_posterior(post, obs, NODES, args.device, args.rule), data_set=t,
+                       truth=truths[t].tolist())
             q = row["quadrature"]
             logging.info("%s data set %d: PMC %.3f +- %.3f, combined %.3f +- %.3f, quadrature %.3f +- %.3f "
                          "(%.0f s)", name, t, row["pmc"], row["pmc_se"], row["combined"], row["combined_se"],
                          q["log_evidence"], q["error"], row["quadrature_s"])
             out["rows"].append(row)
-    out["wall_s"] = time.perf_counter() - t0
+            out["wall_s"] = time.perf_counter() - t0
+            if getattr(args, "json", None):  # so far (a long run can be reported before its end)
+                Path(args.json).write_text(json.dumps(out))
     return out
 
 
@@ -107,7 +110,8 @@ def report(res: dict) -> str:
              f"0.1 m x 0.05 m, chute 1.5 m, {res['cells_per_lock']} cells per lock, numerical-error term 0); the first "
              f"{res['sets']} synthetic data sets per true model of scripts/calibration_model_selection.py --seed "
              f"{res['seed']}, each calibrated with its true model ({res['members']} members x {res['rounds']} rounds); "
-             f"quadrature: midpoint rule, {nodes} (2 and 3 parameters), box +-{5 * res['scale']:g} posterior sd; "
+             f"quadrature: {res.get('rule', 'midpoint').replace('_', '-')} rule, {nodes} (2 and 3 parameters), "
+             f"box +-{5 * res['scale']:g} posterior sd; "
              f"device {res['device']} ({res['machine']}), {res['wall_s']:.0f} s.\n",
              "| true model | data set | PMC last round: log Z +- se | all rounds combined +- se | quadrature: log Z "
              "+- refinement error | (last - quad) / sigma | (combined - quad) / sigma | ESS | edge fraction |",
@@ -119,14 +123,21 @@ def report(res: dict) -> str:
                      f"{_z(r['pmc'], r['pmc_se'], q['log_evidence'], q['error']):+.1f} | "
                      f"{_z(r['combined'], r['combined_se'], q['log_evidence'], q['error']):+.1f} | {r['ess']:.0f} | "
                      f"{q['edge_fraction']:.0e} |")
-    zl = np.array([_z(r["pmc"], r["pmc_se"], r["quadrature"]["log_evidence"], r["quadrature"]["error"])
-                   for r in res["rows"]])
-    zc = np.array([_z(r["combined"], r["combined_se"], r["quadrature"]["log_evidence"], r["quadrature"]["error"])
-                   for r in res["rows"]])
-    lines.append(f"\nsigma: the two errors in quadrature. Over the {zl.size} data sets: |z| <= 2 for {int(np.sum(np.abs(zl) <= 2))} "
-                 f"(last round) and {int(np.sum(np.abs(zc) <= 2))} (combined); rms z {np.sqrt(np.mean(zl ** 2)):.2f} and "
-                 f"{np.sqrt(np.mean(zc ** 2)):.2f} (1 if the stated errors are right); mean z {zl.mean():+.2f} and "
-                 f"{zc.mean():+.2f}.\n")
+    lines += ["", "| true model | data sets | \\|z\\| <= 2: last / combined | rms z: last / combined | mean z: last / "
+              "combined | median se: last / combined / quadrature |", "|---|---|---|---|---|---|"]
+    models = list(dict.fromkeys(r["model"] for r in res["rows"]))
+    for name in models + ["all"]:
+        rows = [r for r in res["rows"] if name in ("all", r["model"])]
+        zl, zc = (np.array([_z(r[k], r[k + "_se"], r["quadrature"]["log_evidence"], r["quadrature"]["error"])
+                            for r in rows]) for k in ("pmc", "combined"))
+        med = [np.median([r[k] for r in rows]) for k in ("pmc_se", "combined_se")]
+        med.append(np.median([r["quadrature"]["error"] for r in rows]))
+        lines.append(f"| {name} | {len(rows)} | {int(np.sum(np.abs(zl) <= 2))} / {int(np.sum(np.abs(zc) <= 2))} | "
+                     f"{np.sqrt(np.mean(zl ** 2)):.2f} / {np.sqrt(np.mean(zc ** 2)):.2f} | {zl.mean():+.2f} / "
+                     f"{zc.mean():+.2f} | {med[0]:.3f} / {med[1]:.3f} / {med[2]:.3f} |")
+    lines.append("\nz = (PMC - quadrature) / sigma, sigma the PMC's se and the quadrature's refinement error in "
+                 "quadrature: rms z near 1 and mean z near 0 when the stated errors are right and neither estimate is "
+                 "biased.\n")
     return "\n".join(lines)
 
 
@@ -146,7 +157,7 @@ def run_file(args) -> list[dict]:
     rows = []
     for m in models:
         post = calibrate(obs, args.device, model=m)
-        row = check_posterior(post, obs, NODES, args.device)
+        row = check_posterior(post, obs, NODES, args.device, args.rule)
         q = row["quadrature"]
         print(f"{m.name:<16} PMC last round {row['pmc']:.3f} +- {row['pmc_se']:.3f}   all rounds "
               f"{row['combined']:.3f} +- {row['combined_se']:.3f}   quadrature {q['log_evidence']:.3f} +- "
@@ -169,6 +180,9 @@ def main(argv=None) -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--nodes2", type=int, default=NODES[2], help="coarse nodes per direction, 2 parameters")
     ap.add_argument("--nodes3", type=int, default=NODES[3], help="coarse nodes per direction, 3 parameters")
+    ap.add_argument("--rule", default="midpoint", choices=list(RULES),
+                    help="the quadrature rule (gauss_hermite: for comparison; it does not converge on the "
+                         "quantised runout's step-function likelihood)")
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--json", help="write the results here")
     ap.add_argument("--report", help="print (and with --doc write) the table of this JSON result")

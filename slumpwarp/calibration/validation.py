@@ -124,8 +124,9 @@ def model_selection(true_model: str, candidates, n: int, *, material="ballotini-
                     observe=None, cells=12, members=100, rounds=2, seed=0, device="cpu",
                     profile_x=None) -> SelectionResult:
     """The synthetic experiments of ``true_model`` calibrated with every candidate (module
-    docstring; ``profile_x``: the profile's points per slope, when ``observe`` has one). A synthetic observation that the observations file refuses (e.g. a noisy h_inf
-    above the lock) is a ParameterError: choose smaller noise."""
+    docstring; ``profile_x``: the profile's points per slope, when ``observe`` has one). A
+    synthetic observation that the observations file refuses (e.g. a noisy h_inf above the
+    lock) is a ParameterError: choose smaller noise."""
     observe = observe or {"h_inf_m": 5e-4, "runout_m": 0.01}
     candidates = tuple(candidates)
     index = list(MODELS).index(true_model)

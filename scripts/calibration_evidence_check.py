@@ -17,6 +17,11 @@ column is that table's log Z):
     PYTHONPATH=. python scripts/calibration_evidence_check.py --json docs/calibration_model_selection/evidence_check.json
     PYTHONPATH=. python scripts/calibration_evidence_check.py --report docs/calibration_model_selection/evidence_check.json --doc docs/calibration.md
 
+One data set (``--data-set T``) at other settings, or its PMC over many seeds (``--repeat K``):
+
+    PYTHONPATH=. python scripts/calibration_evidence_check.py --models collapse --data-set 4 --members 1000 --rounds 5 --nodes3 24
+    PYTHONPATH=. python scripts/calibration_evidence_check.py --models collapse --data-set 4 --repeat 40
+
 An observations file (each of its models, or --models, calibrated as `slumpwarp calibrate` does
 with the file's members, rounds and seed; then the quadrature):
 
@@ -80,11 +85,16 @@ def run_validation(args) -> dict:
         index = list(MODELS).index(name)
         # the model-selection script's data sets: the same draw of 50 (truths depend on the count)
         truths, files, _ = synthetic_data(base, name, args.of, observe, args.seed, index, args.device)
-        obs_list = [parse_observations(f) for f in files[:args.sets]]
-        seeds = [args.seed * 100_003 + 1_000 * index + t for t in range(args.sets)]
+        which = range(args.sets) if args.data_set is None else [args.data_set]
+        obs_list = [parse_observations(files[t]) for t in which]
+        seeds = [args.seed * 100_003 + 1_000 * index + t for t in which]
+        if args.repeat:
+            out["repeat"] = repeat(obs_list[0], name, seeds[0], args)
+            logging.info("%s", json.dumps(out["repeat"]))
+            continue
         posts = calibrate_many(obs_list, args.device, members=args.members, rounds=args.rounds, seeds=seeds,
                                model=name, allow_empty=True)
-        for t, (post, obs) in enumerate(zip(posts, obs_list)):
+        for t, post, obs in zip(which, posts, obs_list):
             row = dict(check_posterior(post, obs, NODES, args.device, args.rule), data_set=t,
                        truth=truths[t].tolist())
             q = row["quadrature"]
@@ -95,6 +105,25 @@ def run_validation(args) -> dict:
             out["wall_s"] = time.perf_counter() - t0
             if getattr(args, "json", None):  # so far (a long run can be reported before its end)
                 Path(args.json).write_text(json.dumps(out))
+    return out
+
+
+def repeat(obs, name: str, seed: int, args) -> dict:
+    """The PMC's spread over ``args.repeat`` independent seeds (seed + 7919 r, r = 0, 1, ...; r = 0
+    is the validation's own) of one data set: mean, its SE and sd of each round's log Z and of
+    the combination, against the median delta-method se."""
+    seeds = [seed + 7_919 * r for r in range(args.repeat)]
+    posts = calibrate_many([obs] * len(seeds), args.device, members=args.members, rounds=args.rounds, seeds=seeds,
+                           model=name, allow_empty=True)
+    cols = {f"round {r}": ([p.round_log_evidence[r] for p in posts], [p.round_log_evidence_se[r] for p in posts])
+            for r in range(args.rounds)}
+    comb = [combined_log_evidence(p.round_log_evidence, p.round_log_evidence_se) for p in posts]
+    cols["combined"] = ([c[0] for c in comb], [c[1] for c in comb])
+    out = {"model": name, "seeds": len(seeds), "members": args.members, "rounds": args.rounds}
+    for k, (z, se) in cols.items():
+        z = np.array(z)
+        out[k] = {"mean": float(z.mean()), "mean_se": float(z.std(ddof=1) / math.sqrt(z.size)),
+                  "sd": float(z.std(ddof=1)), "median_se": float(np.median(se))}
     return out
 
 
@@ -171,6 +200,9 @@ def main(argv=None) -> None:
     ap.add_argument("--observations", help="an observations TOML: check its models' evidence instead")
     ap.add_argument("--models", nargs="+", default=None, choices=list(MODELS))
     ap.add_argument("--sets", type=int, default=3, help="data sets per true model")
+    ap.add_argument("--data-set", type=int, default=None, help="only this data set of each model")
+    ap.add_argument("--repeat", type=int, default=0,
+                    help="with --data-set: its PMC over this many seeds (the spread of log Z), no quadrature")
     ap.add_argument("--of", type=int, default=50, help="the model-selection script's --n (its draw of truths)")
     ap.add_argument("--members", type=int, default=150)
     ap.add_argument("--rounds", type=int, default=3)
@@ -207,7 +239,8 @@ def main(argv=None) -> None:
     res = json.loads(json.dumps(run_validation(args)))
     if args.json:
         Path(args.json).write_text(json.dumps(res))
-    print(report(res))
+    if res["rows"]:
+        print(report(res))
 
 
 if __name__ == "__main__":

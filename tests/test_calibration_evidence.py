@@ -144,7 +144,8 @@ def test_the_evidence_check_script_runs_and_reports(tmp_path):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
     import calibration_evidence_check as script
     args = argparse.Namespace(models=["coulomb", "collapse"], sets=1, of=2, members=30, rounds=2, cells=8,
-                              rule="midpoint", slopes=[15.0], material="ballotini-100", seed=0, device="cpu")
+                              data_set=None, repeat=0, rule="midpoint", slopes=[15.0], material="ballotini-100",
+                              seed=0, device="cpu")
     old = dict(script.NODES)
     script.NODES.update({2: 6, 3: 4})
     try:

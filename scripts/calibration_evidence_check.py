@@ -35,6 +35,7 @@ import json
 import logging
 import math
 import platform
+import sys
 import time
 from pathlib import Path
 
@@ -45,6 +46,9 @@ from slumpwarp.calibration.models import MODELS, parse_models
 from slumpwarp.calibration.observations import load_observations, parse_observations
 from slumpwarp.calibration.sampler import calibrate, calibrate_many
 from slumpwarp.calibration.validation import base_file, synthetic_data
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from calibration_model_selection import write_doc  # noqa: E402  (the marker-block writer)
 
 NOISE = {"h_inf_m": 5e-4, "runout_m": 0.01}  # as scripts/calibration_model_selection.py
 #: nodes per direction (the coarse rule; the fine one has twice as many), by number of parameters
@@ -170,16 +174,6 @@ def report(res: dict) -> str:
     return "\n".join(lines)
 
 
-def write_doc(path: Path, text: str) -> None:
-    doc = path.read_text()
-    block = f"{START}\n{text}\n{END}"
-    if START in doc:
-        doc = doc[:doc.index(START)] + block + doc[doc.index(END) + len(END):]
-    else:
-        doc = doc.rstrip() + "\n\n" + block + "\n"
-    path.write_text(doc)
-
-
 def run_file(args) -> list[dict]:
     obs = load_observations(args.observations)
     models = parse_models(args.models if args.models else (obs.models or ("coulomb",)), obs)
@@ -228,7 +222,7 @@ def main(argv=None) -> None:
         text = report(json.loads(Path(args.report).read_text()))
         print(text)
         if args.doc:
-            write_doc(Path(args.doc), text)
+            write_doc(Path(args.doc), text, START, END)
         return
     if args.observations:
         rows = run_file(args)

@@ -139,11 +139,13 @@ def report(results: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def write_doc(path: Path, text: str) -> None:
+def write_doc(path: Path, text: str, start: str = START, end: str = END) -> None:
+    """Put ``text`` between the markers ``start`` and ``end`` of the document ``path`` (replacing
+    what was there; appended with its markers where the document has none)."""
     doc = path.read_text()
-    block = f"{START}\n{text}\n{END}"
-    if START in doc:
-        doc = doc[:doc.index(START)] + block + doc[doc.index(END) + len(END):]
+    block = f"{start}\n{text}\n{end}"
+    if start in doc:
+        doc = doc[:doc.index(start)] + block + doc[doc.index(end) + len(end):]
     else:
         doc = doc.rstrip() + "\n\n" + block + "\n"
     path.write_text(doc)

@@ -340,7 +340,10 @@ def test_members_on_a_rough_bed_end_exactly_at_rest_with_viscosity():
     inviscid. (Before the harmonic face depth, thin films on patches weaker than the slope,
     held by their deep neighbours' viscous stress, crept for ever at u ~ 1e-4 (6 of 12 members
     at the limit with nu = 0.01); before the round-off margin, cells beyond their bound by an
-    ulp crept at q ~ 1e-19 (1 at the limit, 2 no_mass_moving with nu = 0.05).)"""
+    ulp crept at q ~ 1e-19 (1 at the limit, 2 no_mass_moving with nu = 0.05).) The cost is
+    about the inviscid one: a creep takes the members to their time limit, tens of times the
+    steps. (Before the inviscid static friction margin the viscous members took fewer steps than
+    the inviscid ones; with it the inviscid rough bed ends sooner: 18,000 against 18,070.)"""
     import sys
     from pathlib import Path
 
@@ -357,7 +360,7 @@ def test_members_on_a_rough_bed_end_exactly_at_rest_with_viscosity():
     assert np.all(solver.q.numpy() == 0.0)
     assert set(r.status.tolist()) <= {Status.ARRESTED, Status.LEFT_CHUTE}
     assert set(r.reason.tolist()) <= {Reason.NONE, Reason.PART_OF_MASS_LEFT}
-    assert r.steps.sum() < inviscid.steps.sum()
+    assert r.steps.sum() < 1.25 * inviscid.steps.sum()
 
 
 def test_viscosity_damps_acoustic_waves_at_the_linear_rate():

@@ -187,7 +187,7 @@ def to_dataset(result: SolveResult, scales=None, aspect_parameter=None):
 
     With ``scales`` (one `Scales` per member): the scale variables ``lock_length``,
     ``lock_height`` [m], ``time_scale`` [s], ``velocity_scale`` [m/s] (member,), the SI
-    variants ``h_inf_m``, ``runout_m``, ``runout_mass99_m``, ``t_wall_arrest_s``, ``t_stop_s``
+    variants ``h_inf_m``, ``runout_m``, ``runout_mass99_m``, ``t_wall_arrest_s``, ``t_stop_s``, ``t_bulk_stop_s``
     and the coordinates ``x_m`` (member, x) and ``t_s`` (member, t).
     """
     import xarray as xr
@@ -257,7 +257,7 @@ PAPER_FIELDS = {name: (PAPER_UNIT_OF_KIND[kind], si_name, kind)
 def contract_records(result, scales, A, include_deposit: bool = True) -> list[dict]:
     """The per-member records of solve --json: ``h_inf``, ``runout``, ... in the paper's units
     (h0, x0, T) as in the store and the API dataset; with --material also ``h_inf_m``,
-    ``runout_m``, ``runout_mass99_m``, ``t_wall_arrest_s``, ``t_stop_s`` and the scales
+    ``runout_m``, ``runout_mass99_m``, ``t_wall_arrest_s``, ``t_stop_s``, ``t_bulk_stop_s`` and the scales
     ``lock_length``, ``lock_height`` [m], ``time_scale`` [s], ``velocity_scale`` [m/s]
     (deposit and snapshots in SI then, as --plot draws them)."""
     records = member_records(result, scales, A, include_deposit=include_deposit)

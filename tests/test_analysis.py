@@ -75,7 +75,8 @@ def eager(store) -> dict[str, np.ndarray]:
     tscale = a["lock_length"] / np.sqrt(a["K"] * GRAVITY * np.cos(np.radians(a["slope_deg"])) * a["lock_height"])
     values = {"h_inf": a["h_inf"] * a["lock_height"], "h_inf_over_h0": a["h_inf"],
               "runout": a["runout"] * a["lock_length"], "runout_eps3": a["runout"] * a["eps"] ** 3,
-              "t_stop": a["t_stop"] * tscale, "eps": a["eps"], "eps_arrested": a["eps"]}
+              "t_stop": a["t_stop"] * tscale, "t_bulk_stop": a["t_bulk_stop"] * tscale, "eps": a["eps"],
+              "eps_arrested": a["eps"]}
     masks = {name: (arrested if q.members == "arrested" else a["status"] >= 0) & np.isfinite(values[name])
              for name, q in statistics.QUANTITIES.items()}
     return {"inputs": a, "values": values, "masks": masks,

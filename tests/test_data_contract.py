@@ -259,12 +259,12 @@ def test_store_and_api_share_one_layout(snap_store):
         picked = ds.sel(t=0.4, method="nearest")
         assert float(picked.t) == 0.5
         assert ds.status.dtype == np.int8
-        for name in ("h_inf", "runout", "t_stop", "deposit", "snapshot_h", "x", "t"):
+        for name in ("h_inf", "runout", "t_stop", "t_bulk_stop", "deposit", "snapshot_h", "x", "t"):
             assert ds[name].attrs["units"] == "1" and ds[name].attrs["scale"] in ds.attrs.get(
                 "scales", storage.SCALES), name
     assert store.status.attrs["flag_meanings"] == api.status.attrs["flag_meanings"]
     assert store.status.attrs["flag_values"] == api.status.attrs["flag_values"]
-    shared = {"h_inf", "runout", "runout_mass99", "t_wall_arrest", "t_stop", "mass_error", "status",
+    shared = {"h_inf", "runout", "runout_mass99", "t_wall_arrest", "t_stop", "t_bulk_stop", "mass_error", "status",
               "deposit", "snapshot_h", "snapshot_u", "snapshot_front", "snapshot_tip"}
     assert shared <= set(store.variables) and shared <= set(api.variables)
 
@@ -306,7 +306,8 @@ def test_summarize_and_solve_json_name_si_apart(store, capsys):
     assert cli.main(["summarize", str(store), "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["units"]["h_inf_m"] == "m" and out["units"]["runout_m"] == "m" and out["units"]["t_stop_s"] == "s"
-    assert not {"h_inf", "runout", "t_stop"} & set(out["all"]) and set(out["all"]["sensitivity"]) == {"h_inf_m", "runout_m"}
+    assert out["units"]["t_bulk_stop_s"] == "s"
+    assert not {"h_inf", "runout", "t_stop", "t_bulk_stop"} & set(out["all"]) and set(out["all"]["sensitivity"]) == {"h_inf_m", "runout_m"}
     assert all(_parses(u) for u in out["units"].values())
     assert cli.main(["solve", "--material", "ballotini-100", "--slope-deg", "10", "--area", "0.01",
                      "--aspect-ratio", "1", "--cells-per-lock", "10", "--device", "cpu", "--json",
@@ -316,8 +317,10 @@ def test_summarize_and_solve_json_name_si_apart(store, capsys):
     assert rec["h_inf_m"] == pytest.approx(rec["h_inf"] * rec["lock_height"])
     assert rec["runout_m"] == pytest.approx(rec["runout"] * rec["lock_length"])
     assert rec["t_stop_s"] == pytest.approx(rec["t_stop"] * rec["time_scale"])
+    assert rec["t_bulk_stop_s"] == pytest.approx(rec["t_bulk_stop"] * rec["time_scale"])
     assert units["h_inf"]["units"] == "1" and units["h_inf"]["scale"] == "lock_height"
     assert units["h_inf_m"]["units"] == "m" and units["t_stop_s"]["units"] == "s"
+    assert units["t_bulk_stop"]["scale"] == "time_scale" and units["t_bulk_stop_s"]["units"] == "s"
     assert all(_parses(u["units"]) for u in units.values())
 
 
@@ -355,10 +358,10 @@ def test_store_api_cli_and_figures_read_one_contract_table():
     assert posterior_store.KIND == posterior.KIND == contract.STORE_KINDS["posterior"][1]
     assert {name: si for name, (_, si, _) in api.PAPER_FIELDS.items()} == {
         "h_inf": "h_inf_m", "runout": "runout_m", "runout_mass99": "runout_mass99_m",
-        "t_wall_arrest": "t_wall_arrest_s", "t_stop": "t_stop_s"}
+        "t_wall_arrest": "t_wall_arrest_s", "t_stop": "t_stop_s", "t_bulk_stop": "t_bulk_stop_s"}
     assert cli_analysis.SI_NAMES == {k: contract.SI_NAMES[k] for k in ("h_inf", "runout", "t_stop",
-                                                                      "runout_extension")}
+                                                                      "t_bulk_stop", "runout_extension")}
     # the units solve --json reports are the store's for the same quantity
     units = api.json_units(si=False)
-    for name in ("h_inf", "runout", "t_stop"):
+    for name in ("h_inf", "runout", "t_stop", "t_bulk_stop"):
         assert units[name] == contract.unit_attrs(contract.RESULTS[name][2])

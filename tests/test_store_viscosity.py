@@ -69,7 +69,7 @@ def _stored_inputs(root, rows=slice(None)):
 def test_the_store_holds_each_variants_closure_and_each_members_nu(viscous_store):
     spec = parse_spec(TWO_VARIANTS)
     root = zarr.open_group(str(viscous_store), mode="r")
-    assert root.attrs["schema_version"] == storage.SCHEMA_VERSION == 5
+    assert root.attrs["schema_version"] == storage.SCHEMA_VERSION >= 5
     assert [str(v) for v in root["variant_viscosity"][:].tolist()] == [v.viscosity.form for v in spec.variants]
     nu = root["variant_viscosity_nu"][:]
     assert np.isnan(nu[0]) and nu[1] == spec.variants[1].viscosity.nu
@@ -113,9 +113,9 @@ def test_an_inviscid_ensemble_stores_no_viscosity_input():
 
 
 def _as_version_4(path):
-    """The store as schema version 4 wrote it: without the version-5 arrays and with digests
-    over the inputs that version stored."""
-    for name in storage.SCHEMA_5_ARRAYS:
+    """The store as schema version 4 wrote it: without the arrays of versions 5 on (the
+    version-5 arrays, version 6's t_bulk_stop) and with digests over the arrays that version stored."""
+    for name in [n for n, v in storage.ADDED_IN.items() if v > 4 and (path / n).exists()]:
         shutil.rmtree(path / name)
     root = zarr.open_group(str(path), mode="r+")
     root.attrs["schema_version"] = 4

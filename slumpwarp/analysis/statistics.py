@@ -88,6 +88,8 @@ QUANTITIES: dict[str, Quantity] = {
     "runout": Quantity("m", "runout from the back wall (depth-threshold front)", "arrested"),
     "runout_eps3": Quantity("1", "runout eps^3 / x0", "arrested"),
     "t_stop": Quantity("s", "time the whole layer came to rest", "arrested"),
+    "t_bulk_stop": Quantity("s", "end of the last step with a discharge above stop_discharge "
+                                 "(grid-converged stop time)", "arrested"),
     "eps": Quantity("1", "friction number eps (eq. 2.10), every member run", "run"),
     "eps_arrested": Quantity("1", "friction number eps of the arrested members", "arrested"),
 }
@@ -211,6 +213,7 @@ class Summary:
     attrs: dict = field(default_factory=dict)
     refailure: "RefailureSummary | None" = None  # when the store has the refailure results
     refailure_note: str | None = None  # why ``refailure`` is None although the store has the fields
+    t_bulk_stop_note: str | None = None  # why t_bulk_stop has no values (a store before schema 6)
 
     @property
     def n_arrested(self) -> int:
@@ -248,9 +251,10 @@ class Summary:
                 "membership": {n: q.members for n, q in QUANTITIES.items()},
                 "cases": [c.to_dict(histogram) for c in self.cases], "all": self.all.to_dict(histogram),
                 **({"refailure": self.refailure.to_dict()} if self.refailure is not None else {}),
-                **{k: self.attrs[k] for k in ("seed", "precision", "device", "cells_per_lock",
+                **{k: self.attrs[k] for k in ("seed", "precision", "device", "cells_per_lock", "stop_discharge",
                                               "case_initial_states", "boundaries") if k in self.attrs},
-                **({"theory_note": self.theory_note} if self.theory_note else {})}
+                **({"theory_note": self.theory_note} if self.theory_note else {}),
+                **({"t_bulk_stop_note": self.t_bulk_stop_note} if self.t_bulk_stop_note else {})}
 
 
 def _qname(p: float) -> str:
@@ -260,19 +264,21 @@ def _qname(p: float) -> str:
 # --------------------------------------------------------------------------- lazy member quantities
 
 QUANTITY_NAMES = tuple(QUANTITIES)
-_MEMBER_ARRAYS = ("status", "lock_length", "lock_height", "K", "slope_deg", "eps", "h_inf", "runout", "t_stop")
+_MEMBER_ARRAYS = ("status", "lock_length", "lock_height", "K", "slope_deg", "eps", "h_inf", "runout", "t_stop",
+                  "t_bulk_stop")
 
 
-def _quantity_block(status, x0, h0, K, slope_deg, eps, h_inf, runout, t_stop) -> np.ndarray:
+def _quantity_block(status, x0, h0, K, slope_deg, eps, h_inf, runout, t_stop, t_bulk_stop) -> np.ndarray:
     """One chunk of members -> (member, quantity) in QUANTITY_NAMES order, NaN outside membership.
 
     Results are stored dimensionless (lengths / x0, depths / h0, the paper's time):
-    h_inf [m] = h_inf h0, runout [m] = runout x0, t_stop [s] = t_stop x0 / (K g cos(theta) h0)^(1/2).
+    h_inf [m] = h_inf h0, runout [m] = runout x0, t_stop [s] = t_stop x0 / (K g cos(theta) h0)^(1/2),
+    t_bulk_stop [s] likewise.
     """
     time_scale = x0 / np.sqrt(K * GRAVITY * np.cos(np.radians(slope_deg)) * h0)
     values = {"h_inf": h_inf * h0, "h_inf_over_h0": h_inf, "runout": runout * x0,
-              "runout_eps3": runout * eps ** 3, "t_stop": t_stop * time_scale, "eps": eps,
-              "eps_arrested": eps}
+              "runout_eps3": runout * eps ** 3, "t_stop": t_stop * time_scale,
+              "t_bulk_stop": t_bulk_stop * time_scale, "eps": eps, "eps_arrested": eps}
     masks = {"arrested": status == int(Status.ARRESTED), "run": status >= 0}
     return np.stack([np.where(masks[QUANTITIES[n].members], values[n].astype(float), np.nan)
                      for n in QUANTITY_NAMES], axis=1)
@@ -281,7 +287,9 @@ def _quantity_block(status, x0, h0, K, slope_deg, eps, h_inf, runout, t_stop) ->
 def member_table(ds: xr.Dataset) -> da.Array:
     """Every quantity of every member, lazy, shape (member, quantity) in QUANTITY_NAMES order
     (one task per member chunk), NaN outside each quantity's membership."""
-    arrays = [_dask(ds[n]) for n in _MEMBER_ARRAYS]
+    # a Dataset without t_bulk_stop (not opened by open_results, which adds it as NaN to a store
+    # of schema 5 or older): NaN, so its statistics have count 0
+    arrays = [_dask(ds[n]) if n in ds else da.full(ds.sizes["member"], np.nan) for n in _MEMBER_ARRAYS]
     chunks = arrays[0].chunks[0]
     arrays = [a.rechunk((chunks,)) for a in arrays]
     return da.map_blocks(_quantity_block, *arrays, new_axis=1, chunks=(chunks, (len(QUANTITY_NAMES),)),
@@ -466,7 +474,15 @@ def summarize(ds: xr.Dataset, *, quantile_method: QuantileMethod = "auto",
         refailure = None
     return Summary(ensemble_name=str(attrs.get("ensemble_name", "")), store=store,
                    cases=tuple(out[:-1]), all=out[-1], attrs=attrs, refailure=refailure,
-                   refailure_note=note)
+                   refailure_note=note, t_bulk_stop_note=t_bulk_stop_note(ds))
+
+
+def t_bulk_stop_note(ds: xr.Dataset) -> str | None:
+    """Why the store has no t_bulk_stop values (None: it records them): a store of schema 5 or
+    older, which open_results reads with t_bulk_stop all NaN (attr ``absent``)."""
+    if "t_bulk_stop" not in ds:
+        return "not recorded: the dataset has no t_bulk_stop"
+    return ds["t_bulk_stop"].attrs.get("absent")
 
 
 def has_bed_field(ds: xr.Dataset) -> bool:

@@ -18,10 +18,10 @@ from .options import add_device, add_json, add_output
 
 log = logging.getLogger(__name__)
 
-TEXT_QUANTITIES = ("h_inf", "h_inf_over_h0", "runout", "runout_eps3", "t_stop", "eps")
+TEXT_QUANTITIES = ("h_inf", "h_inf_over_h0", "runout", "runout_eps3", "t_stop", "t_bulk_stop", "eps")
 
 #: summarize reports these quantities in SI: under distinct names (docs/data.md), since in the
-#: store and the API ``h_inf``, ``runout`` and ``t_stop`` are in the paper's units (h0, x0, T)
+#: store and the API ``h_inf``, ``runout``, ``t_stop`` and ``t_bulk_stop`` are in the paper's units (h0, x0, T)
 SI_NAMES = SUMMARY_SI_NAMES
 
 
@@ -59,7 +59,7 @@ def contract_names(summary_dict: dict) -> dict:
 def register(sub) -> None:
     p = sub.add_parser("summarize", help="statistics of an ensemble store, per case and overall",
                        description="Count, mean, standard deviation, quantiles and status counts of "
-                                   "h_inf, runout, t_stop and eps (SI units), and which input explains "
+                                   "h_inf, runout, t_stop, t_bulk_stop and eps (SI units), and which input explains "
                                    "the variance of h_inf and runout; with refailure results, the "
                                    "probability of refailure and the runout extension per case "
                                    "(and variant). Lazy dask reductions.")
@@ -219,8 +219,15 @@ def format_summary(summary) -> str:
                 ranked = sorted(per.items(), key=lambda kv: -(kv[1].S1 if math.isfinite(kv[1].S1) else -1))
                 text = ", ".join(f"{k} {_fmt(s.S1)} (r2 {_fmt(s.r2)})" for k, s in ranked[:3])
                 lines.append(f"  variance of {SI_NAMES.get(target, target)} explained (S1): {text}")
-    lines.append("\nh_inf_m, runout_m, t_stop_s (SI; the store's h_inf, runout, t_stop are in h0, x0 and "
-                 "x0/sqrt(K g cos(theta) h0)): arrested members only; eps: every member run.")
+    lines.append("\nh_inf_m, runout_m, t_stop_s, t_bulk_stop_s (SI; the store's h_inf, runout, t_stop, "
+                 "t_bulk_stop are in h0, x0 and x0/sqrt(K g cos(theta) h0)): arrested members only; eps: "
+                 "every member run.")
+    stop_discharge = summary.attrs.get("stop_discharge")
+    if summary.t_bulk_stop_note:
+        lines.append(f"t_bulk_stop_s: {summary.t_bulk_stop_note}")
+    elif stop_discharge is not None:
+        lines.append(f"t_bulk_stop_s: the end of the last step with a discharge |q| above stop_discharge = "
+                     f"{stop_discharge:g} h0 (K g cos(theta) h0)^(1/2).")
     if summary.refailure is not None:
         lines += format_refailure(summary.refailure)
     elif summary.refailure_note:

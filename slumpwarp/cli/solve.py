@@ -167,12 +167,16 @@ def add_numerics_arguments(p: argparse.ArgumentParser) -> None:
                         "average it onto the grid (1: no refined start; docs/numerics.md)")
     p.add_argument("--start-cells", type=float, default=10.0,
                    help="t0 of the refined start in cells: t0 = START_CELLS dx (default 10)")
+    p.add_argument("--stop-discharge", type=float, default=Numerics.stop_discharge, metavar="Q",
+                   help="the discharge threshold of t_bulk_stop, in h0 (K g cos(theta) h0)^(1/2), in [0, 1) "
+                        f"(default {Numerics.stop_discharge:g}; 0: the last step with any motion)")
     add_device(p)
 
 
 def numerics_from(args) -> Numerics:
     return Numerics(cells_per_lock=args.cells_per_lock, cfl=args.cfl, precision=args.precision,
-                    start_refinement=args.start_refinement, start_cells=args.start_cells)
+                    start_refinement=args.start_refinement, start_cells=args.start_cells,
+                    stop_discharge=args.stop_discharge)
 
 
 def add_boundary_arguments(p: argparse.ArgumentParser) -> None:
@@ -452,7 +456,7 @@ def run_solve(args) -> int:
         if nu is not None:  # nu of the viscous term, lock units
             rec["viscosity"] = float(nu[k])
     # the results first: a figure that then fails to write never loses them
-    _print_results(args, result, records, scales, A)
+    _print_results(args, result, records, scales, A, numerics.stop_discharge)
     if args.plot or args.animate:
         sys.stdout.flush()
         try:
@@ -473,11 +477,17 @@ RUNOUT_DEFINITIONS = {
 }
 
 
-def _print_results(args, result, records, scales, A) -> None:
+T_BULK_STOP_DEFINITION = ("t_bulk_stop: the end of the last step in which some cell's discharge |q| = h|u| "
+                          "exceeded stop_discharge h0 (K g cos(theta) h0)^(1/2) (a grid-converged stop "
+                          "time; null where t_stop is)")
+
+
+def _print_results(args, result, records, scales, A, stop_discharge: float) -> None:
     if args.json:
         json.dump({"unit_system": "SI variants beside the paper's units" if scales else "dimensionless",
                    "units": json_units(bool(scales)), "unit_contract": "docs/data.md",
                    "definitions": {**RUNOUT_DEFINITIONS, "runout_threshold": result.runout_threshold,
+                                   "t_bulk_stop": T_BULK_STOP_DEFINITION, "stop_discharge": stop_discharge,
                                    "runout_axisymmetric": "runout_mass99 (mass-based); the depth "
                                    "threshold falls inside a radially thinning layer's mass"},
                    "precision": result.precision, "device": result.device, "geometry": result.geometry,
@@ -498,7 +508,7 @@ def _print_results(args, result, records, scales, A) -> None:
     # axisymmetric: the mass-based runout first; the depth threshold is kept and explained below
     order = (("h_inf", "runout_mass99", "runout") if result.geometry == "axisymmetric"
              else ("h_inf", "runout", "runout_mass99"))
-    names = [PAPER_FIELDS[n][1] if scales else n for n in (*order, "t_wall_arrest", "t_stop")]
+    names = [PAPER_FIELDS[n][1] if scales else n for n in (*order, "t_wall_arrest", "t_stop", "t_bulk_stop")]
     header = (first, *names, "mass_error", "status")
     w = max(13, *(len(h) for h in header))
     print("  ".join(f"{h:>{w}}" for h in header))

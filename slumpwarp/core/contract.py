@@ -83,6 +83,9 @@ RESULTS = {
     "t_wall_arrest": ("float64", np.nan, TIME_UNITS,
                       "time the back-wall cell last came to rest (NaN: it never moved)"),
     "t_stop": ("float64", np.nan, TIME_UNITS, "time the whole layer came to rest (NaN: it did not)"),
+    "t_bulk_stop": ("float64", np.nan, TIME_UNITS,
+                    "end of the last step in which some cell's discharge |q| exceeded stop_discharge "
+                    "(grid-converged stop time; NaN where t_stop is)"),
     "mass_error": ("float64", np.nan, "1", "(mass in chute + mass out - supplied) / supplied (supplied: initial + inflow)"),
     "mass_left": ("float64", np.nan, "1", "fraction of the supplied mass that passed the open ends"),
     "steps": ("int64", -1, "1", "time steps taken (-1: not run)"),
@@ -115,18 +118,20 @@ SNAPSHOT_POSITIONS = {"snapshot_front": ("x0", "front: far edge of the last cell
 #: per-member results of a solve (`SolveResult`, the API, ``solve --json``) and their kind
 #: (None: a pure number)
 RESULT_KINDS = {"h_inf": "depth", "runout": "length", "runout_mass99": "length", "t_wall_arrest": "time",
-                "t_stop": "time", "mass_error": None, "mass_left": None}
+                "t_stop": "time", "t_bulk_stop": "time", "mass_error": None, "mass_left": None}
 
 #: a quantity's name in SI (suffix ``_m``, ``_s``): in the store, the API dataset and ``solve
 #: --json`` the plain names are in the paper's units; the SI variants carry these names
-#: (``summarize`` reports ``h_inf``, ``runout``, ``t_stop``, ``runout_extension`` in SI under them)
+#: (``summarize`` reports ``h_inf``, ``runout``, ``t_stop``, ``t_bulk_stop``, ``runout_extension`` in SI
+#: under them)
 SI_NAMES = {"h_inf": "h_inf_m", "runout": "runout_m", "runout_mass99": "runout_mass99_m",
-            "t_wall_arrest": "t_wall_arrest_s", "t_stop": "t_stop_s",
+            "t_wall_arrest": "t_wall_arrest_s", "t_stop": "t_stop_s", "t_bulk_stop": "t_bulk_stop_s",
             "runout_extension": "runout_extension_m"}
 #: the solve results with an SI variant: name -> (SI name, kind)
 SOLVE_SI_FIELDS = {name: (SI_NAMES[name], kind) for name, kind in RESULT_KINDS.items() if kind}
 #: ``summarize`` reports these in SI, under their SI names
-SUMMARY_SI_NAMES = {name: SI_NAMES[name] for name in ("h_inf", "runout", "t_stop", "runout_extension")}
+SUMMARY_SI_NAMES = {name: SI_NAMES[name] for name in ("h_inf", "runout", "t_stop", "t_bulk_stop",
+                                                      "runout_extension")}
 
 
 def json_float(value) -> float | None:

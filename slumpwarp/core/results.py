@@ -119,6 +119,10 @@ class SolveResult:
     def eps(self) -> np.ndarray:
         return np.cbrt(self.eps3)
 
+    def _t_bulk_stop(self) -> np.ndarray:
+        """``t_bulk_stop``, or NaN for every member of a result built without it."""
+        return np.full(self.n_members, np.nan) if self.t_bulk_stop is None else np.asarray(self.t_bulk_stop)
+
     @property
     def n_members(self) -> int:
         return int(self.h_inf.size)
@@ -145,6 +149,7 @@ class SolveResult:
                 "runout_mass99": float(self.runout_mass99[k]) * length,
                 "t_wall_arrest": json_float(self.t_wall_arrest[k] * time),
                 "t_stop": json_float(self.t_stop[k] * time),
+                "t_bulk_stop": json_float(self._t_bulk_stop()[k] * time),
                 "mass_error": float(self.mass_error[k]),
                 "mass_left": float(self.mass_left[k]),
                 "steps": int(self.steps[k]),

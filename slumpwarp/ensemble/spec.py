@@ -227,7 +227,7 @@ CASE_KEYS = ("name", "material", "members", "slope_deg", "lock_length", "lock_he
              "aspect_ratio", "chute_length", "delta_deg", "phi_deg", "bed", "initial") + tuple(CLOSURE_INPUTS)
 NUMERICS_KEYS = ("cells_per_lock", "cfl", "precision", "K_mode", "K", "runout_threshold", "h_dry",
                  "max_steps", "t_max", "steps_per_sync", "kernel_shape", "boundaries", "causality",
-                 "start_refinement", "start_cells")
+                 "start_refinement", "start_cells", "stop_discharge")
 OUTPUT_KEYS = ("deposit", "snapshots")
 SNAPSHOT_KEYS = ("times", "members_per_case")
 MAX_SNAPSHOTS = 10_000
@@ -334,7 +334,7 @@ NUMERIC_KINDS = {"cells_per_lock": "integer", "max_steps": "integer", "steps_per
                  "cfl": "number", "runout_threshold": "number", "h_dry": "number", "t_max": "number",
                  "precision": "string", "kernel_shape": "string", "K_mode": "string", "K": "number",
                  "boundaries": "table", "causality": "boolean",
-                 "start_refinement": "integer", "start_cells": "number"}
+                 "start_refinement": "integer", "start_cells": "number", "stop_discharge": "number"}
 
 
 def _parse_numerics(table) -> NumericsSpec:

@@ -53,19 +53,23 @@ from .spec import EnsembleSpec, parse_spec, spec_differences
 log = logging.getLogger(__name__)
 
 SCHEMA = ENSEMBLE_SCHEMA
-SCHEMA_VERSION = 5  # 2: batch_digest, snapshots; 3: refailure results, closure inputs, variants;
+SCHEMA_VERSION = 6  # 2: batch_digest, snapshots; 3: refailure results, closure inputs, variants;
 #                     4: bed fields as functions of position in metres (bed.smallest_scale),
 #                        refailure_count after the front's first arrest only, surge_count;
 #                     5: each variant's viscosity closure and steady-depth tolerance
 #                        (SCHEMA_5_ARRAYS) and each member's nu, ``viscosity``: a reader of a
 #                        version-4 store had to re-parse the ensemble text to know them.
-#                        Adds arrays only, so version-4 stores resume (they lack them)
+#                        Adds arrays only, so version-4 stores resume (they lack them);
+#                     6: the result t_bulk_stop (the grid-converged stop time, SolveResult.t_bulk_stop)
+#                        and root attr stop_discharge (its threshold, Numerics.stop_discharge).
+#                        Adds one array only, so version-4 and 5 stores resume without it (their
+#                        batches, old and new, record no t_bulk_stop; open_results reads it as NaN)
 # versions a run may resume: a version-2 store lacks the arrays of version 3, and every
 # reader and writer keys off which arrays the store has
 # Stores before version 4 drew bed fields cell by cell and counted every event as a
 # refailure: resuming one would mix two beds or two meanings of refailure_count in one
 # ensemble. They still open, verify and summarize.
-RESUMABLE_VERSIONS = (4, 5)
+RESUMABLE_VERSIONS = (4, 5, 6)
 
 
 class StoreError(ParameterError):
@@ -134,6 +138,8 @@ SCHEMA_5_ARRAYS = ("variant_viscosity", "variant_viscosity_nu", "variant_steady_
 VISCOSITY_LOCK_UNITS = "x0 (K g cos(theta))^(1/2)"
 # SI units of a viscosity nu (m^(3/2)/s), spelled so that pint parses it
 VISCOSITY_SI_UNITS = "m^1.5/s"
+# the arrays schema version 6 added (ADDED_IN)
+SCHEMA_6_ARRAYS = ("t_bulk_stop",)
 
 CASE_ARRAYS = ("case_name", "case_material", "case_slope_deg", "case_aspect_ratio",
                "case_members", "case_first_member")
@@ -188,6 +194,9 @@ def provenance(spec: EnsembleSpec, device: str) -> dict:
         "start_refinement": spec.numerics.numerics.start_refinement,
         "start_cells": spec.numerics.numerics.start_cells,
         "K_mode": spec.numerics.K_mode,
+        # the discharge threshold of t_bulk_stop (Numerics.stop_discharge, in h0 (K g cos(theta)
+        # h0)^(1/2)); schema 6 on (an older store has neither the attr nor the array)
+        "stop_discharge": spec.numerics.numerics.stop_discharge,
         "device": device, "package_version": __version__, "warp_version": warp.__version__,
         "numpy_version": np.__version__, "zarr_version": zarr.__version__,
         "python_version": platform.python_version(), "host": platform.node(),
@@ -279,6 +288,8 @@ def create_template(path: str | Path, spec: EnsembleSpec, samples: Samples, grid
             enum = Status if name == "status" else Reason
             attrs["flag_values"] = [int(e) for e in enum]
             attrs["flag_meanings"] = " ".join(e.name.lower() for e in enum)
+        if name == "t_bulk_stop":
+            attrs["stop_discharge"] = spec.numerics.numerics.stop_discharge
         _array(root, name, (n,), (b,), dtype, fill, ["member"], attrs)
     dtype = spec.numerics.numerics.precision
     if spec.store_deposit:
@@ -377,11 +388,12 @@ def rewrite_inputs(root: zarr.Group, spec: EnsembleSpec, samples: Samples, rows:
 
 # arrays that stores of older schema versions never had: name -> the version that added it
 # (version 3: refailure results, closure inputs and variants; 4: surge_count; 5: the variants'
-# viscosity and steady-depth tolerance, the members' viscosity)
+# viscosity and steady-depth tolerance, the members' viscosity; 6: t_bulk_stop)
 ADDED_IN = {**{name: 3 for name in list(RESULTS)[list(RESULTS).index("refailure_count"):]},
             **{name: 3 for name in list(CLOSURE_INPUT_ATTRS) + ["variant", *VARIANT_ARRAYS]},
             "surge_count": 4,
-            **{name: 5 for name in SCHEMA_5_ARRAYS}}
+            **{name: 5 for name in SCHEMA_5_ARRAYS},
+            **{name: 6 for name in SCHEMA_6_ARRAYS}}
 
 
 def store_grid(root: zarr.Group, spec: EnsembleSpec) -> Grid:
@@ -520,6 +532,10 @@ def open_store(path: str | Path, spec: EnsembleSpec, samples_factory, device: st
                                  "position, refailures counted after the front's first arrest), so its "
                                  "finished batches cannot be continued; pass --overwrite to rebuild it")
             _note_device(root, device)
+            if "t_bulk_stop" not in root:
+                log.warning("%s: store schema version %s has no t_bulk_stop (added in version 6); "
+                            "the batches this run adds do not record it either, and open_results "
+                            "reads it as NaN; pass --overwrite to rebuild the store with it", path, version)
             return root
         empty_dir = root is None and path.is_dir()
         if not same and not overwrite and not empty_dir:
@@ -744,17 +760,29 @@ def _without_batches(ds, path, batches):
     return out
 
 
+def absent_note(version) -> str:
+    """Why a store of schema ``version`` (before 6) reads ``t_bulk_stop`` as NaN."""
+    return (f"not recorded: the store was written with schema version {version}, before t_bulk_stop "
+            "was stored (version 6); every value is NaN (rerun with --overwrite to record it)")
+
+
 def contract_layout(ds):
-    """A store Dataset in the contract's layout (see open_results)."""
+    """A store Dataset in the contract's layout (see open_results). A store of schema version
+    5 or older has no ``t_bulk_stop``: it is added as NaN, with attr ``absent`` saying why."""
     from ..core.parameters import GRAVITY
     if "time" in ds.dims:
         ds = ds.rename({"time": "t"})
+    if "t_bulk_stop" not in ds and "t_stop" in ds:
+        import xarray as xr
+        dtype, fill, units, long_name = RESULTS["t_bulk_stop"]
+        ds["t_bulk_stop"] = xr.full_like(ds["t_stop"], np.nan, dtype=dtype).assign_attrs(
+            long_name=long_name, units=units, role="result",
+            absent=absent_note(ds.attrs.get("schema_version", "?")))
     for var in ds.variables.values():
         units = var.attrs.get("units")
         if isinstance(units, str) and (units in PAPER_UNITS or units in CF_UNITS) and "scale" not in var.attrs:
             var.attrs.update(unit_attrs(units))
     if all(k in ds for k in ("lock_length", "lock_height", "K", "slope_deg")):
-        import numpy as np
         speed = np.sqrt(ds["K"] * GRAVITY * np.cos(np.radians(ds["slope_deg"])) * ds["lock_height"])
         if "velocity_scale" not in ds:
             ds["velocity_scale"] = speed.assign_attrs(units="m/s", long_name=SCALES["velocity_scale"][1],

@@ -79,7 +79,7 @@ class StartState:
     snapshot_count: int
     snapshot_h: np.ndarray | None
     snapshot_q: np.ndarray | None
-    lock: np.ndarray | None = None  # the grid's lock, (member, cell): the mass given
+    lock: np.ndarray  # the grid's lock, (member, cell), float64: the mass given
 
 
 def eligible_members(members: MemberParameters, numerics: Numerics, lock_release: bool,
@@ -195,7 +195,8 @@ def run_refined_start(solver_cls, members: MemberParameters, numerics: Numerics,
                       t_wall_arrest=per_member(ms.t_wall_arrest.numpy(), np.nan),
                       wall_moving=per_member(ms.wall_moving.numpy(), 0),
                       t_bulk_stop=per_member(ms.t_bulk_stop.numpy(), 0.0),
-                      snapshot_count=count, snapshot_h=snap_h, snapshot_q=snap_q)
+                      snapshot_count=count, snapshot_h=snap_h, snapshot_q=snap_q,
+                      lock=lock.astype(np.float64))
 
 
 def _share_bed(fine, bed_part: dict, idx: np.ndarray, r: int, n_slip: int, device: str) -> None:

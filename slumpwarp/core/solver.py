@@ -165,8 +165,6 @@ class SlumpSolver:
             rheology=self.rheology, closure=self.closure, bed_part=None if bed is None else bed[0],
             n_slip=0 if bed is None else bed[1], snapshot_times=times, n_max=int(n_cells.max()),
             lock=lock, compact_at=self.compact_at)
-        if start is not None:
-            start.lock = lock.astype(np.float64)
         return start, bed
 
     def _allocate_cells(self, state: InitialState) -> None:

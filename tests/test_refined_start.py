@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from slumpwarp.core import refined_start
-from slumpwarp.core.initial_states import LockRelease
+from slumpwarp.core.initial_states import LockRelease, grid_cells
 from slumpwarp.core.parameters import MemberParameters, Numerics, ParameterError
 from slumpwarp.core.rheology import BedFriction
 from slumpwarp.core.solver import SlumpSolver, solve
@@ -84,18 +84,23 @@ def test_mass_and_positivity_through_the_average(geometry, precision):
     assert np.all(result.steps > solver.start_steps)  # the start's fine steps are counted
 
 
+def front_errors(members, n: int, reference: np.ndarray) -> dict[int, float]:
+    """Largest |h - reference| over x >= 1 at n cells/lock, from the lock (r = 1) and with the
+    8x refined start (r = 8)."""
+    errors = {}
+    for r in (1, 8):
+        res = solve(members, Numerics(cells_per_lock=n, start_refinement=r), device="cpu")
+        errors[r] = np.abs(np.nan_to_num(res.deposit[0]) - reference)[res.x >= 1.0].max()
+    return errors
+
+
 def test_ritter_front_profile():
     """The frictionless dam break at t = 0.25, 50 cells/lock, against Ritter's exact cell
     averages over x >= 1: the study's 0.0029 with the 8x start to 10 dx (0.0249 from the lock)."""
     n, t = 50, 0.25
     members = MemberParameters(0.0, 0.0, 3.0, t)
-    errors = {}
-    for r in (1, 8):
-        res = solve(members, Numerics(cells_per_lock=n, start_refinement=r), device="cpu")
-        faces = np.arange(res.deposit.shape[1] + 1) / n
-        exact = ritter_cell_averages(faces, t)
-        front = res.x >= 1.0
-        errors[r] = np.abs(np.nan_to_num(res.deposit[0]) - exact)[front].max()
+    exact = ritter_cell_averages(np.arange(int(grid_cells(members.domain_length, n).max()) + 1) / n, t)
+    errors = front_errors(members, n, exact)
     assert errors[1] > 0.02
     assert errors[8] < 0.0035
     assert errors[8] < errors[1] / 6
@@ -111,11 +116,7 @@ def test_coulomb_front_profile():
     ref = solve(members, Numerics(cells_per_lock=n_ref, start_refinement=8), device="cpu")
     ref_h = np.nan_to_num(ref.deposit[0]).reshape(-1, n_ref // n).mean(axis=1)
     assert ref.runout[0] < 1.0 + 2.0 * t - eps ** 3 * t ** 2 / 2.0 + 2.0 / n_ref
-    errors = {}
-    for r in (1, 8):
-        res = solve(members, Numerics(cells_per_lock=n, start_refinement=r), device="cpu")
-        front = res.x >= 1.0
-        errors[r] = np.abs(np.nan_to_num(res.deposit[0]) - ref_h)[front].max()
+    errors = front_errors(members, n, ref_h)
     assert errors[1] > 0.02
     assert errors[8] < 0.004
     assert errors[8] < errors[1] / 5

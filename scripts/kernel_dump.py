@@ -152,7 +152,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("mode", choices=("dump", "compare"))
     ap.add_argument("path")
-    ap.add_argument("--shape", default="member", choices=("member", "cell", "cell_split"))
+    ap.add_argument("--shape", default="member", choices=("member", "lanes", "cell", "cell_split"))
     args = ap.parse_args()
     now = dump(args.shape)
     if args.mode == "dump":

@@ -33,7 +33,7 @@ CHUTE_LENGTH = 3.0  # m, the experiments' chute (Sec. III A)
 
 EarthPressureMode = Literal["active", "passive", "fixed"]
 Precision = Literal["float32", "float64"]
-KernelShape = Literal["auto", "member", "cell", "cell_split"]
+KernelShape = Literal["auto", "member", "lanes", "cell", "cell_split"]
 Geometry = Literal["planar", "axisymmetric"]
 
 
@@ -267,9 +267,9 @@ class Numerics:
         check_range("cfl", self.cfl, 0.0, 0.5, high_open=False)
         if self.precision not in ("float32", "float64"):
             raise ParameterError(f"precision = {self.precision!r} is unknown; allowed: float32, float64")
-        if self.kernel_shape not in ("auto", "member", "cell", "cell_split"):
+        if self.kernel_shape not in ("auto", "member", "lanes", "cell", "cell_split"):
             raise ParameterError(f"kernel_shape = {self.kernel_shape!r} is unknown; "
-                                 "allowed: auto, member, cell, cell_split")
+                                 "allowed: auto, member, lanes, cell, cell_split")
         if self.geometry not in ("planar", "axisymmetric"):
             raise ParameterError(f"geometry = {self.geometry!r} is unknown; allowed: planar, axisymmetric")
         check_range("runout_threshold", self.runout_threshold, 0.0, 1.0)

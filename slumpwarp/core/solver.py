@@ -121,7 +121,9 @@ class SlumpSolver:
         self.dtype = warp_dtype(numerics.precision)
         shape = numerics.kernel_shape
         if shape == "auto":
-            shape = "cell" if self.device.startswith("cuda") else "member"
+            shape = "cell" if self.device.startswith("cuda") else "lanes"
+        if shape == "lanes" and self.device.startswith("cuda"):
+            shape = "member"  # the lane kernel is the CPU's (kernels.lanes)
         self.kernel_shape = shape
         self.compact_at = float(compact_at)
         lock_release = initial_depth is None and initial_discharge is None and not np.any(initial_deposit)
@@ -145,6 +147,28 @@ class SlumpSolver:
         self.recompactions = 0
         self._graph = None
         self._launch_members(np.arange(members.n_members))
+        self._lanes = None
+        if self.kernel_shape == "lanes":
+            self._choose_lanes(collapsing)
+
+    def _choose_lanes(self, collapsing) -> None:
+        """The lane kernel and its member groups where it covers this solve
+        (kernels.lanes.lanes_supported), else the member shape (the same bits). Members are
+        grouped in order of eps^3 = F - G and chute length, so that a group's members take
+        about as many steps over about as many cells (a lane whose member has stopped idles)."""
+        from .kernels import lanes
+        if not lanes.lanes_supported(self.numerics, self.rheology, self.constants, self.viscous,
+                                     collapsing, self.n_cells):
+            self.kernel_shape = "member"
+            return
+        kernel, width, vec, vec64 = lanes.lane_kernel(self.numerics.precision)
+        order = np.lexsort((self.n_cells, self.members.friction_term - self.members.gravity_term))
+        lane_members = _i32(lanes.lane_groups(order, width), self.device)
+        shape = (lane_members.shape[0] // width, self.h.shape[1])
+        d = self.device
+        # the lanes' stage state, and each cell's disturbance and record at the step's start
+        scratch = [wp.zeros(shape, dtype=dtype, device=d) for dtype in (vec, vec, vec, vec64, vec, vec64, vec64)]
+        self._lanes = (kernel, lane_members, scratch)
 
     def _refined_start(self, started: np.ndarray, snapshot_times):
         """The refined start of the members ``started`` (core.refined_start), or None; and the
@@ -223,7 +247,7 @@ class SlumpSolver:
         """Every member's status (one copy to the host, which waits for the queued steps);
         the cell shapes' launch compacted where should_compact says so."""
         status = self.member_state.status.numpy().copy()
-        if self.kernel_shape != "member":
+        if self.kernel_shape not in ("member", "lanes"):
             running = np.flatnonzero(status == Status.RUNNING)
             if should_compact(running.size, self.n_launched, self.compact_at):
                 self.compact(running)
@@ -276,6 +300,13 @@ class SlumpSolver:
 
     def advance(self, n_steps: int) -> None:
         """Queue up to n_steps steps for every running member (no host synchronisation)."""
+        if self.kernel_shape == "lanes":
+            kernel, lane_members, scratch = self._lanes
+            wp.launch(kernel, dim=scratch[0].shape[0],
+                      inputs=[self.h, self.q, self.h_stage, self.q_stage, lane_members, *scratch,
+                              self.member_state, self.constants, int(n_steps)],
+                      device=self.device)
+            return
         if self.kernel_shape == "member":
             wp.launch(kernels.advance_members_serial, dim=self.h.shape[0],
                       inputs=[self.h, self.q, self.h_stage, self.q_stage, self.drive_stage,

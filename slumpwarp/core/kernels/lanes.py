@@ -1,0 +1,748 @@
+"""Launch shape "lanes": L members per CPU thread, stepped together so that clang's loop
+vectorizer runs one member per SIMD lane (docs/performance.md, "Members in SIMD lanes").
+
+The member shape (kernels.member) sweeps one member's cells with a sliding window of scalars:
+every operation is a scalar instruction. Here one thread takes a group of L members
+(``lane_members``: L member indices per group, -1 for an empty lane) and every step of the
+group is one sweep per Heun stage over the cells of the group's widest active range. The
+window holds a vector of L values per quantity, and each cell is three loops over the lanes:
+
+1. *gather* (scalar): each lane's inputs of the cell from the (member, cell) arrays into
+   vector locals;
+2. *compute*: the cell's face flux and update for every lane, calling the same physics and
+   scheme functions as the member shape on the lane's components. This loop has no array
+   access and no call out of line, so the loop vectorizer (the module keeps it a loop:
+   ``max_unroll = 0``) runs it on packed registers and if-converts the functions' branches;
+   a branch becomes a select between values computed by the same operations in the same
+   order, so every lane gets the member shape's bits;
+3. *scatter* (scalar): each lane's results back, for the lanes whose active range holds the
+   cell.
+
+Lanes are masked where their member has stopped, beyond its active cells (its window still
+slides, on values no store uses) and beyond its own chute end, whose ghosts it forms from its
+window. The state stays in the (member, cell) arrays of every other shape: no layout change,
+and the host's view of the state is the same.
+
+What it covers (``lanes_supported``; other solves take the member shape, with the same bits):
+the planar lock release on a uniform Coulomb bed (no bed field, no slip events), inviscid, no
+collapse source, a wall at x = 0 and an open chute end, no snapshots; causality and refailure
+tracking on or off. Each member's step is the member shape's step without its resting prefix
+(member.resting_prefix, a shortcut with the sweeps' bits): every face of the sweep is
+face_flux's, as in the cell shapes.
+
+Measured in docs/performance.md (issue 26)."""
+
+
+from functools import lru_cache
+from typing import Any
+
+import numpy as np
+import warp as wp
+
+from ..physics import limited_slope, motion_crossing_time, velocity
+from .bookkeeping import (active_cells, finish_member_step, fold_resting_speed, reduce_cell,
+                          store_member_reductions, wall_cell_changed)
+from .boundaries import boundary_mass_flux
+from .causality import crossed_by, motion_start
+from .codes import (BOUNDARY_WALL, CELL_DEPOSITED, CELL_FLOWING, CELL_REMOBILISED,
+                    CELL_UNTOUCHED, MOVING_BEFORE_START, NOT_MOVING, RUNNING)
+from .member import resting_prefix, serial_resting_prefix
+from .refailure import store_refailure_reductions
+from .scheme import face_flux, outlet_area, stage_one_update, stage_two_friction, stage_two_impulses
+from .structs import Members, StepConstants
+
+#: members per thread: one 512-bit register of the precision (AVX-512; on a narrower ISA the
+#: compiler splits each packed operation, which stays correct)
+LANES = {"float64": 8, "float32": 16}
+
+
+@wp.func
+def cell_disturbance(valid: int, h_window: Any, h_start: Any, q_start: Any,
+                     moving_since: wp.float64, start_depth: wp.float64, dx: wp.float64,
+                     h_dry: Any, beta: Any):
+    """causality.disturbance (stage one) of a cell from its state at the step's start
+    (h_start, q_start) and its causality state (``valid``: causality.state_cell >= 0, i.e. the
+    rule is on and the cell is a real one; else a ghost crossed long ago, with the window's
+    depth ``h_window``). In stage one the window is the start state; in stage two this is
+    causality.start_disturbance."""
+    if valid == 0:
+        return MOVING_BEFORE_START, h_window
+    if q_start == type(q_start)(0.0):
+        return NOT_MOVING, h_start
+    return (motion_crossing_time(moving_since, h_start, q_start, dx, h_dry, beta),
+            type(h_start)(start_depth))
+
+
+@wp.func
+def open_end_cell(i: int, n: int, h_loaded: Any, q_loaded: Any, h_last: Any, q_last: Any):
+    """Cell i of a chute of n cells with an open end, from the value loaded at i and the
+    window's cell i - 1 (h_last, q_last): the loaded cell inside the chute; beyond it the open
+    end's ghost (boundaries.end_ghost: the last cell, carrying nothing in). Both ghosts equal
+    the last cell's: ghost n + 1 is taken from ghost n, and max(max(q, 0), 0) = max(q, 0)."""
+    if i >= n:
+        return h_last, wp.max(q_last, type(q_last)(0.0))
+    return h_loaded, q_loaded
+
+
+@wp.func
+def lane_refailure_cell(c: StepConstants, i: int, h_new: Any, q_new: Any, h_dry: Any,
+                        runout_threshold: Any, t_end: wp.float64, state: int,
+                        rest_start: wp.float64, remob_new: int, remob_min: int, remob_max: int,
+                        remob_moving: int, moving_end: int, front_next: int):
+    """refailure.refailure_cell and next_cell_state on values: the cell's new (state,
+    rest_start) and the member's step reductions (the counts and extents the atomics build,
+    the last moving cell and the last cell deeper than runout_threshold)."""
+    wet = h_new > h_dry
+    moving = wet and q_new != type(h_new)(0.0)
+    if wet:  # a dry cell's state stays
+        if moving:
+            if state == CELL_DEPOSITED:
+                if t_end - rest_start >= c.refailure_min_rest:
+                    state = CELL_REMOBILISED
+                    remob_new = remob_new + 1
+                    remob_min = wp.min(remob_min, i)
+                    remob_max = wp.max(remob_max, i)
+                else:
+                    state = CELL_FLOWING  # flicker at the edge of the moving region
+            elif state == CELL_UNTOUCHED:
+                state = CELL_FLOWING
+            if state == CELL_REMOBILISED:
+                remob_moving = remob_moving + 1
+        elif state == CELL_FLOWING or state == CELL_REMOBILISED:
+            state = CELL_DEPOSITED
+            rest_start = t_end
+    if moving and i > moving_end:
+        moving_end = i
+    if h_new > runout_threshold and i > front_next:
+        front_next = i
+    return state, rest_start, remob_new, remob_min, remob_max, remob_moving, moving_end, front_next
+
+
+@wp.func
+def lane_motion_start(q_old: Any, q_new: Any, h_old: Any, since: wp.float64, depth: wp.float64,
+                      t: wp.float64, t_end: wp.float64, crossing_left: wp.float64,
+                      crossing_right: wp.float64):
+    """causality.record_motion_start_in_sweep on values: the cell's new (moving_since,
+    start_depth) (``crossing_right``: the right neighbour's crossing time at the step's
+    start, used only when the cell was set moving)."""
+    zero = type(q_old)(0.0)
+    if q_new == zero:
+        if q_old != zero:
+            since = NOT_MOVING
+    elif q_old == zero:
+        since = motion_start(t, t_end, crossing_left, crossing_right)
+        depth = wp.float64(h_old)
+    return since, depth
+
+
+def lanes_supported(numerics, rheology, constants, viscous: bool, collapsing: np.ndarray,
+                    n_cells: np.ndarray) -> bool:
+    """Can the lane kernel step this solve (module docstring)? Else the member shape does."""
+    b = numerics.boundaries
+    return (numerics.geometry == "planar" and rheology.law == "coulomb"
+            and constants.has_field == 0 and constants.n_slip_max == 0 and not viscous
+            and not np.any(collapsing) and b.left == "wall" and b.right == "open"
+            and constants.n_snapshots == 0 and int(np.min(n_cells)) >= 4)
+
+
+def lane_groups(order: np.ndarray, lanes: int) -> np.ndarray:
+    """``order`` (member indices in the order to group them) padded with -1 to whole groups
+    of ``lanes``: the lane kernel's lane_members, shape (groups * lanes,)."""
+    n_groups = -(-order.size // lanes)
+    out = np.full(n_groups * lanes, -1, dtype=np.int32)
+    out[:order.size] = order
+    return out
+
+
+@wp.func
+def lane_window_cell(idx: int, h_at: Any, q_at: Any, h_0: Any, q_0: Any, h_1: Any, q_1: Any,
+                     h_dry: Any):
+    """Cell idx of the window's start: the gathered cell (h_at, q_at) for idx >= 0, else the
+    back wall's ghost from cells 0 and 1 (boundaries.wall_ghost, planar: depth extrapolated,
+    velocity reversed)."""
+    if idx >= 0:
+        return h_at, q_at
+    h_mirror = h_0
+    q_mirror = q_0
+    if idx == -2:
+        h_mirror = h_1
+        q_mirror = q_1
+    h_ghost = wp.max(h_0 + type(h_0)(-idx) * (h_0 - h_1), type(h_0)(0.0))
+    return h_ghost, -(velocity(h_mirror, q_mirror, h_dry) * h_ghost)
+
+
+@lru_cache(maxsize=None)
+def lane_kernel(precision: str):
+    """The lane kernel of ``precision`` ("float32"/"float64"), built in its own Warp module
+    (``max_unroll = 0``: its lane loops stay loops, for the loop vectorizer); returns
+    (kernel, lanes)."""
+    T = wp.float64 if precision == "float64" else wp.float32
+    L = LANES[precision]
+    V = wp.types.vector(length=L, dtype=T)
+    V64 = wp.types.vector(length=L, dtype=wp.float64)
+    VI = wp.types.vector(length=L, dtype=wp.int32)
+    module = f"slumpwarp_lanes_{precision}"
+    wp.set_module_options({"enable_backward": False, "max_unroll": 0}, module=module)
+
+    @wp.func(module=module)
+    def window_start(c: StepConstants, n_cells: VI, i0: int, causal: int, t_end: V64,
+                     a_h: V, a_q: V, b_h: V, b_q: V, c_h: V, c_q: V, d_h: V, d_q: V,
+                     cell0_h: V, cell0_q: V, cell1_h: V, cell1_q: V,
+                     x_b: V64, before_b: V, x_c: V64, before_c: V, x_d: V64, before_d: V):
+        """The sweep's window at cell i0 for every lane (member.window_at), from the state of
+        cells i0 - 2 ... i0 + 1 (a, b, c, d; cells 0 and 1 for the wall's ghosts) and the
+        disturbances of b, c and d (crossing time and depth before): cells c and d with
+        velocities, c's slopes, the differences d - c, and the flux through face i0 (mass,
+        momentum felt by c). A disturbance of a cell without a causality state (a ghost, or
+        the rule off) is recomputed: crossed long ago, with the window's depth."""
+        h_dry = T(c.h_dry)
+        beta = T(c.shape_factor)
+        theta = T(c.limiter_theta)
+        h_c = V()
+        q_c = V()
+        u_c = V()
+        s_h_c = V()
+        s_u_c = V()
+        h_d = V()
+        q_d = V()
+        u_d = V()
+        dh_cd = V()
+        du_cd = V()
+        f_mass_left = V()
+        f_mom_left = V()
+        x_c_out = V64()
+        before_c_out = V()
+        x_d_out = V64()
+        before_d_out = V()
+        for k in range(L):
+            n = n_cells[k]
+            h_a, q_a = lane_window_cell(i0 - 2, a_h[k], a_q[k], cell0_h[k], cell0_q[k],
+                                        cell1_h[k], cell1_q[k], h_dry)
+            h_b, q_b = lane_window_cell(i0 - 1, b_h[k], b_q[k], cell0_h[k], cell0_q[k],
+                                        cell1_h[k], cell1_q[k], h_dry)
+            h_ck = c_h[k]
+            q_ck = c_q[k]
+            h_dk = d_h[k]
+            q_dk = d_q[k]
+            u_a = velocity(h_a, q_a, h_dry)
+            u_b = velocity(h_b, q_b, h_dry)
+            u_ck = velocity(h_ck, q_ck, h_dry)
+            u_dk = velocity(h_dk, q_dk, h_dry)
+            dh_bc = h_ck - h_b
+            du_bc = u_ck - u_b
+            dh = h_dk - h_ck
+            du = u_dk - u_ck
+            s_h_b = limited_slope(h_b - h_a, dh_bc, theta)
+            s_u_b = limited_slope(u_b - u_a, du_bc, theta)
+            s_h = limited_slope(dh_bc, dh, theta)
+            s_u = limited_slope(du_bc, du, theta)
+            xb = x_b[k]
+            bb = before_b[k]
+            if i0 < 1 or causal == 0:
+                xb = MOVING_BEFORE_START
+                bb = h_b
+            xc = x_c[k]
+            bc = before_c[k]
+            xd = x_d[k]
+            bd = before_d[k]
+            if causal == 0:
+                xc = MOVING_BEFORE_START
+                bc = h_ck
+            if causal == 0 or i0 + 1 >= n:
+                xd = MOVING_BEFORE_START
+                bd = h_dk
+            f_mass, f_mom_b, f_mom_ck = face_flux(h_b, q_b, h_ck, q_ck, u_b, u_ck, s_h_b, s_u_b,
+                                                  s_h, s_u, h_dry, beta,
+                                                  crossed_by(xb, t_end[k]),
+                                                  crossed_by(xc, t_end[k]), bb, bc)
+            h_c[k] = h_ck
+            q_c[k] = q_ck
+            u_c[k] = u_ck
+            s_h_c[k] = s_h
+            s_u_c[k] = s_u
+            h_d[k] = h_dk
+            q_d[k] = q_dk
+            u_d[k] = u_dk
+            dh_cd[k] = dh
+            du_cd[k] = du
+            x_c_out[k] = xc
+            before_c_out[k] = bc
+            x_d_out[k] = xd
+            before_d_out[k] = bd
+            f_mass_left[k] = boundary_mass_flux(f_mass, i0, n, c, BOUNDARY_WALL)
+            f_mom_left[k] = f_mom_ck
+        return (h_c, q_c, u_c, s_h_c, s_u_c, h_d, q_d, u_d, dh_cd, du_cd, x_c_out, before_c_out,
+                x_d_out, before_d_out, f_mass_left, f_mom_left)
+
+    @wp.func(module=module)
+    def start_disturbances(h: wp.array2d(dtype=T), q: wp.array2d(dtype=T), members: Members,
+                           c: StepConstants, member: VI, i: int, causal: int):
+        """causality.disturbance (stage one) of cell i >= 0 of every lane from the step's
+        start state, and that state's (h, q) and record (moving_since, start_depth):
+        (crossing, before, h, q, moving_since, start_depth)."""
+        h_dry = T(c.h_dry)
+        beta = T(c.shape_factor)
+        h_i = V()
+        q_i = V()
+        since = V64()
+        depth = V64()
+        for k in range(L):
+            m = member[k]
+            if m >= 0:
+                h_i[k] = h[m, i]
+                q_i[k] = q[m, i]
+                since[k] = members.moving_since[m, i]
+                depth[k] = members.start_depth[m, i]
+        x = V64()
+        before = V()
+        for k in range(L):
+            xk, bk = cell_disturbance(causal, h_i[k], h_i[k], q_i[k], since[k], depth[k], c.dx,
+                                      h_dry, beta)
+            x[k] = xk
+            before[k] = bk
+        return x, before, h_i, q_i, since, depth
+
+    @wp.kernel(module=module)
+    def advance_member_lanes(h: wp.array2d(dtype=T), q: wp.array2d(dtype=T),
+                             h_stage: wp.array2d(dtype=T), q_stage: wp.array2d(dtype=T),
+                             lane_members: wp.array(dtype=wp.int32),
+                             lane_h: wp.array2d(dtype=V), lane_q: wp.array2d(dtype=V),
+                             lane_drive: wp.array2d(dtype=V), lane_x: wp.array2d(dtype=V64),
+                             lane_before: wp.array2d(dtype=V), lane_since: wp.array2d(dtype=V64),
+                             lane_depth: wp.array2d(dtype=V64), members: Members,
+                             c: StepConstants, n_steps: int):
+        g = wp.tid()
+        zero = T(0.0)
+        n_row = h.shape[1]
+        h_dry = T(c.h_dry)
+        beta = T(c.shape_factor)
+        theta = T(c.limiter_theta)
+        dx = T(c.dx)
+        dx64 = c.dx
+        runout_threshold = T(c.runout_threshold)
+        track = c.track_refailure
+        causal = int(0)
+        if c.causality != 0:
+            causal = int(1)
+        member = VI()
+        n_cells = VI()
+        gravity = V()
+        friction = V()
+        for k in range(L):
+            m = lane_members[g * L + k]
+            member[k] = m
+            if m >= 0:
+                n_cells[k] = members.n_cells[m]
+                gravity[k] = T(members.gravity_term[m])
+                friction[k] = T(members.friction_term[m])
+        step_count = int(0)
+        while step_count < n_steps:
+            step_count = step_count + 1
+            # ------------------------------------------------ per lane: the step's constants
+            live = VI()
+            n_active = VI()
+            dt = V()
+            t = V64()
+            t_end = V64()
+            i_end = int(0)
+            i0 = n_row
+            for k in range(L):
+                m = member[k]
+                if m >= 0:
+                    if members.status[m] == RUNNING:
+                        live[k] = 1
+                        na = active_cells(members, m, c)
+                        n_active[k] = na
+                        i_end = wp.max(i_end, na)
+                        i0 = wp.min(i0, resting_prefix(q, m, na, BOUNDARY_WALL, zero))
+                        dt[k] = T(members.dt[m])
+                        t[k] = members.t[m]
+                        t_end[k] = members.t[m] + members.dt[m]
+            if i_end == 0:
+                break
+            # the resting prefix shared by the live lanes (member.resting_prefix: any shorter
+            # prefix is one too), stepped lane by lane (member.serial_resting_prefix)
+            speed_max = V64()
+            q_abs_max = V64()
+            h_min = V64()
+            wet_last = VI()
+            depth_changed = VI()
+            h_rest_max = V()
+            moving_end = VI()
+            front_next = VI()
+            keep_h_a = V()
+            keep_q_a = V()
+            keep_h_b = V()
+            keep_q_b = V()
+            depth_tolerance = V64()
+            for k in range(L):
+                if live[k] != 0:
+                    m = member[k]
+                    sm = members.speed_next[m]
+                    qm = members.q_abs_max[m]
+                    hm = members.h_min[m]
+                    wl = members.wet_next[m]
+                    dc = members.depth_changed[m]
+                    hr = zero
+                    me = members.moving_end[m]
+                    fn = members.front_next[m]
+                    if i0 > 0:
+                        (sm, qm, hm, wl, dc, hr, me, fn, kha, kqa, khb,
+                         kqb) = serial_resting_prefix(h, q, h_stage, q_stage, members, c, m,
+                                                      n_cells[k], n_active[k], i0, dt[k], t[k],
+                                                      zero, 1, friction[k], 0, sm, qm, hm, wl,
+                                                      dc, hr, me, fn)
+                        keep_h_a[k] = kha
+                        keep_q_a[k] = kqa
+                        keep_h_b[k] = khb
+                        keep_q_b[k] = kqb
+                    speed_max[k] = sm
+                    q_abs_max[k] = qm
+                    h_min[k] = hm
+                    wet_last[k] = wl
+                    depth_changed[k] = dc
+                    h_rest_max[k] = hr
+                    moving_end[k] = me
+                    front_next[k] = fn
+                    depth_tolerance[k] = c.steady_depth_rate * members.dt[m]
+            remob_new = VI()
+            remob_min = VI()
+            remob_max = VI()
+            remob_moving = VI()
+            if track != 0:
+                for k in range(L):
+                    if live[k] != 0:
+                        m = member[k]  # after the prefix, whose cells count here too
+                        remob_new[k] = members.remob_new[m]
+                        remob_min[k] = members.remob_new_min[m]
+                        remob_max[k] = members.remob_new_max[m]
+                        remob_moving[k] = members.remob_moving[m]
+            wall_changed = VI()
+            outflow = V()
+            outflow_step = V64()
+            reached_end = VI()
+            # ------------------------------------------------ stage one: (h, q) -> stage
+            # the window at i0 from the start state (its disturbances too); cells i0 and
+            # i0 + 1's disturbances and records are kept for stage two
+            ia = wp.max(i0 - 2, 0)
+            ib = wp.max(i0 - 1, 0)
+            x_b, before_b, b_h, b_q, since_b, depth_b = start_disturbances(h, q, members, c,
+                                                                           member, ib, causal)
+            x_c, before_c, c_h, c_q, since_c, depth_c = start_disturbances(h, q, members, c,
+                                                                           member, i0, causal)
+            x_d, before_d, d_h, d_q, since_d, depth_d = start_disturbances(h, q, members, c,
+                                                                           member, i0 + 1, causal)
+            a_h = V()
+            a_q = V()
+            cell0_h = V()
+            cell0_q = V()
+            cell1_h = V()
+            cell1_q = V()
+            for k in range(L):
+                m = member[k]
+                if m >= 0:
+                    a_h[k] = h[m, ia]
+                    a_q[k] = q[m, ia]
+                    cell0_h[k] = h[m, 0]
+                    cell0_q[k] = q[m, 0]
+                    cell1_h[k] = h[m, 1]
+                    cell1_q[k] = q[m, 1]
+            # cell i0 - 1's crossing time, for stage two's motion-start records (a ghost's: long ago)
+            crossing_prev = x_b
+            if i0 == 0:
+                for k in range(L):
+                    crossing_prev[k] = MOVING_BEFORE_START
+            lane_x[g, i0] = x_c
+            lane_before[g, i0] = before_c
+            lane_since[g, i0] = since_c
+            lane_depth[g, i0] = depth_c
+            lane_x[g, i0 + 1] = x_d
+            lane_before[g, i0 + 1] = before_d
+            lane_since[g, i0 + 1] = since_d
+            lane_depth[g, i0 + 1] = depth_d
+            (h_c, q_c, u_c, s_h_c, s_u_c, h_d, q_d, u_d, dh_cd, du_cd, x_c, before_c, x_d,
+             before_d, f_mass_left, f_mom_left) = window_start(
+                c, n_cells, i0, causal, t_end, a_h, a_q, b_h, b_q, c_h, c_q, d_h, d_q, cell0_h,
+                cell0_q, cell1_h, cell1_q, x_b, before_b, x_c, before_c, x_d, before_d)
+            h_e_in = V()
+            q_e_in = V()
+            since_e = V64()
+            depth_e = V64()
+            h_out = V()
+            q_out = V()
+            drive_out = V()
+            x_out = V64()
+            before_out = V()
+            i = i0
+            while i < i_end:
+                j = wp.min(i + 2, n_row - 1)
+                for k in range(L):
+                    m = member[k]
+                    if m >= 0:
+                        h_e_in[k] = h[m, j]
+                        q_e_in[k] = q[m, j]
+                        since_e[k] = members.moving_since[m, j]
+                        depth_e[k] = members.start_depth[m, j]
+                stage_h_old = lane_h[g, i]
+                stage_q_old = lane_q[g, i]
+                drive_old = lane_drive[g, i]
+                for k in range(L):
+                    n = n_cells[k]
+                    h_i = h_c[k]
+                    q_i = q_c[k]
+                    h_dk = h_d[k]
+                    q_dk = q_d[k]
+                    u_dk = u_d[k]
+                    h_e, q_e = open_end_cell(i + 2, n, h_e_in[k], q_e_in[k], h_dk, q_dk)
+                    u_e = velocity(h_e, q_e, h_dry)
+                    dh_de = h_e - h_dk
+                    du_de = u_e - u_dk
+                    s_h_d = limited_slope(dh_cd[k], dh_de, theta)
+                    s_u_d = limited_slope(du_cd[k], du_de, theta)
+                    valid_e = int(0)
+                    if i + 2 < n:
+                        valid_e = causal
+                    x_e, before_e = cell_disturbance(valid_e, h_e, h_e, q_e, since_e[k],
+                                                     depth_e[k], dx64, h_dry, beta)
+                    f_mass, f_mom_c, f_mom_d = face_flux(h_i, q_i, h_dk, q_dk, u_c[k], u_dk,
+                                                         s_h_c[k], s_u_c[k], s_h_d, s_u_d, h_dry,
+                                                         beta, crossed_by(x_c[k], t_end[k]),
+                                                         crossed_by(x_d[k], t_end[k]),
+                                                         before_c[k], before_d[k])
+                    f_mass_right = boundary_mass_flux(f_mass, i + 1, n, c, BOUNDARY_WALL)
+                    h1, q1, drive = stage_one_update(h_i, q_i, f_mass_left[k], f_mom_left[k],
+                                                     f_mass_right, f_mom_c, dt[k], dx, i, 0,
+                                                     gravity[k], friction[k], h_dry, zero)
+                    # the stage state of a lane outside its active cells stays as it was: the
+                    # member shape leaves it, and reads it beyond the active cells
+                    h_out[k] = stage_h_old[k]
+                    q_out[k] = stage_q_old[k]
+                    drive_out[k] = drive_old[k]
+                    if live[k] != 0 and i < n_active[k]:
+                        h_out[k] = h1
+                        q_out[k] = q1
+                        drive_out[k] = drive
+                    if i == n - 1:
+                        outflow[k] = f_mass_right
+                    x_out[k] = x_e
+                    before_out[k] = before_e
+                    f_mass_left[k] = f_mass_right
+                    f_mom_left[k] = f_mom_d  # the next cell's view of the face
+                    h_c[k] = h_dk
+                    q_c[k] = q_dk
+                    u_c[k] = u_dk
+                    s_h_c[k] = s_h_d
+                    s_u_c[k] = s_u_d
+                    x_c[k] = x_d[k]
+                    before_c[k] = before_d[k]
+                    h_d[k] = h_e
+                    q_d[k] = q_e
+                    u_d[k] = u_e
+                    dh_cd[k] = dh_de
+                    du_cd[k] = du_de
+                    x_d[k] = x_e
+                    before_d[k] = before_e
+                lane_h[g, i] = h_out
+                lane_q[g, i] = q_out
+                lane_drive[g, i] = drive_out
+                if i + 2 < n_row:  # cell i + 2's disturbance and record, for stage two
+                    lane_x[g, i + 2] = x_out
+                    lane_before[g, i + 2] = before_out
+                    lane_since[g, i + 2] = since_e
+                    lane_depth[g, i + 2] = depth_e
+                i = i + 1
+            # ------------------------------------------------ stage two: stage -> (h, q)
+            # the window at i0 over the stage state: the prefix's cells (< i0) from its rows,
+            # the sweep's from the lane rows
+            for k in range(L):
+                m = member[k]
+                if m >= 0:
+                    a_h[k] = h_stage[m, ia]
+                    a_q[k] = q_stage[m, ia]
+                    b_h[k] = h_stage[m, ib]
+                    b_q[k] = q_stage[m, ib]
+                    cell0_h[k] = h_stage[m, 0]
+                    cell0_q[k] = q_stage[m, 0]
+            c_h = lane_h[g, i0]
+            c_q = lane_q[g, i0]
+            d_h = lane_h[g, i0 + 1]
+            d_q = lane_q[g, i0 + 1]
+            if i0 <= 1:  # cell 1 is the sweep's
+                cell1_h = lane_h[g, 1]
+                cell1_q = lane_q[g, 1]
+            if i0 == 0:
+                cell0_h = c_h
+                cell0_q = c_q
+            (h_c, q_c, u_c, s_h_c, s_u_c, h_d, q_d, u_d, dh_cd, du_cd, x_c, before_c, x_d,
+             before_d, f_mass_left, f_mom_left) = window_start(
+                c, n_cells, i0, causal, t_end, a_h, a_q, b_h, b_q, c_h, c_q, d_h, d_q, cell0_h,
+                cell0_q, cell1_h, cell1_q, x_b, before_b, lane_x[g, i0], lane_before[g, i0],
+                lane_x[g, i0 + 1], lane_before[g, i0 + 1])
+            start_h = V()
+            start_q = V()
+            state_in = VI()
+            rest_in = V64()
+            since_out = V64()
+            depth_out = V64()
+            state_out = VI()
+            rest_out = V64()
+            record_changed = VI()
+            i = i0
+            while i < i_end:
+                j = wp.min(i + 2, n_row - 1)
+                for k in range(L):
+                    m = member[k]
+                    if m >= 0:
+                        start_h[k] = h[m, i]
+                        start_q[k] = q[m, i]
+                        if track != 0:
+                            state_in[k] = members.cell_state[m, i]
+                            rest_in[k] = members.rest_start[m, i]
+                h_e_in = lane_h[g, j]
+                q_e_in = lane_q[g, j]
+                x_e_in = lane_x[g, j]
+                before_e_in = lane_before[g, j]
+                drive_in = lane_drive[g, i]
+                since_in = lane_since[g, i]
+                depth_in = lane_depth[g, i]
+                for k in range(L):
+                    n = n_cells[k]
+                    active = live[k] != 0 and i < n_active[k]
+                    h_i = h_c[k]  # stage one's state of cell i
+                    q_i = q_c[k]
+                    h_dk = h_d[k]
+                    q_dk = q_d[k]
+                    u_dk = u_d[k]
+                    h_e, q_e = open_end_cell(i + 2, n, h_e_in[k], q_e_in[k], h_dk, q_dk)
+                    u_e = velocity(h_e, q_e, h_dry)
+                    dh_de = h_e - h_dk
+                    du_de = u_e - u_dk
+                    s_h_d = limited_slope(dh_cd[k], dh_de, theta)
+                    s_u_d = limited_slope(du_cd[k], du_de, theta)
+                    # cell i + 2's disturbance from the step's start (stage one's); a cell
+                    # without a causality state has the window's depth
+                    x_e = x_e_in[k]
+                    before_e = before_e_in[k]
+                    if causal == 0 or i + 2 >= n:
+                        x_e = MOVING_BEFORE_START
+                        before_e = h_e
+                    h_old = start_h[k]
+                    q_old = start_q[k]
+                    f_mass, f_mom_c, f_mom_d = face_flux(h_i, q_i, h_dk, q_dk, u_c[k], u_dk,
+                                                         s_h_c[k], s_u_c[k], s_h_d, s_u_d, h_dry,
+                                                         beta, crossed_by(x_c[k], t_end[k]),
+                                                         crossed_by(x_d[k], t_end[k]),
+                                                         before_c[k], before_d[k])
+                    f_mass_right = boundary_mass_flux(f_mass, i + 1, n, c, BOUNDARY_WALL)
+                    h_new, q_driven, threshold = stage_two_impulses(
+                        h_old, q_old, h_i, drive_in[k], f_mass_left[k], f_mom_left[k],
+                        f_mass_right, f_mom_c, dt[k], dx, i, 0, gravity[k], friction[k], zero)
+                    if i == n - 1:
+                        end_flux = T(0.5) * dt[k] * (outflow[k] + f_mass_right) * outlet_area(
+                            n, dx, 0)
+                        outflow_step[k] = wp.float64(end_flux)
+                        if active:
+                            reached_end[k] = 1
+                    q_new = stage_two_friction(h_new, q_driven, threshold, h_dry, h_old, q_old)
+                    # member.finish_cell: the records, the motion start, the new state
+                    if active:
+                        if i == 0:
+                            wall_changed[k] = wall_cell_changed(h_old, h_new, q_new)
+                        (sm, qm, hm, wl, dc, hr) = reduce_cell(
+                            speed_max[k], q_abs_max[k], h_min[k], wet_last[k], depth_changed[k],
+                            h_rest_max[k], i, h_old, h_new, q_new, h_dry, beta,
+                            depth_tolerance[k])
+                        speed_max[k] = sm
+                        q_abs_max[k] = qm
+                        h_min[k] = hm
+                        wet_last[k] = wl
+                        depth_changed[k] = dc
+                        h_rest_max[k] = hr
+                        if track != 0:
+                            (st, rs, rn, rmin, rmax, rmov, me,
+                             fn) = lane_refailure_cell(c, i, h_new, q_new, h_dry, runout_threshold,
+                                                       t_end[k], state_in[k], rest_in[k],
+                                                       remob_new[k], remob_min[k], remob_max[k],
+                                                       remob_moving[k], moving_end[k],
+                                                       front_next[k])
+                            state_out[k] = st
+                            rest_out[k] = rs
+                            remob_new[k] = rn
+                            remob_min[k] = rmin
+                            remob_max[k] = rmax
+                            remob_moving[k] = rmov
+                            moving_end[k] = me
+                            front_next[k] = fn
+                    # the neighbours' crossing times at the step's start: cell i - 1's (carried)
+                    # and cell i + 1's (the window's d), as record_motion_start_in_sweep takes them
+                    since, depth = lane_motion_start(q_old, q_new, h_old, since_in[k], depth_in[k],
+                                                     t[k], t_end[k], crossing_prev[k], x_d[k])
+                    since_out[k] = since
+                    depth_out[k] = depth
+                    record_changed[k] = 0
+                    if (q_new == zero) != (q_old == zero):  # the cell starts or stops moving
+                        record_changed[k] = 1
+                    crossing_prev[k] = x_c[k]
+                    h_out[k] = h_new
+                    q_out[k] = q_new
+                    f_mass_left[k] = f_mass_right
+                    f_mom_left[k] = f_mom_d
+                    h_c[k] = h_dk
+                    q_c[k] = q_dk
+                    u_c[k] = u_dk
+                    s_h_c[k] = s_h_d
+                    s_u_c[k] = s_u_d
+                    x_c[k] = x_d[k]
+                    before_c[k] = before_d[k]
+                    h_d[k] = h_e
+                    q_d[k] = q_e
+                    u_d[k] = u_e
+                    dh_cd[k] = dh_de
+                    du_cd[k] = du_de
+                    x_d[k] = x_e
+                    before_d[k] = before_e
+                for k in range(L):
+                    if live[k] != 0 and i < n_active[k]:
+                        m = member[k]
+                        h[m, i] = h_out[k]
+                        q[m, i] = q_out[k]
+                        # the records change only where a cell starts or stops moving, or
+                        # changes its refailure state
+                        if record_changed[k] != 0:
+                            members.moving_since[m, i] = since_out[k]
+                            members.start_depth[m, i] = depth_out[k]
+                        if track != 0:
+                            if state_out[k] != state_in[k]:
+                                members.cell_state[m, i] = state_out[k]
+                                members.rest_start[m, i] = rest_out[k]
+                i = i + 1
+            # ------------------------------------------------ per lane: the step's records
+            for k in range(L):
+                if live[k] != 0:
+                    m = member[k]
+                    if i0 >= 2:
+                        h[m, i0 - 2] = keep_h_a[k]
+                        q[m, i0 - 2] = keep_q_a[k]
+                    if i0 >= 1:
+                        h[m, i0 - 1] = keep_h_b[k]
+                        q[m, i0 - 1] = keep_q_b[k]
+                    if i0 == 0:  # else the prefix recorded the wall cell
+                        members.wall_changed[m] = wall_changed[k]
+                    if reached_end[k] != 0:
+                        members.outflow_step[m] = outflow_step[k]
+                    speed = fold_resting_speed(speed_max[k], h_rest_max[k], h_dry, beta)
+                    store_member_reductions(members, m, speed, q_abs_max[k], h_min[k], wet_last[k],
+                                            depth_changed[k])
+                    if track != 0:
+                        store_refailure_reductions(members, m, moving_end[k], front_next[k])
+                        members.remob_new[m] = remob_new[k]
+                        members.remob_new_min[m] = remob_min[k]
+                        members.remob_new_max[m] = remob_max[k]
+                        members.remob_moving[m] = remob_moving[k]
+                    finish_member_step(members, m, c)
+
+    return advance_member_lanes, L, V, V64
+
+
+__all__ = ["LANES", "cell_disturbance", "lane_groups", "lane_kernel",
+           "lane_motion_start", "lane_refailure_cell", "lanes_supported", "open_end_cell"]

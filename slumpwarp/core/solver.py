@@ -34,6 +34,7 @@ from .results import (Snapshots, SolveResult, assemble_result,  # noqa: F401
                       refailure_results, threshold_runout, wall_depth)
 from .refined_start import StartState, apply_start, eligible_members, run_refined_start
 from .rheology import BedFriction, ClosureParameters, Rheology
+from .kernels import lanes
 from .state import (InitialState, SnapshotBuffers, _device_array, _f64, _i32,  # noqa: F401
                     add_bed_fields, add_refailure_fields, add_snapshot_fields, assemble_members,
                     bed_fields, build_initial_state, build_member_struct, build_step_constants,
@@ -153,16 +154,15 @@ class SlumpSolver:
 
     def _choose_lanes(self, collapsing) -> None:
         """The lane kernel and its member groups where it covers this solve
-        (kernels.lanes.lanes_supported), else the member shape (the same bits). Members are
-        grouped in order of eps^3 = F - G and chute length, so that a group's members take
-        about as many steps over about as many cells (a lane whose member has stopped idles)."""
-        from .kernels import lanes
+        (kernels.lanes.lanes_supported), else the member shape (the same bits); members are
+        grouped by their expected work (lanes.lane_order)."""
         if not lanes.lanes_supported(self.numerics, self.rheology, self.constants, self.viscous,
                                      collapsing, self.n_cells):
             self.kernel_shape = "member"
             return
         kernel, width, vec, vec64 = lanes.lane_kernel(self.numerics.precision)
-        order = np.lexsort((self.n_cells, self.members.friction_term - self.members.gravity_term))
+        order = lanes.lane_order(self.members.gravity_term, self.members.friction_term,
+                                 self.members.domain_length)
         lane_members = _i32(lanes.lane_groups(order, width), self.device)
         shape = (lane_members.shape[0] // width, self.h.shape[1])
         d = self.device

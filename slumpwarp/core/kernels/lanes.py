@@ -39,6 +39,7 @@ from typing import Any
 import numpy as np
 import warp as wp
 
+from ...theory.constants import T_S
 from ..physics import limited_slope, motion_crossing_time, velocity
 from .bookkeeping import (active_cells, finish_member_step, fold_resting_speed, reduce_cell,
                           store_member_reductions, wall_cell_changed)
@@ -143,6 +144,24 @@ def lanes_supported(numerics, rheology, constants, viscous: bool, collapsing: np
             and constants.has_field == 0 and constants.n_slip_max == 0 and not viscous
             and not np.any(collapsing) and b.left == "wall" and b.right == "open"
             and constants.n_snapshots == 0 and int(np.min(n_cells)) >= 4)
+
+
+def lane_order(gravity_term, friction_term, domain_length) -> np.ndarray:
+    """The order in which members fill the lanes: by their expected work, stop time times
+    the cells they span (the model of ensemble.cost: max(2/eps^3, T_s/eps^2) and the runout
+    1 + 2/eps^3 within the chute; sliding off the chute where eps^3 <= 0), so that a group's
+    members step over about as many cells for about as many steps: lanes step together, a
+    group sweeps its widest range and idles its stopped lanes. Measured on Fig. 4's members
+    (docs/performance.md): 0.80 of the lane work useful, against 0.67 ordered by eps^3."""
+    eps3 = np.asarray(friction_term, float) - np.asarray(gravity_term, float)
+    length = np.asarray(domain_length, float)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        arrest = np.maximum(2.0 / eps3, T_S / np.cbrt(eps3) ** 2)
+        slide_off = np.sqrt(2.0 * length / np.abs(eps3))
+        runout = np.minimum(1.0 + 2.0 / eps3, length)
+    work = np.where(eps3 > 0, arrest * runout, slide_off * length)
+    work = np.where(np.isfinite(work), work, np.inf)
+    return np.argsort(work, kind="stable")
 
 
 def lane_groups(order: np.ndarray, lanes: int) -> np.ndarray:
@@ -744,5 +763,5 @@ def lane_kernel(precision: str):
     return advance_member_lanes, L, V, V64
 
 
-__all__ = ["LANES", "cell_disturbance", "lane_groups", "lane_kernel",
+__all__ = ["LANES", "cell_disturbance", "lane_groups", "lane_order", "lane_kernel",
            "lane_motion_start", "lane_refailure_cell", "lanes_supported", "open_end_cell"]

@@ -4,7 +4,8 @@
 
 For eps in {0.2, 0.3, 0.5, 0.7, 0.8, 1.0}: h_inf/eps^2, t_wall_arrest*eps^2, the threshold
 runout, the 99%-mass runout at several resolutions (float64, CPU), the observed
-order of convergence from the three finest, a Richardson estimate, and the
+order of convergence from the three finest, a Richardson estimate (for runout_mass99 with an
+error: its distance from the previous triple's estimate), and the
 coarsest resolution from which h_inf is within 0.5% of the finest.
 """
 
@@ -77,7 +78,13 @@ def main():
         lines.append("")
         for name, values in series.items():
             p, limit = observed(values)
-            lines.append(f"- {name}: observed order {p:.2f}, Richardson limit {limit:.5g}, "
+            error = ""
+            if name == "runout_mass99" and len(values) >= 4:
+                # error of the limit: how far the previous triple's limit lies from it
+                p_prev, limit_prev = observed(values[:-1])
+                if np.isfinite(p) and np.isfinite(p_prev):
+                    error = f" ± {abs(limit - limit_prev):.1g} (the previous triple's limit {limit_prev:.5g})"
+            lines.append(f"- {name}: observed order {p:.2f}, Richardson limit {limit:.5g}{error}, "
                          f"finest − limit = {values[-1] - limit:.2g}")
         h = np.array(series["h_inf / eps^2"])
         within = [n for (n, _, _), v in zip(runs, h) if abs(v - h[-1]) <= 0.005 * abs(h[-1])]
@@ -89,7 +96,7 @@ def main():
         "## Reading these numbers", "",
         "- h_inf converges monotonically at first order (observed order 1.00-1.09 from 100/200/400 at every eps) and is within 0.06% between 50 and 200 cells per lock at eps = 0.2-0.8. Compare h_inf/eps^2 with the rescaled problem's coefficient 1.1545 (docs/theory.md): the full model approaches it from above as eps decreases (1.1593 at eps = 0.2 by Richardson extrapolation).",
         "- t_wall_arrest is the end of the last step that changed the back-wall cell. With the wall's extrapolated depth ghost, no mass out of resting cells and the causality rule (issue 24; docs/numerics.md) it moves by 0.06%, 0.10%, 0.01%, 0.01%, 0.40% between 50 and 200 cells per lock at eps = 0.2, 0.3, 0.5, 0.7, 0.8 (before the causality rule 0.06%, 0.07%, 0.04%, 0.06%, 0.39%; before the resting-face flux 0.06%, 0.10%, 0.15%, 0.41%, 0.75%; with the mirrored ghost 2.5% between 50 and 100 at eps = 0.5), and t_wall_arrest*eps^2 exceeds the rescaled problem's T_s = 1.265 and rises with eps. Its last digits stay ill-conditioned (the wall depth approaches its final value with dh/dt -> 0): at eps = 0.5-0.8 the differences between 100, 200 and 400 cells per lock are 1e-4-1e-3 and not monotone, so no clean order can be fitted there (observed -0.77, 1.06, 2.44 at eps = 0.5, 0.7, 0.8; at eps = 0.2 and 0.3: 1.18 and 1.35).",
-        "- runout_mass99 (the position holding 99% of the mass) converges at about first order (observed order 0.87-1.02; 0.87 at eps = 0.3, 0.92 there before the causality rule); its Richardson limit and the finest grid's distance from it are given per eps above.",
+        "- runout_mass99 (the position holding 99% of the mass) converges at about first order (observed order 0.87-1.02; 0.87 at eps = 0.3, 0.92 there before the causality rule); its Richardson limit and the finest grid's distance from it are given per eps above; the ± after the limit is its distance from the previous triple's limit (50/100/200), which understates the error at eps = 0.3 (below). The low order at eps = 0.3 is pre-asymptotic, not a sub-linear error (scripts/mass99_convergence.py, docs/mass99_note.md: 25-800 cells per lock at eps = 0.3-1.0, 1600 at eps >= 0.5 and at 0.3): the deposit there has a small step (h falls by ~10% over ~0.05 lock lengths) with about 1% of the mass ahead of it, and the step, moving back under refinement, crosses the 99% point between 400 and 800 cells per lock. So the order is 0.73 from 200/400/800 and 1.07 from 400/800/1600 (Richardson 64.735 ± 0.008, against 64.742 from 200/400/800), while the mass quantiles x_0.5-x_0.95 converge at order 1.00-1.02 on every triple. At eps = 0.5-1.0 the order from 200/400/800 is 1.00-1.07 (Richardson 13.407, 5.052, 3.563, 2.162 ± 4e-4 or less).",
         '- The threshold runout converges (order ~1) to the position where the *exact* deposit is 1e-3 h0 deep, which sits well short of 1 + 2/eps^3: the deposit tip is very thin (h ~ (x_inf - x)^2). With thresholds -> 0 it converges to 1 + 2/eps^3 at order ~1/2 (tests/test_solver.py::test_threshold_runout_converges_to_exact_runout: within 1% of 3 for eps = 1, extrapolated with the order 1/2 of the tip from 400 and 800 cells per lock (observed order 0.45 from 200-800)).',
         "- eps = 1: the back-wall material never moves (h_inf = h0, t_wall_arrest undefined), as docs/numerics.md and the paper's notes predict for large eps.",
         "- What moved with issue 24's causality rule (a resting cell feels a moving neighbour's face as before it moved until that motion has crossed the neighbour; 2026-12-20): at 400 cells per lock h_inf/eps^2, t_wall_arrest*eps^2 and runout_mass99 by at most 0.02%; at 25-100 cells per lock h_inf by up to -0.04% and t_wall_arrest by up to -0.3% (eps = 0.8 at 25). What moved with issue 24's resting-face flux before it (no mass out of a resting cell; the previous version of this page had the wall ghost and the limiter already): at 400 cells per lock h_inf/eps^2 by at most -0.01%, t_wall_arrest*eps^2 by -0.02% (eps = 0.2) to -0.09% (0.8: 1.6332 -> 1.6318), runout_mass99 by at most +0.04%; at 25-100 cells per lock more (docs/numerics.md), so the coarse grids are now closer to the fine ones. Before that, the wall ghost and the theta = 1.3 limiter had moved t_wall_arrest*eps^2 at 400 by +1.4% (0.3), +2.4% (0.5), +1.6% (0.7) and h_inf by at most +0.04%.",

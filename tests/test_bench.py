@@ -94,10 +94,11 @@ def test_baselines_equal_every_kernel_shape_at_resting_moving_faces_on_a_slope(p
                            dtype(numerics.dry_depth), steps)
     assert np.any(q == 0.0) and np.any(q > 0.0) and np.any(q < 0.0)
     members = MemberParameters(gravity, friction, h0.shape[1] / 32, 1e9)
-    for shape in ("member", "cell", "cell_split"):
+    for shape in ("member", "lanes", "cell", "cell_split"):
         solver = SlumpSolver(members, Numerics(cells_per_lock=32, precision=precision,
                                                kernel_shape=shape), "cpu",
                              initial_depth=h0[0], initial_discharge=q0[0])
+        assert solver.kernel_shape == shape
         solver.advance(steps)
         np.testing.assert_array_equal(solver.h.numpy(), h)
         np.testing.assert_array_equal(solver.q.numpy(), q)

@@ -39,9 +39,9 @@ CELLS_PER_LOCK = 64
 # Words of global memory each member-cell update moves at least (reads + writes of
 # the state, stage and flux arrays; neighbours assumed cached), per kernel shape.
 # "cell"/"member": stage one reads h, q and writes h1, q1, drive (5); stage two reads
-# h1, q1, h, q, drive and writes h, q (7). "cell_split" adds the two flux arrays,
-# written and read back in each stage (23 in all).
-WORDS_PER_UPDATE = {"cell": 12, "member": 12, "cell_split": 23}
+# h1, q1, h, q, drive and writes h, q (7); "lanes" the same (its stage state in lane rows).
+# "cell_split" adds the two flux arrays, written and read back in each stage (23 in all).
+WORDS_PER_UPDATE = {"cell": 12, "member": 12, "lanes": 12, "cell_split": 23}
 
 
 @dataclass
@@ -129,7 +129,7 @@ def steps_workload(device: str, precisions=("float32", "float64"), shapes=None) 
     n_members, n_cells, steps = sizes
     updates = n_members * n_cells * steps
     bandwidth = copy_bandwidth(device, 1 << 30 if kind == "cuda" else 1 << 27)
-    shapes = shapes or (("cell", "cell_split", "member") if kind == "cuda" else ("member", "cell"))
+    shapes = shapes or (("cell", "cell_split", "member") if kind == "cuda" else ("member", "lanes", "cell"))
     out = []
     for precision in precisions:
         itemsize = 4 if precision == "float32" else 8
@@ -164,6 +164,11 @@ def steps_workload(device: str, precisions=("float32", "float64"), shapes=None) 
             serial.speedup_vs_numpy_per_core = serial.extra["speedup_vs_numpy_per_core"]
             if numba_baseline.available():
                 serial.extra.update(numba_comparison(precision, sizes, serial))
+                numba_rate = serial.extra["numba_member_cell_updates_per_s"]
+                for m in out[-len(variants):]:  # the lane kernel against the same numba loop
+                    if m.name == "lanes":
+                        m.extra.update({"numba_member_cell_updates_per_s": numba_rate,
+                                        "speedup_vs_numba_per_core": m.member_cell_updates_per_s / numba_rate})
     return out
 
 

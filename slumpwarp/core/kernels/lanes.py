@@ -39,7 +39,6 @@ from typing import Any
 import numpy as np
 import warp as wp
 
-from ...theory.constants import T_S
 from ..physics import limited_slope, motion_crossing_time, velocity
 from .bookkeeping import (active_cells, finish_member_step, fold_resting_speed, reduce_cell,
                           store_member_reductions, wall_cell_changed)
@@ -148,15 +147,16 @@ def lanes_supported(numerics, rheology, constants, viscous: bool, collapsing: np
 
 def lane_order(gravity_term, friction_term, domain_length) -> np.ndarray:
     """The order in which members fill the lanes: by their expected work, stop time times
-    the cells they span (the model of ensemble.cost: max(2/eps^3, T_s/eps^2) and the runout
-    1 + 2/eps^3 within the chute; sliding off the chute where eps^3 <= 0), so that a group's
+    the cells they span (the model of ensemble.cost: max(2/eps^3, 1.3/eps^2), the front's and
+    the back wall's arrest, and the runout 1 + 2/eps^3 within the chute; sliding off the chute
+    where eps^3 <= 0; a weight, not a prediction, as in parameters.default_t_max), so that a group's
     members step over about as many cells for about as many steps: lanes step together, a
     group sweeps its widest range and idles its stopped lanes. Measured on Fig. 4's members
     (docs/performance.md): 0.80 of the lane work useful, against 0.67 ordered by eps^3."""
     eps3 = np.asarray(friction_term, float) - np.asarray(gravity_term, float)
     length = np.asarray(domain_length, float)
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        arrest = np.maximum(2.0 / eps3, T_S / np.cbrt(eps3) ** 2)
+        arrest = np.maximum(2.0 / eps3, 1.3 / np.cbrt(eps3) ** 2)
         slide_off = np.sqrt(2.0 * length / np.abs(eps3))
         runout = np.minimum(1.0 + 2.0 / eps3, length)
     work = np.where(eps3 > 0, arrest * runout, slide_off * length)

@@ -166,8 +166,11 @@ class SlumpSolver:
         lane_members = _i32(lanes.lane_groups(order, width), self.device)
         shape = (lane_members.shape[0] // width, self.h.shape[1])
         d = self.device
-        # the lanes' stage state, and each cell's disturbance and record at the step's start
-        scratch = [wp.zeros(shape, dtype=dtype, device=d) for dtype in (vec, vec, vec, vec64, vec, vec64, vec64)]
+        vec_int = wp.types.vector(length=width, dtype=wp.int32)
+        # the lanes' rows: stage state (h, q, drive), each cell's disturbance at the step's start
+        # (crossing, depth before), and for a launch the state, causality record and refailure state
+        scratch = [wp.zeros(shape, dtype=dtype, device=d)
+                   for dtype in (vec, vec, vec, vec64, vec, vec, vec, vec64, vec64, vec_int, vec64)]
         self._lanes = (kernel, lane_members, scratch)
 
     def _refined_start(self, started: np.ndarray, snapshot_times):
@@ -303,8 +306,8 @@ class SlumpSolver:
         if self.kernel_shape == "lanes":
             kernel, lane_members, scratch = self._lanes
             wp.launch(kernel, dim=scratch[0].shape[0],
-                      inputs=[self.h, self.q, self.h_stage, self.q_stage, lane_members, *scratch,
-                              self.member_state, self.constants, int(n_steps)],
+                      inputs=[self.h, self.q, lane_members, *scratch, self.member_state,
+                              self.constants, int(n_steps)],
                       device=self.device)
             return
         if self.kernel_shape == "member":

@@ -39,16 +39,16 @@ from typing import Any
 import numpy as np
 import warp as wp
 
-from ..physics import limited_slope, motion_crossing_time, velocity
+from ..physics import limited_slope, motion_crossing_time, rest_flux, velocity
 from .bookkeeping import (active_cells, finish_member_step, fold_resting_speed, reduce_cell,
                           store_member_reductions, wall_cell_changed)
 from .boundaries import boundary_mass_flux
 from .causality import crossed_by, motion_start
 from .codes import (BOUNDARY_WALL, CELL_DEPOSITED, CELL_FLOWING, CELL_REMOBILISED,
                     CELL_UNTOUCHED, MOVING_BEFORE_START, NOT_MOVING, RUNNING)
-from .member import resting_prefix, serial_resting_prefix
 from .refailure import store_refailure_reductions
-from .scheme import face_flux, outlet_area, stage_one_update, stage_two_friction, stage_two_impulses
+from .scheme import (face_flux, outlet_area, stage_one_update, stage_two_friction, stage_two_impulses,
+                     stage_two_update)
 from .structs import Members, StepConstants
 
 #: members per thread: one 512-bit register of the precision (AVX-512; on a narrower ISA the
@@ -294,24 +294,17 @@ def lane_kernel(precision: str):
                 x_d_out, before_d_out, f_mass_left, f_mom_left)
 
     @wp.func(module=module)
-    def start_disturbances(h: wp.array2d(dtype=T), q: wp.array2d(dtype=T), members: Members,
-                           c: StepConstants, member: VI, i: int, causal: int):
+    def start_disturbances(lane_state_h: wp.array2d(dtype=V), lane_state_q: wp.array2d(dtype=V),
+                           lane_since: wp.array2d(dtype=V64), lane_depth: wp.array2d(dtype=V64),
+                           c: StepConstants, g: int, i: int, causal: int):
         """causality.disturbance (stage one) of cell i >= 0 of every lane from the step's
-        start state, and that state's (h, q) and record (moving_since, start_depth):
-        (crossing, before, h, q, moving_since, start_depth)."""
+        start state: (crossing, before)."""
         h_dry = T(c.h_dry)
         beta = T(c.shape_factor)
-        h_i = V()
-        q_i = V()
-        since = V64()
-        depth = V64()
-        for k in range(L):
-            m = member[k]
-            if m >= 0:
-                h_i[k] = h[m, i]
-                q_i[k] = q[m, i]
-                since[k] = members.moving_since[m, i]
-                depth[k] = members.start_depth[m, i]
+        h_i = lane_state_h[g, i]
+        q_i = lane_state_q[g, i]
+        since = lane_since[g, i]
+        depth = lane_depth[g, i]
         x = V64()
         before = V()
         for k in range(L):
@@ -319,16 +312,28 @@ def lane_kernel(precision: str):
                                       h_dry, beta)
             x[k] = xk
             before[k] = bk
-        return x, before, h_i, q_i, since, depth
+        return x, before
+
+    @wp.func(module=module)
+    def lane_resting_prefix(lane_state_q: wp.array2d(dtype=V), k: int, g: int, n_active: int):
+        """member.resting_prefix of lane k from the lane rows (a wall at x = 0 and no collapse
+        source: lanes_supported)."""
+        j = int(0)
+        while j < n_active:
+            if lane_state_q[g, j][k] != T(0.0):
+                break
+            j = j + 1
+        return wp.max(wp.min(j - 2, n_active - 2), 0)
 
     @wp.kernel(module=module)
     def advance_member_lanes(h: wp.array2d(dtype=T), q: wp.array2d(dtype=T),
-                             h_stage: wp.array2d(dtype=T), q_stage: wp.array2d(dtype=T),
                              lane_members: wp.array(dtype=wp.int32),
                              lane_h: wp.array2d(dtype=V), lane_q: wp.array2d(dtype=V),
                              lane_drive: wp.array2d(dtype=V), lane_x: wp.array2d(dtype=V64),
-                             lane_before: wp.array2d(dtype=V), lane_since: wp.array2d(dtype=V64),
-                             lane_depth: wp.array2d(dtype=V64), members: Members,
+                             lane_before: wp.array2d(dtype=V), lane_state_h: wp.array2d(dtype=V),
+                             lane_state_q: wp.array2d(dtype=V), lane_since: wp.array2d(dtype=V64),
+                             lane_depth: wp.array2d(dtype=V64), lane_cell_state: wp.array2d(dtype=VI),
+                             lane_rest_start: wp.array2d(dtype=V64), members: Members,
                              c: StepConstants, n_steps: int):
         g = wp.tid()
         zero = T(0.0)
@@ -347,6 +352,7 @@ def lane_kernel(precision: str):
         n_cells = VI()
         gravity = V()
         friction = V()
+        any_running = int(0)
         for k in range(L):
             m = lane_members[g * L + k]
             member[k] = m
@@ -354,6 +360,36 @@ def lane_kernel(precision: str):
                 n_cells[k] = members.n_cells[m]
                 gravity[k] = T(members.gravity_term[m])
                 friction[k] = T(members.friction_term[m])
+                if members.status[m] == RUNNING:
+                    any_running = 1
+        if any_running == 0:
+            return
+        # the group's cells in lane rows for the launch: state, causality record, refailure state
+        i = int(0)
+        while i < n_row:
+            row_h = V()
+            row_q = V()
+            row_since = V64()
+            row_depth = V64()
+            row_state = VI()
+            row_rest = V64()
+            for k in range(L):
+                m = member[k]
+                if m >= 0:
+                    row_h[k] = h[m, i]
+                    row_q[k] = q[m, i]
+                    row_since[k] = members.moving_since[m, i]
+                    row_depth[k] = members.start_depth[m, i]
+                    if track != 0:
+                        row_state[k] = members.cell_state[m, i]
+                        row_rest[k] = members.rest_start[m, i]
+            lane_state_h[g, i] = row_h
+            lane_state_q[g, i] = row_q
+            lane_since[g, i] = row_since
+            lane_depth[g, i] = row_depth
+            lane_cell_state[g, i] = row_state
+            lane_rest_start[g, i] = row_rest
+            i = i + 1
         step_count = int(0)
         while step_count < n_steps:
             step_count = step_count + 1
@@ -363,6 +399,18 @@ def lane_kernel(precision: str):
             dt = V()
             t = V64()
             t_end = V64()
+            depth_tolerance = V64()
+            speed_max = V64()
+            q_abs_max = V64()
+            h_min = V64()
+            wet_last = VI()
+            depth_changed = VI()
+            moving_end = VI()
+            front_next = VI()
+            remob_new = VI()
+            remob_min = VI()
+            remob_max = VI()
+            remob_moving = VI()
             i_end = int(0)
             i0 = n_row
             for k in range(L):
@@ -373,99 +421,173 @@ def lane_kernel(precision: str):
                         na = active_cells(members, m, c)
                         n_active[k] = na
                         i_end = wp.max(i_end, na)
-                        i0 = wp.min(i0, resting_prefix(q, m, na, BOUNDARY_WALL, zero))
+                        i0 = wp.min(i0, lane_resting_prefix(lane_state_q, k, g, na))
                         dt[k] = T(members.dt[m])
                         t[k] = members.t[m]
                         t_end[k] = members.t[m] + members.dt[m]
-            if i_end == 0:
-                break
-            # the resting prefix shared by the live lanes (member.resting_prefix: any shorter
-            # prefix is one too), stepped lane by lane (member.serial_resting_prefix)
-            speed_max = V64()
-            q_abs_max = V64()
-            h_min = V64()
-            wet_last = VI()
-            depth_changed = VI()
-            h_rest_max = V()
-            moving_end = VI()
-            front_next = VI()
-            keep_h_a = V()
-            keep_q_a = V()
-            keep_h_b = V()
-            keep_q_b = V()
-            depth_tolerance = V64()
-            for k in range(L):
-                if live[k] != 0:
-                    m = member[k]
-                    sm = members.speed_next[m]
-                    qm = members.q_abs_max[m]
-                    hm = members.h_min[m]
-                    wl = members.wet_next[m]
-                    dc = members.depth_changed[m]
-                    hr = zero
-                    me = members.moving_end[m]
-                    fn = members.front_next[m]
-                    if i0 > 0:
-                        (sm, qm, hm, wl, dc, hr, me, fn, kha, kqa, khb,
-                         kqb) = serial_resting_prefix(h, q, h_stage, q_stage, members, c, m,
-                                                      n_cells[k], n_active[k], i0, dt[k], t[k],
-                                                      zero, 1, friction[k], 0, sm, qm, hm, wl,
-                                                      dc, hr, me, fn)
-                        keep_h_a[k] = kha
-                        keep_q_a[k] = kqa
-                        keep_h_b[k] = khb
-                        keep_q_b[k] = kqb
-                    speed_max[k] = sm
-                    q_abs_max[k] = qm
-                    h_min[k] = hm
-                    wet_last[k] = wl
-                    depth_changed[k] = dc
-                    h_rest_max[k] = hr
-                    moving_end[k] = me
-                    front_next[k] = fn
-                    depth_tolerance[k] = c.steady_depth_rate * members.dt[m]
-            remob_new = VI()
-            remob_min = VI()
-            remob_max = VI()
-            remob_moving = VI()
-            if track != 0:
-                for k in range(L):
-                    if live[k] != 0:
-                        m = member[k]  # after the prefix, whose cells count here too
+                        depth_tolerance[k] = c.steady_depth_rate * members.dt[m]
+                        speed_max[k] = members.speed_next[m]
+                        q_abs_max[k] = members.q_abs_max[m]
+                        h_min[k] = members.h_min[m]
+                        wet_last[k] = members.wet_next[m]
+                        depth_changed[k] = members.depth_changed[m]
+                        moving_end[k] = members.moving_end[m]
+                        front_next[k] = members.front_next[m]
                         remob_new[k] = members.remob_new[m]
                         remob_min[k] = members.remob_new_min[m]
                         remob_max[k] = members.remob_new_max[m]
                         remob_moving[k] = members.remob_moving[m]
+            if i_end == 0:
+                break
+            h_rest_max = V()
             wall_changed = VI()
             outflow = V()
             outflow_step = V64()
             reached_end = VI()
+            keep_h_a = V()
+            keep_q_a = V()
+            keep_h_b = V()
+            keep_q_b = V()
+            # ------------------------------------------------ the resting prefix [0, i0)
+            # shared by the live lanes (member.resting_prefix: any shorter prefix is one too):
+            # both stages at once on pressure-only faces (member.serial_resting_prefix)
+            if i0 > 0:
+                h_row = lane_state_h[g, 0]
+                ghost_q = lane_state_q[g, 0]
+                h_one = lane_state_h[g, 1]
+                f_mass_left = V()
+                f_mom_left = V()
+                crossing_prev = V64()
+                for k in range(L):
+                    h_ghost, q_ghost = lane_window_cell(-1, zero, zero, h_row[k], ghost_q[k], h_one[k],
+                                                        zero, h_dry)
+                    f_mass_wall, f_mom_ghost, f_mom_0 = rest_flux(h_ghost, h_row[k])
+                    f_mass_left[k] = boundary_mass_flux(f_mass_wall, 0, n_cells[k], c,
+                                                        BOUNDARY_WALL)
+                    f_mom_left[k] = f_mom_0
+                    crossing_prev[k] = MOVING_BEFORE_START
+                h_next = V()
+                q_next = V()
+                stage_h_out = V()
+                stage_q_out = V()
+                since_out = V64()
+                depth_out = V64()
+                state_out = VI()
+                rest_out = V64()
+                i = int(0)
+                while i < i0:
+                    q_row = lane_state_q[g, i]
+                    h_right = lane_state_h[g, i + 1]
+                    q_right = lane_state_q[g, i + 1]
+                    since_i = lane_since[g, i]
+                    depth_i = lane_depth[g, i]
+                    since_r = lane_since[g, i + 1]
+                    depth_r = lane_depth[g, i + 1]
+                    state_i = lane_cell_state[g, i]
+                    rest_i = lane_rest_start[g, i]
+                    old_stage_h = lane_h[g, i]
+                    old_stage_q = lane_q[g, i]
+                    for k in range(L):
+                        n = n_cells[k]
+                        active = live[k] != 0
+                        hk = h_row[k]
+                        qk = q_row[k]
+                        f_mass, f_mom_right, f_mom_next = rest_flux(hk, h_right[k])
+                        f_mass_right = boundary_mass_flux(f_mass, i + 1, n, c, BOUNDARY_WALL)
+                        h1, q1, drive = stage_one_update(hk, qk, f_mass_left[k], f_mom_left[k],
+                                                         f_mass_right, f_mom_right, dt[k], dx, i,
+                                                         0, gravity[k], friction[k], h_dry, zero)
+                        h_new, q_new = stage_two_update(hk, qk, h1, drive, f_mass_left[k],
+                                                        f_mom_left[k], f_mass_right, f_mom_right,
+                                                        dt[k], dx, i, 0, gravity[k], friction[k],
+                                                        h_dry, zero)
+                        state_out[k] = state_i[k]
+                        rest_out[k] = rest_i[k]
+                        if active:
+                            if i == 0:
+                                wall_changed[k] = wall_cell_changed(hk, h_new, q_new)
+                            (sm, qm, hm, wl, dc, hr) = reduce_cell(
+                                speed_max[k], q_abs_max[k], h_min[k], wet_last[k],
+                                depth_changed[k], h_rest_max[k], i, hk, h_new, q_new, h_dry, beta,
+                                depth_tolerance[k])
+                            speed_max[k] = sm
+                            q_abs_max[k] = qm
+                            h_min[k] = hm
+                            wet_last[k] = wl
+                            depth_changed[k] = dc
+                            h_rest_max[k] = hr
+                            if track != 0:
+                                (st, rs, rn, rmin, rmax, rmov, me,
+                                 fn) = lane_refailure_cell(c, i, h_new, q_new, h_dry,
+                                                           runout_threshold, t_end[k], state_i[k],
+                                                           rest_i[k], remob_new[k], remob_min[k],
+                                                           remob_max[k], remob_moving[k],
+                                                           moving_end[k], front_next[k])
+                                state_out[k] = st
+                                rest_out[k] = rs
+                                remob_new[k] = rn
+                                remob_min[k] = rmin
+                                remob_max[k] = rmax
+                                remob_moving[k] = rmov
+                                moving_end[k] = me
+                                front_next[k] = fn
+                        crossing_here, unused = cell_disturbance(causal, hk, hk, qk, since_i[k],
+                                                                 depth_i[k], dx64, h_dry, beta)
+                        valid_r = int(0)
+                        if i + 1 < n:
+                            valid_r = causal
+                        crossing_right, unused_r = cell_disturbance(valid_r, hk, h_right[k],
+                                                                    q_right[k], since_r[k],
+                                                                    depth_r[k], dx64, h_dry, beta)
+                        since, depth = lane_motion_start(qk, q_new, hk, since_i[k], depth_i[k],
+                                                         t[k], t_end[k], crossing_prev[k],
+                                                         crossing_right)
+                        since_out[k] = since_i[k]
+                        depth_out[k] = depth_i[k]
+                        h_next[k] = hk
+                        q_next[k] = qk
+                        stage_h_out[k] = old_stage_h[k]
+                        stage_q_out[k] = old_stage_q[k]
+                        if active:
+                            since_out[k] = since
+                            depth_out[k] = depth
+                            if i < i0 - 2:
+                                h_next[k] = h_new
+                                q_next[k] = q_new
+                            else:  # read by the sweeps: their window's stage state; kept
+                                stage_h_out[k] = h1
+                                stage_q_out[k] = q1
+                                if i == i0 - 2:
+                                    keep_h_a[k] = h_new
+                                    keep_q_a[k] = q_new
+                                else:
+                                    keep_h_b[k] = h_new
+                                    keep_q_b[k] = q_new
+                        crossing_prev[k] = crossing_here
+                        f_mass_left[k] = f_mass_right
+                        f_mom_left[k] = f_mom_next  # the next cell's view of the face
+                    lane_state_h[g, i] = h_next
+                    lane_state_q[g, i] = q_next
+                    lane_h[g, i] = stage_h_out
+                    lane_q[g, i] = stage_q_out
+                    lane_since[g, i] = since_out
+                    lane_depth[g, i] = depth_out
+                    if track != 0:
+                        lane_cell_state[g, i] = state_out
+                        lane_rest_start[g, i] = rest_out
+                    h_row = h_right
+                    i = i + 1
             # ------------------------------------------------ stage one: (h, q) -> stage
             # the window at i0 from the start state (its disturbances too); cells i0 and
-            # i0 + 1's disturbances and records are kept for stage two
+            # i0 + 1's disturbances are kept for stage two
             ia = wp.max(i0 - 2, 0)
             ib = wp.max(i0 - 1, 0)
-            x_b, before_b, b_h, b_q, since_b, depth_b = start_disturbances(h, q, members, c,
-                                                                           member, ib, causal)
-            x_c, before_c, c_h, c_q, since_c, depth_c = start_disturbances(h, q, members, c,
-                                                                           member, i0, causal)
-            x_d, before_d, d_h, d_q, since_d, depth_d = start_disturbances(h, q, members, c,
-                                                                           member, i0 + 1, causal)
-            a_h = V()
-            a_q = V()
-            cell0_h = V()
-            cell0_q = V()
-            cell1_h = V()
-            cell1_q = V()
-            for k in range(L):
-                m = member[k]
-                if m >= 0:
-                    a_h[k] = h[m, ia]
-                    a_q[k] = q[m, ia]
-                    cell0_h[k] = h[m, 0]
-                    cell0_q[k] = q[m, 0]
-                    cell1_h[k] = h[m, 1]
-                    cell1_q[k] = q[m, 1]
+            x_b, before_b = start_disturbances(lane_state_h, lane_state_q, lane_since, lane_depth,
+                                               c, g, ib, causal)
+            x_c, before_c = start_disturbances(lane_state_h, lane_state_q, lane_since, lane_depth,
+                                               c, g, i0, causal)
+            x_d, before_d = start_disturbances(lane_state_h, lane_state_q, lane_since, lane_depth,
+                                               c, g, i0 + 1, causal)
             # cell i0 - 1's crossing time, for stage two's motion-start records (a ghost's: long ago)
             crossing_prev = x_b
             if i0 == 0:
@@ -473,20 +595,15 @@ def lane_kernel(precision: str):
                     crossing_prev[k] = MOVING_BEFORE_START
             lane_x[g, i0] = x_c
             lane_before[g, i0] = before_c
-            lane_since[g, i0] = since_c
-            lane_depth[g, i0] = depth_c
             lane_x[g, i0 + 1] = x_d
             lane_before[g, i0 + 1] = before_d
-            lane_since[g, i0 + 1] = since_d
-            lane_depth[g, i0 + 1] = depth_d
             (h_c, q_c, u_c, s_h_c, s_u_c, h_d, q_d, u_d, dh_cd, du_cd, x_c, before_c, x_d,
              before_d, f_mass_left, f_mom_left) = window_start(
-                c, n_cells, i0, causal, t_end, a_h, a_q, b_h, b_q, c_h, c_q, d_h, d_q, cell0_h,
-                cell0_q, cell1_h, cell1_q, x_b, before_b, x_c, before_c, x_d, before_d)
-            h_e_in = V()
-            q_e_in = V()
-            since_e = V64()
-            depth_e = V64()
+                c, n_cells, i0, causal, t_end, lane_state_h[g, ia], lane_state_q[g, ia],
+                lane_state_h[g, ib], lane_state_q[g, ib], lane_state_h[g, i0], lane_state_q[g, i0],
+                lane_state_h[g, i0 + 1], lane_state_q[g, i0 + 1], lane_state_h[g, 0],
+                lane_state_q[g, 0], lane_state_h[g, 1], lane_state_q[g, 1], x_b, before_b, x_c,
+                before_c, x_d, before_d)
             h_out = V()
             q_out = V()
             drive_out = V()
@@ -495,13 +612,10 @@ def lane_kernel(precision: str):
             i = i0
             while i < i_end:
                 j = wp.min(i + 2, n_row - 1)
-                for k in range(L):
-                    m = member[k]
-                    if m >= 0:
-                        h_e_in[k] = h[m, j]
-                        q_e_in[k] = q[m, j]
-                        since_e[k] = members.moving_since[m, j]
-                        depth_e[k] = members.start_depth[m, j]
+                h_e_in = lane_state_h[g, j]
+                q_e_in = lane_state_q[g, j]
+                since_e = lane_since[g, j]
+                depth_e = lane_depth[g, j]
                 stage_h_old = lane_h[g, i]
                 stage_q_old = lane_q[g, i]
                 drive_old = lane_drive[g, i]
@@ -564,66 +678,35 @@ def lane_kernel(precision: str):
                 lane_h[g, i] = h_out
                 lane_q[g, i] = q_out
                 lane_drive[g, i] = drive_out
-                if i + 2 < n_row:  # cell i + 2's disturbance and record, for stage two
+                if i + 2 < n_row:  # cell i + 2's disturbance, for stage two
                     lane_x[g, i + 2] = x_out
                     lane_before[g, i + 2] = before_out
-                    lane_since[g, i + 2] = since_e
-                    lane_depth[g, i + 2] = depth_e
                 i = i + 1
             # ------------------------------------------------ stage two: stage -> (h, q)
-            # the window at i0 over the stage state: the prefix's cells (< i0) from its rows,
-            # the sweep's from the lane rows
-            for k in range(L):
-                m = member[k]
-                if m >= 0:
-                    a_h[k] = h_stage[m, ia]
-                    a_q[k] = q_stage[m, ia]
-                    b_h[k] = h_stage[m, ib]
-                    b_q[k] = q_stage[m, ib]
-                    cell0_h[k] = h_stage[m, 0]
-                    cell0_q[k] = q_stage[m, 0]
-            c_h = lane_h[g, i0]
-            c_q = lane_q[g, i0]
-            d_h = lane_h[g, i0 + 1]
-            d_q = lane_q[g, i0 + 1]
-            if i0 <= 1:  # cell 1 is the sweep's
-                cell1_h = lane_h[g, 1]
-                cell1_q = lane_q[g, 1]
-            if i0 == 0:
-                cell0_h = c_h
-                cell0_q = c_q
             (h_c, q_c, u_c, s_h_c, s_u_c, h_d, q_d, u_d, dh_cd, du_cd, x_c, before_c, x_d,
              before_d, f_mass_left, f_mom_left) = window_start(
-                c, n_cells, i0, causal, t_end, a_h, a_q, b_h, b_q, c_h, c_q, d_h, d_q, cell0_h,
-                cell0_q, cell1_h, cell1_q, x_b, before_b, lane_x[g, i0], lane_before[g, i0],
-                lane_x[g, i0 + 1], lane_before[g, i0 + 1])
-            start_h = V()
-            start_q = V()
-            state_in = VI()
-            rest_in = V64()
+                c, n_cells, i0, causal, t_end, lane_h[g, ia], lane_q[g, ia], lane_h[g, ib],
+                lane_q[g, ib], lane_h[g, i0], lane_q[g, i0], lane_h[g, i0 + 1], lane_q[g, i0 + 1],
+                lane_h[g, 0], lane_q[g, 0], lane_h[g, 1], lane_q[g, 1], x_b, before_b,
+                lane_x[g, i0], lane_before[g, i0], lane_x[g, i0 + 1], lane_before[g, i0 + 1])
             since_out = V64()
             depth_out = V64()
             state_out = VI()
             rest_out = V64()
-            record_changed = VI()
             i = i0
             while i < i_end:
                 j = wp.min(i + 2, n_row - 1)
-                for k in range(L):
-                    m = member[k]
-                    if m >= 0:
-                        start_h[k] = h[m, i]
-                        start_q[k] = q[m, i]
-                        if track != 0:
-                            state_in[k] = members.cell_state[m, i]
-                            rest_in[k] = members.rest_start[m, i]
+                start_h = lane_state_h[g, i]
+                start_q = lane_state_q[g, i]
+                since_in = lane_since[g, i]
+                depth_in = lane_depth[g, i]
+                state_in = lane_cell_state[g, i]
+                rest_in = lane_rest_start[g, i]
                 h_e_in = lane_h[g, j]
                 q_e_in = lane_q[g, j]
                 x_e_in = lane_x[g, j]
                 before_e_in = lane_before[g, j]
                 drive_in = lane_drive[g, i]
-                since_in = lane_since[g, i]
-                depth_in = lane_depth[g, i]
                 for k in range(L):
                     n = n_cells[k]
                     active = live[k] != 0 and i < n_active[k]
@@ -663,6 +746,8 @@ def lane_kernel(precision: str):
                         if active:
                             reached_end[k] = 1
                     q_new = stage_two_friction(h_new, q_driven, threshold, h_dry, h_old, q_old)
+                    state_out[k] = state_in[k]
+                    rest_out[k] = rest_in[k]
                     # member.finish_cell: the records, the motion start, the new state
                     if active:
                         if i == 0:
@@ -696,14 +781,16 @@ def lane_kernel(precision: str):
                     # and cell i + 1's (the window's d), as record_motion_start_in_sweep takes them
                     since, depth = lane_motion_start(q_old, q_new, h_old, since_in[k], depth_in[k],
                                                      t[k], t_end[k], crossing_prev[k], x_d[k])
-                    since_out[k] = since
-                    depth_out[k] = depth
-                    record_changed[k] = 0
-                    if (q_new == zero) != (q_old == zero):  # the cell starts or stops moving
-                        record_changed[k] = 1
+                    since_out[k] = since_in[k]
+                    depth_out[k] = depth_in[k]
+                    h_out[k] = h_old
+                    q_out[k] = q_old
+                    if active:
+                        since_out[k] = since
+                        depth_out[k] = depth
+                        h_out[k] = h_new
+                        q_out[k] = q_new
                     crossing_prev[k] = x_c[k]
-                    h_out[k] = h_new
-                    q_out[k] = q_new
                     f_mass_left[k] = f_mass_right
                     f_mom_left[k] = f_mom_d
                     h_c[k] = h_dk
@@ -720,33 +807,37 @@ def lane_kernel(precision: str):
                     du_cd[k] = du_de
                     x_d[k] = x_e
                     before_d[k] = before_e
-                for k in range(L):
-                    if live[k] != 0 and i < n_active[k]:
-                        m = member[k]
-                        h[m, i] = h_out[k]
-                        q[m, i] = q_out[k]
-                        # the records change only where a cell starts or stops moving, or
-                        # changes its refailure state
-                        if record_changed[k] != 0:
-                            members.moving_since[m, i] = since_out[k]
-                            members.start_depth[m, i] = depth_out[k]
-                        if track != 0:
-                            if state_out[k] != state_in[k]:
-                                members.cell_state[m, i] = state_out[k]
-                                members.rest_start[m, i] = rest_out[k]
+                lane_state_h[g, i] = h_out
+                lane_state_q[g, i] = q_out
+                lane_since[g, i] = since_out
+                lane_depth[g, i] = depth_out
+                if track != 0:
+                    lane_cell_state[g, i] = state_out
+                    lane_rest_start[g, i] = rest_out
                 i = i + 1
             # ------------------------------------------------ per lane: the step's records
+            if i0 >= 1:  # the prefix's last two cells, read by the sweeps, now
+                row_h = lane_state_h[g, i0 - 1]
+                row_q = lane_state_q[g, i0 - 1]
+                for k in range(L):
+                    if live[k] != 0:
+                        row_h[k] = keep_h_b[k]
+                        row_q[k] = keep_q_b[k]
+                lane_state_h[g, i0 - 1] = row_h
+                lane_state_q[g, i0 - 1] = row_q
+            if i0 >= 2:
+                row_h = lane_state_h[g, i0 - 2]
+                row_q = lane_state_q[g, i0 - 2]
+                for k in range(L):
+                    if live[k] != 0:
+                        row_h[k] = keep_h_a[k]
+                        row_q[k] = keep_q_a[k]
+                lane_state_h[g, i0 - 2] = row_h
+                lane_state_q[g, i0 - 2] = row_q
             for k in range(L):
                 if live[k] != 0:
                     m = member[k]
-                    if i0 >= 2:
-                        h[m, i0 - 2] = keep_h_a[k]
-                        q[m, i0 - 2] = keep_q_a[k]
-                    if i0 >= 1:
-                        h[m, i0 - 1] = keep_h_b[k]
-                        q[m, i0 - 1] = keep_q_b[k]
-                    if i0 == 0:  # else the prefix recorded the wall cell
-                        members.wall_changed[m] = wall_changed[k]
+                    members.wall_changed[m] = wall_changed[k]
                     if reached_end[k] != 0:
                         members.outflow_step[m] = outflow_step[k]
                     speed = fold_resting_speed(speed_max[k], h_rest_max[k], h_dry, beta)
@@ -759,6 +850,26 @@ def lane_kernel(precision: str):
                         members.remob_new_max[m] = remob_max[k]
                         members.remob_moving[m] = remob_moving[k]
                     finish_member_step(members, m, c)
+        # the lane rows back into the members' rows
+        i = int(0)
+        while i < n_row:
+            row_h = lane_state_h[g, i]
+            row_q = lane_state_q[g, i]
+            row_since = lane_since[g, i]
+            row_depth = lane_depth[g, i]
+            row_state = lane_cell_state[g, i]
+            row_rest = lane_rest_start[g, i]
+            for k in range(L):
+                m = member[k]
+                if m >= 0:
+                    h[m, i] = row_h[k]
+                    q[m, i] = row_q[k]
+                    members.moving_since[m, i] = row_since[k]
+                    members.start_depth[m, i] = row_depth[k]
+                    if track != 0:
+                        members.cell_state[m, i] = row_state[k]
+                        members.rest_start[m, i] = row_rest[k]
+            i = i + 1
 
     return advance_member_lanes, L, V, V64
 

@@ -8,8 +8,8 @@
 ``work``: every K-th member of ensembles/fig4.toml (sampled as `slumpwarp run` samples it)
 solved step by step, summing each step's active cells (kernels.active_cells: the wet end
 plus the margin): the ensemble's member-cell updates, scaled to all members.
-``rate``: member-cell updates per thread-CPU second of the member kernel and of the numba
-loop (slumpwarp.bench.numba_baseline, the same scheme) on the bench's steps workload (a
+``rate``: member-cell updates per thread-CPU second of the member kernel, the lane kernel
+(kernels.lanes) and the numba loop (slumpwarp.bench.numba_baseline, the same scheme) on the bench's steps workload (a
 resting film ahead of a lock: most cells rest) and on the same layer with friction below
 gravity (every cell moves), one core, best of 3, both precisions. ``grid``: the same
 sampled members at 10/20/40/80 cells per lock: the relative differences of h_inf and
@@ -81,24 +81,28 @@ def rate() -> None:
     n_members, n_cells, steps = 32, 1024, 200
     x = (np.arange(n_cells) + 0.5) / CELLS_PER_LOCK
     h0 = np.where(x < 1.0, 1.0, 0.05)
-    print("| precision | workload | moving cells | member kernel | numba loop | ratio |")
-    print("|---|---|---|---|---|---|")
+    print("| precision | workload | moving cells | member kernel | lane kernel | numba loop | "
+          "member / numba | lanes / numba |")
+    print("|---|---|---|---|---|---|---|---|")
     for precision in ("float64", "float32"):
         dtype = np.float64 if precision == "float64" else np.float32
         for label, friction in (("resting film (steps workload)", 0.2), ("every cell moving", 0.05)):
             members = MemberParameters(np.full(n_members, 0.1), np.full(n_members, friction),
                                        n_cells / CELLS_PER_LOCK, 1e9)
-            numerics = Numerics(cells_per_lock=CELLS_PER_LOCK, precision=precision,
-                                kernel_shape="member", steps_per_sync=steps)
-            solver = SlumpSolver(members, numerics, "cpu", initial_depth=h0)
-            solver.advance(steps)  # compile, warm up
-            wp.synchronize()
-            best_warp = np.inf
-            for _ in range(3):
-                t0 = time.thread_time()
-                solver.advance(steps)
+            rates = {}
+            for shape in ("member", "lanes"):
+                numerics = Numerics(cells_per_lock=CELLS_PER_LOCK, precision=precision,
+                                    kernel_shape=shape, steps_per_sync=steps)
+                solver = SlumpSolver(members, numerics, "cpu", initial_depth=h0)
+                solver.advance(steps)  # compile, warm up
                 wp.synchronize()
-                best_warp = min(best_warp, time.thread_time() - t0)
+                best = np.inf
+                for _ in range(3):
+                    t0 = time.thread_time()
+                    solver.advance(steps)
+                    wp.synchronize()
+                    best = min(best, time.thread_time() - t0)
+                rates[shape] = n_members * n_cells * steps / best
             moving = float((solver.q.numpy() != 0).mean())
             args = (members.gravity_term, members.friction_term, numerics.dx, numerics.cfl,
                     dtype(numerics.dry_depth))
@@ -110,9 +114,10 @@ def rate() -> None:
                 t0 = time.thread_time()
                 numba_baseline.advance(h, q, *args, steps)
                 best_numba = min(best_numba, time.thread_time() - t0)
-            n = n_members * n_cells * steps
-            print(f"| {precision} | {label} | {moving:.2f} | {n / best_warp:.3g} | "
-                  f"{n / best_numba:.3g} | {best_numba / best_warp:.2f} |", flush=True)
+            numba_rate = n_members * n_cells * steps / best_numba
+            print(f"| {precision} | {label} | {moving:.2f} | {rates['member']:.3g} | "
+                  f"{rates['lanes']:.3g} | {numba_rate:.3g} | {rates['member'] / numba_rate:.2f} | "
+                  f"{rates['lanes'] / numba_rate:.2f} |", flush=True)
 
 
 def grid(every: int) -> None:

@@ -139,7 +139,7 @@ def test_kernel_shapes_agree_exactly():
     """One thread per member and one thread per cell run the same physics functions."""
     members = MemberParameters.from_eps([0.5, 0.9])
     out = [solve(members, Numerics(cells_per_lock=30, kernel_shape=s), device="cpu")
-           for s in ("member", "cell", "cell_split")]
+           for s in ("member", "lanes", "cell", "cell_split")]
     for other in out[1:]:
         for name in ("h_inf", "runout", "t_wall_arrest", "t_stop", "steps", "deposit", "mass_error"):
             np.testing.assert_array_equal(getattr(out[0], name), getattr(other, name), err_msg=name)

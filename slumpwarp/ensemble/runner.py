@@ -398,7 +398,12 @@ def warm_kernel_cache(spec: EnsembleSpec, device: str) -> None:
     t0 = time.perf_counter()
     probe = MemberParameters.from_eps([1.0], domain_length=1.5, t_max=0.01)
     viscous = {"closure": ClosureParameters(viscosity=0.01)} if spec.is_viscous else {}
-    solve(probe, spec.numerics.numerics, device=device, **viscous)  # the viscous kernel too
+    numerics = spec.numerics.numerics
+    solve(probe, numerics, device=device, **viscous)  # the viscous kernel too
+    if device == "cpu" and numerics.kernel_shape in ("auto", "lanes"):
+        # the probe took the lane kernel: the member shape too, which takes the solves the
+        # lanes do not cover (bed fields, snapshots, other laws: kernels.lanes.lanes_supported)
+        solve(probe, replace(numerics, kernel_shape="member"), device=device, **viscous)
     log.debug("kernel cache warm in %.2f s", time.perf_counter() - t0)
 
 

@@ -24,8 +24,11 @@ Modules, in the order they build on each other:
 
   * ``member``: ``advance_members_serial`` -- one thread per member looping over its cells
     and over many steps per launch (one sweep per stage with a sliding window of
-    cells: every face flux computed once). Fastest on
-    the single-threaded CPU backend (see docs/toolchain.md and docs/performance.md).
+    cells: every face flux computed once). The CPU's for what the lane kernel does not
+    cover (see docs/toolchain.md and docs/performance.md).
+  * ``lanes``: ``lane_kernel(precision)`` -- L members per thread in SIMD lanes (the CPU's
+    default where ``lanes_supported``), the member shape's bits; built in a module of its own
+    on first use (docs/performance.md, "The lane kernel").
   * ``cell``: ``fused_stage_one_kernel`` / ``fused_stage_two_kernel`` / ``finish_step_kernel``
     -- one thread per cell, each computing its own two interface fluxes; three launches a
     step, no host synchronisation, recordable in a CUDA graph. For CUDA.

@@ -46,6 +46,7 @@ from .boundaries import boundary_mass_flux
 from .causality import crossed_by, motion_start
 from .codes import (BOUNDARY_WALL, CELL_DEPOSITED, CELL_FLOWING, CELL_REMOBILISED,
                     CELL_UNTOUCHED, MOVING_BEFORE_START, NOT_MOVING, RUNNING)
+from .member import window_slopes
 from .refailure import store_refailure_reductions
 from .scheme import (face_flux, outlet_area, stage_one_update, stage_two_friction, stage_two_impulses,
                      stage_two_update)
@@ -82,6 +83,28 @@ def open_end_cell(i: int, n: int, h_loaded: Any, q_loaded: Any, h_last: Any, q_l
     if i >= n:
         return h_last, wp.max(q_last, type(q_last)(0.0))
     return h_loaded, q_loaded
+
+
+@wp.func
+def lane_face(c: StepConstants, i: int, n: int, h_c: Any, q_c: Any, u_c: Any, s_h_c: Any,
+              s_u_c: Any, h_d: Any, q_d: Any, u_d: Any, dh_cd: Any, du_cd: Any, h_e_in: Any,
+              q_e_in: Any, x_c: wp.float64, before_c: Any, x_d: wp.float64, before_d: Any,
+              t_end: wp.float64, h_dry: Any, beta: Any, theta: Any):
+    """One lane's face between cells i (c) and i + 1 (d) of a sweep (member.slide_window):
+    cell i + 2 (e: loaded, or the open end's ghost), d's slopes, and the flux (mass through
+    the face, momentum felt by c, by d) from the cells' disturbances (x, before). Returns
+    the flux, then e and d's slopes and differences for the window to move on."""
+    h_e, q_e = open_end_cell(i + 2, n, h_e_in, q_e_in, h_d, q_d)
+    u_e = velocity(h_e, q_e, h_dry)
+    dh_de = h_e - h_d
+    du_de = u_e - u_d
+    s_h_d = limited_slope(dh_cd, dh_de, theta)
+    s_u_d = limited_slope(du_cd, du_de, theta)
+    f_mass, f_mom_c, f_mom_d = face_flux(h_c, q_c, h_d, q_d, u_c, u_d, s_h_c, s_u_c, s_h_d, s_u_d,
+                                         h_dry, beta, crossed_by(x_c, t_end), crossed_by(x_d, t_end),
+                                         before_c, before_d)
+    return (boundary_mass_flux(f_mass, i + 1, n, c, BOUNDARY_WALL), f_mom_c, f_mom_d, h_e, q_e,
+            u_e, s_h_d, s_u_d, dh_de, du_de)
 
 
 @wp.func
@@ -243,18 +266,8 @@ def lane_kernel(precision: str):
             q_ck = c_q[k]
             h_dk = d_h[k]
             q_dk = d_q[k]
-            u_a = velocity(h_a, q_a, h_dry)
-            u_b = velocity(h_b, q_b, h_dry)
-            u_ck = velocity(h_ck, q_ck, h_dry)
-            u_dk = velocity(h_dk, q_dk, h_dry)
-            dh_bc = h_ck - h_b
-            du_bc = u_ck - u_b
-            dh = h_dk - h_ck
-            du = u_dk - u_ck
-            s_h_b = limited_slope(h_b - h_a, dh_bc, theta)
-            s_u_b = limited_slope(u_b - u_a, du_bc, theta)
-            s_h = limited_slope(dh_bc, dh, theta)
-            s_u = limited_slope(du_bc, du, theta)
+            u_b, u_ck, u_dk, dh, du, s_h_b, s_u_b, s_h, s_u = window_slopes(
+                h_a, q_a, h_b, q_b, h_ck, q_ck, h_dk, q_dk, h_dry, theta)
             xb = x_b[k]
             bb = before_b[k]
             if i0 < 1 or causal == 0:
@@ -626,23 +639,16 @@ def lane_kernel(precision: str):
                     h_dk = h_d[k]
                     q_dk = q_d[k]
                     u_dk = u_d[k]
-                    h_e, q_e = open_end_cell(i + 2, n, h_e_in[k], q_e_in[k], h_dk, q_dk)
-                    u_e = velocity(h_e, q_e, h_dry)
-                    dh_de = h_e - h_dk
-                    du_de = u_e - u_dk
-                    s_h_d = limited_slope(dh_cd[k], dh_de, theta)
-                    s_u_d = limited_slope(du_cd[k], du_de, theta)
+                    (f_mass_right, f_mom_c, f_mom_d, h_e, q_e, u_e, s_h_d, s_u_d, dh_de,
+                     du_de) = lane_face(c, i, n, h_i, q_i, u_c[k], s_h_c[k], s_u_c[k], h_dk, q_dk,
+                                        u_dk, dh_cd[k], du_cd[k], h_e_in[k], q_e_in[k], x_c[k],
+                                        before_c[k], x_d[k], before_d[k], t_end[k], h_dry, beta,
+                                        theta)
                     valid_e = int(0)
                     if i + 2 < n:
                         valid_e = causal
                     x_e, before_e = cell_disturbance(valid_e, h_e, h_e, q_e, since_e[k],
                                                      depth_e[k], dx64, h_dry, beta)
-                    f_mass, f_mom_c, f_mom_d = face_flux(h_i, q_i, h_dk, q_dk, u_c[k], u_dk,
-                                                         s_h_c[k], s_u_c[k], s_h_d, s_u_d, h_dry,
-                                                         beta, crossed_by(x_c[k], t_end[k]),
-                                                         crossed_by(x_d[k], t_end[k]),
-                                                         before_c[k], before_d[k])
-                    f_mass_right = boundary_mass_flux(f_mass, i + 1, n, c, BOUNDARY_WALL)
                     h1, q1, drive = stage_one_update(h_i, q_i, f_mass_left[k], f_mom_left[k],
                                                      f_mass_right, f_mom_c, dt[k], dx, i, 0,
                                                      gravity[k], friction[k], h_dry, zero)
@@ -715,12 +721,11 @@ def lane_kernel(precision: str):
                     h_dk = h_d[k]
                     q_dk = q_d[k]
                     u_dk = u_d[k]
-                    h_e, q_e = open_end_cell(i + 2, n, h_e_in[k], q_e_in[k], h_dk, q_dk)
-                    u_e = velocity(h_e, q_e, h_dry)
-                    dh_de = h_e - h_dk
-                    du_de = u_e - u_dk
-                    s_h_d = limited_slope(dh_cd[k], dh_de, theta)
-                    s_u_d = limited_slope(du_cd[k], du_de, theta)
+                    (f_mass_right, f_mom_c, f_mom_d, h_e, q_e, u_e, s_h_d, s_u_d, dh_de,
+                     du_de) = lane_face(c, i, n, h_i, q_i, u_c[k], s_h_c[k], s_u_c[k], h_dk, q_dk,
+                                        u_dk, dh_cd[k], du_cd[k], h_e_in[k], q_e_in[k], x_c[k],
+                                        before_c[k], x_d[k], before_d[k], t_end[k], h_dry, beta,
+                                        theta)
                     # cell i + 2's disturbance from the step's start (stage one's); a cell
                     # without a causality state has the window's depth
                     x_e = x_e_in[k]
@@ -730,12 +735,6 @@ def lane_kernel(precision: str):
                         before_e = h_e
                     h_old = start_h[k]
                     q_old = start_q[k]
-                    f_mass, f_mom_c, f_mom_d = face_flux(h_i, q_i, h_dk, q_dk, u_c[k], u_dk,
-                                                         s_h_c[k], s_u_c[k], s_h_d, s_u_d, h_dry,
-                                                         beta, crossed_by(x_c[k], t_end[k]),
-                                                         crossed_by(x_d[k], t_end[k]),
-                                                         before_c[k], before_d[k])
-                    f_mass_right = boundary_mass_flux(f_mass, i + 1, n, c, BOUNDARY_WALL)
                     h_new, q_driven, threshold = stage_two_impulses(
                         h_old, q_old, h_i, drive_in[k], f_mass_left[k], f_mom_left[k],
                         f_mass_right, f_mom_c, dt[k], dx, i, 0, gravity[k], friction[k], zero)

@@ -86,6 +86,24 @@ def face_disturbances(members: Members, c: StepConstants, m: int, i: int, n: int
 
 
 @wp.func
+def window_slopes(h_a: Any, q_a: Any, h_b: Any, q_b: Any, h_c: Any, q_c: Any, h_d: Any, q_d: Any,
+                  h_dry: Any, theta: Any):
+    """The start of a sweep's window from cells a, b, c, d (i0 - 2 ... i0 + 1): the velocities
+    of b, c and d, the differences d - c, and the limited slopes of b and c."""
+    u_a = velocity(h_a, q_a, h_dry)
+    u_b = velocity(h_b, q_b, h_dry)
+    u_c = velocity(h_c, q_c, h_dry)
+    u_d = velocity(h_d, q_d, h_dry)
+    dh_bc = h_c - h_b
+    du_bc = u_c - u_b
+    dh_cd = h_d - h_c
+    du_cd = u_d - u_c
+    return (u_b, u_c, u_d, dh_cd, du_cd, limited_slope(h_b - h_a, dh_bc, theta),
+            limited_slope(u_b - u_a, du_bc, theta), limited_slope(dh_bc, dh_cd, theta),
+            limited_slope(du_bc, du_cd, theta))
+
+
+@wp.func
 def window_at(h_w: wp.array2d(dtype=Any), q_w: wp.array2d(dtype=Any),
               h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any), m: int, i0: int, n: int,
               h_dry: Any, beta: Any, theta: Any, c: StepConstants, left: int, members: Members,
@@ -100,18 +118,8 @@ def window_at(h_w: wp.array2d(dtype=Any), q_w: wp.array2d(dtype=Any),
     h_b, q_b = load_cell(h_w, q_w, m, i0 - 1, n, h_dry, c, left)
     h_c, q_c = load_cell(h_w, q_w, m, i0, n, h_dry, c, left)
     h_d, q_d = load_cell(h_w, q_w, m, i0 + 1, n, h_dry, c, left)
-    u_a = velocity(h_a, q_a, h_dry)
-    u_b = velocity(h_b, q_b, h_dry)
-    u_c = velocity(h_c, q_c, h_dry)
-    u_d = velocity(h_d, q_d, h_dry)
-    dh_bc = h_c - h_b
-    du_bc = u_c - u_b
-    dh_cd = h_d - h_c
-    du_cd = u_d - u_c
-    s_h_b = limited_slope(h_b - h_a, dh_bc, theta)
-    s_u_b = limited_slope(u_b - u_a, du_bc, theta)
-    s_h_c = limited_slope(dh_bc, dh_cd, theta)
-    s_u_c = limited_slope(du_bc, du_cd, theta)
+    u_b, u_c, u_d, dh_cd, du_cd, s_h_b, s_u_b, s_h_c, s_u_c = window_slopes(
+        h_a, q_a, h_b, q_b, h_c, q_c, h_d, q_d, h_dry, theta)
     crossed_b, crossed_c, before_b, before_c = face_disturbances(
         members, c, m, i0, n, h, q, h_b, q_b, h_c, q_c, h_dry, beta, t_end, stage, crossing_wrap,
         before_wrap)

@@ -5,7 +5,7 @@ kernel change left every bit as it was (docs/performance.md, issue 26).
     python scripts/kernel_dump.py compare before.npz [--shape member]
 
 24 scenarios in both precisions: every friction law (the hysteresis law with and without an
-offset), a collapse source, a bed field, slip events, a resting deposit with friction drops
+offset), a collapse source, a bed field (under Coulomb and static_dynamic), slip events, a resting deposit with friction drops
 (surges), shape factor 1.25, limiter theta = 1, causality off, refailure tracking off,
 snapshots, axisymmetric, periodic, an inflow that shuts off, an open back, a wall at the end,
 viscous members (with inviscid ones in the same launch), and 160
@@ -71,6 +71,11 @@ def scenarios():
     yield "bed_field", dict(members=slope, numerics=dict(cells_per_lock=16),
                             bed=BedFriction(std_deg=[0.5, 1.0, 1.0], length=0.5, delta_mean_deg=25.0,
                                             scale=2.0, seed=3))
+    yield "bed_field_static_dynamic", dict(members=slope, numerics=dict(cells_per_lock=16),
+                                           rheology=Rheology(law="static_dynamic"),
+                                           closure=ClosureParameters(static_increment=0.05),
+                                           bed=BedFriction(std_deg=1.0, length=0.5,
+                                                           delta_mean_deg=25.0, scale=2.0, seed=3))
     yield "slip_events", dict(members=slope, numerics=dict(cells_per_lock=16),
                               bed=BedFriction(std_deg=[0.0, 1.0, 0.5], length=0.3, delta_mean_deg=20.0,
                                               scale=2.0, seed=4, slip_rate=0.5, slip_window=10.0,

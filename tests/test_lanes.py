@@ -15,7 +15,7 @@ from slumpwarp.core.initial_states import Disturbance, UniformLayer
 from slumpwarp.core.kernels import lanes
 from slumpwarp.core.kernels.structs import Members
 from slumpwarp.core.parameters import MemberParameters, Numerics
-from slumpwarp.core.rheology import Rheology
+from slumpwarp.core.rheology import BedFriction, ClosureParameters, Rheology
 from slumpwarp.core.solver import SlumpSolver
 from slumpwarp.core.status import Status
 
@@ -40,6 +40,15 @@ SCENARIOS = {
     "refined start": dict(members=releases(), numerics=dict(start_refinement=4)),
     "minmod, shape factor": dict(members=releases(), numerics=dict(limiter_theta=1.0),
                                  rheology=Rheology(shape_factor=1.25)),
+    # a rough bed (a friction field per cell) under the static_dynamic law, and with the
+    # refined start, whose fine run shares the bed
+    "bed field, static_dynamic": dict(
+        members=releases(), rheology=Rheology(law="static_dynamic"),
+        closure=ClosureParameters(static_increment=0.05),
+        bed=BedFriction(std_deg=1.0, length=0.5, delta_mean_deg=25.0, scale=2.0, seed=3)),
+    "bed field, refined start": dict(
+        members=releases(), numerics=dict(start_refinement=4),
+        bed=BedFriction(std_deg=0.5, length=0.5, delta_mean_deg=25.0, scale=2.0, seed=5)),
     # a resting layer whose bump fails on a slope above the friction of some members: a
     # resting prefix at the wall, resting/moving faces, refailure bookkeeping
     "resting layer": dict(members=MemberParameters(np.full(12, 0.5), np.linspace(0.45, 0.7, 12),
@@ -53,6 +62,7 @@ def solve_with(shape, precision, scenario):
     numerics = Numerics(cells_per_lock=20, precision=precision, kernel_shape=shape,
                         steps_per_sync=64, **scenario.get("numerics", {}))
     solver = SlumpSolver(scenario["members"], numerics, "cpu", rheology=scenario.get("rheology"),
+                         closure=scenario.get("closure"), bed=scenario.get("bed"),
                          initial=scenario.get("initial"))
     return solver, solver.run()
 
@@ -76,20 +86,31 @@ def test_lanes_give_the_member_shapes_bits(name, precision):
     assert np.unique(member_result.steps).size > 3
 
 
-@pytest.mark.parametrize("numerics, rheology", [
-    (dict(geometry="axisymmetric"), None),
-    (dict(), Rheology(law="mu_i")),
-    (dict(boundaries=dict(right="wall")), None),
+SLIP_EVENTS = BedFriction(std_deg=0.5, length=0.3, delta_mean_deg=20.0, scale=2.0, seed=4,
+                          slip_rate=0.5, slip_window=10.0, slip_drop_deg=3.0, slip_size=0.2,
+                          slip_duration=1.0, max_slip_events=8)
+
+
+@pytest.mark.parametrize("numerics, rheology, bed", [
+    (dict(geometry="axisymmetric"), None, None),
+    (dict(), Rheology(law="mu_i"), None),
+    (dict(boundaries=dict(right="wall")), None, None),
+    (dict(), None, SLIP_EVENTS),
+    (dict(start_refinement=4), None, SLIP_EVENTS),  # the fine run's shared bed too
 ])
-def test_solves_the_lanes_do_not_cover_take_the_member_shape(numerics, rheology):
+def test_solves_the_lanes_do_not_cover_take_the_member_shape(numerics, rheology, bed):
     from slumpwarp.core.boundaries import Boundaries
     if "boundaries" in numerics:
         numerics = dict(numerics, boundaries=Boundaries(**numerics["boundaries"]))
-    solver = SlumpSolver(MemberParameters.from_eps([0.5, 0.8]),
+    solver = SlumpSolver(MemberParameters.from_eps([0.5, 0.8], domain_length=6.0),
                          Numerics(cells_per_lock=10, kernel_shape="lanes", **numerics), "cpu",
-                         rheology=rheology)
+                         rheology=rheology, bed=bed)
     assert solver.kernel_shape == "member"
-    assert np.all(solver.run().status == Status.ARRESTED)
+    reference = SlumpSolver(MemberParameters.from_eps([0.5, 0.8], domain_length=6.0),
+                            Numerics(cells_per_lock=10, kernel_shape="member", **numerics), "cpu",
+                            rheology=rheology, bed=bed)
+    a, b = solver.run(), reference.run()
+    assert a.h_inf.tobytes() == b.h_inf.tobytes() and a.steps.tobytes() == b.steps.tobytes()
 
 
 def test_auto_is_the_lane_kernel_on_the_cpu():

@@ -216,6 +216,7 @@ def _share_bed(fine, bed_part: dict, idx: np.ndarray, r: int, n_slip: int, devic
     fine.constants.has_field = 1
     fine.constants.n_slip_max = int(n_slip)
     fine.n_slip_events = int(n_slip)
+    fine.choose_lanes()  # the constants changed: does the lane kernel still cover the solve?
 
 
 def apply_start(solver, start: StartState, snapshot_times: np.ndarray) -> None:

@@ -126,6 +126,7 @@ class SlumpSolver:
         if shape == "lanes" and self.device.startswith("cuda"):
             shape = "member"  # the lane kernel is the CPU's (kernels.lanes)
         self.kernel_shape = shape
+        self._lanes_requested = shape == "lanes"
         self.compact_at = float(compact_at)
         lock_release = initial_depth is None and initial_discharge is None and not np.any(initial_deposit)
         start, bed = self._refined_start(eligible_members(members, numerics, lock_release, collapsing),
@@ -149,17 +150,22 @@ class SlumpSolver:
         self._graph = None
         self._launch_members(np.arange(members.n_members))
         self._lanes = None
-        if self.kernel_shape == "lanes":
-            self._choose_lanes(collapsing)
+        self._collapsing = collapsing
+        self.choose_lanes()
 
-    def _choose_lanes(self, collapsing) -> None:
-        """The lane kernel and its member groups where it covers this solve
-        (kernels.lanes.lanes_supported), else the member shape (the same bits); members are
-        grouped by their expected work (lanes.lane_order)."""
-        if not lanes.lanes_supported(self.numerics, self.rheology, self.constants, self.viscous,
-                                     collapsing, self.n_cells):
-            self.kernel_shape = "member"
+    def choose_lanes(self) -> None:
+        """Where the shape is "lanes": the lane kernel and its member groups if it covers this
+        solve (kernels.lanes.lanes_supported), else the member shape (the same bits); members
+        are grouped by their expected work (lanes.lane_order). Called again by whoever changes
+        the step constants after the solver was built, before its first step (refined_start's
+        shared bed)."""
+        if self.kernel_shape not in ("lanes", "member") or not self._lanes_requested:
             return
+        self.kernel_shape, self._lanes = "member", None
+        if not lanes.lanes_supported(self.numerics, self.rheology, self.constants, self.viscous,
+                                     self._collapsing, self.n_cells):
+            return
+        self.kernel_shape = "lanes"
         kernel, width, vec, vec64 = lanes.lane_kernel(self.numerics.precision)
         order = lanes.lane_order(self.members.gravity_term, self.members.friction_term,
                                  self.members.domain_length)
@@ -169,8 +175,10 @@ class SlumpSolver:
         vec_int = wp.types.vector(length=width, dtype=wp.int32)
         # the lanes' rows: stage state (h, q, drive), each cell's disturbance at the step's start
         # (crossing, depth before), and for a launch the state, causality record and refailure state
+        field_shape = shape if self.constants.has_field else (1, 1)  # the bed field's lane row
         scratch = [wp.zeros(shape, dtype=dtype, device=d)
                    for dtype in (vec, vec, vec, vec64, vec, vec, vec, vec64, vec64, vec_int, vec64)]
+        scratch.append(wp.zeros(field_shape, dtype=vec, device=d))  # read only with a field
         self._lanes = (kernel, lane_members, scratch)
 
     def _refined_start(self, started: np.ndarray, snapshot_times):

@@ -24,7 +24,7 @@ window. The state stays in the (member, cell) arrays of every other shape: no la
 and the host's view of the state is the same.
 
 What it covers (``lanes_supported``; other solves take the member shape, with the same bits):
-the planar lock release on a uniform Coulomb bed (no bed field, no slip events), inviscid, no
+planar solves with the Coulomb or static_dynamic law (with a bed field; no slip events), inviscid, no
 collapse source, a wall at x = 0 and an open chute end, no snapshots; causality and refailure
 tracking on or off. Each member's step is the member shape's step without its resting prefix
 (member.resting_prefix, a shortcut with the sweeps' bits): every face of the sweep is
@@ -44,7 +44,8 @@ from .bookkeeping import (active_cells, finish_member_step, fold_resting_speed, 
                           store_member_reductions, wall_cell_changed)
 from .boundaries import boundary_mass_flux
 from .causality import crossed_by, motion_start
-from .codes import (BOUNDARY_WALL, CELL_DEPOSITED, CELL_FLOWING, CELL_REMOBILISED,
+from .closures import cell_at_rest
+from .codes import (BOUNDARY_WALL, LAW_STATIC_DYNAMIC, CELL_DEPOSITED, CELL_FLOWING, CELL_REMOBILISED,
                     CELL_UNTOUCHED, MOVING_BEFORE_START, NOT_MOVING, RUNNING)
 from .member import window_slopes
 from .refailure import store_refailure_reductions
@@ -108,6 +109,22 @@ def lane_face(c: StepConstants, i: int, n: int, h_c: Any, q_c: Any, u_c: Any, s_
 
 
 @wp.func
+def lane_friction(c: StepConstants, friction_member: Any, field: Any, static_increment: Any,
+                  h: Any, q: Any, h_dry: Any):
+    """closures.cell_friction_term of the laws the lanes cover (Coulomb, static_dynamic; no
+    slip events): the member's friction number, plus the cell's bed field, plus the static
+    increment where the cell rests at the step's start (h, q: that state; the same number in
+    both stages, closures.stage_two_friction_term)."""
+    f = friction_member
+    if c.has_field != 0:
+        f = f + field
+    if c.friction_law == LAW_STATIC_DYNAMIC:
+        if cell_at_rest(h, q, h_dry) == 1:
+            return f + static_increment
+    return f
+
+
+@wp.func
 def lane_refailure_cell(c: StepConstants, i: int, h_new: Any, q_new: Any, h_dry: Any,
                         runout_threshold: Any, t_end: wp.float64, state: int,
                         rest_start: wp.float64, remob_new: int, remob_min: int, remob_max: int,
@@ -162,8 +179,8 @@ def lanes_supported(numerics, rheology, constants, viscous: bool, collapsing: np
                     n_cells: np.ndarray) -> bool:
     """Can the lane kernel step this solve (module docstring)? Else the member shape does."""
     b = numerics.boundaries
-    return (numerics.geometry == "planar" and rheology.law == "coulomb"
-            and constants.has_field == 0 and constants.n_slip_max == 0 and not viscous
+    return (numerics.geometry == "planar" and rheology.law in ("coulomb", "static_dynamic")
+            and constants.n_slip_max == 0 and not viscous
             and not np.any(collapsing) and b.left == "wall" and b.right == "open"
             and constants.n_snapshots == 0 and int(np.min(n_cells)) >= 4)
 
@@ -346,7 +363,8 @@ def lane_kernel(precision: str):
                              lane_before: wp.array2d(dtype=V), lane_state_h: wp.array2d(dtype=V),
                              lane_state_q: wp.array2d(dtype=V), lane_since: wp.array2d(dtype=V64),
                              lane_depth: wp.array2d(dtype=V64), lane_cell_state: wp.array2d(dtype=VI),
-                             lane_rest_start: wp.array2d(dtype=V64), members: Members,
+                             lane_rest_start: wp.array2d(dtype=V64),
+                             lane_field: wp.array2d(dtype=V), members: Members,
                              c: StepConstants, n_steps: int):
         g = wp.tid()
         zero = T(0.0)
@@ -365,6 +383,7 @@ def lane_kernel(precision: str):
         n_cells = VI()
         gravity = V()
         friction = V()
+        static_increment = V()
         any_running = int(0)
         for k in range(L):
             m = lane_members[g * L + k]
@@ -373,6 +392,7 @@ def lane_kernel(precision: str):
                 n_cells[k] = members.n_cells[m]
                 gravity[k] = T(members.gravity_term[m])
                 friction[k] = T(members.friction_term[m])
+                static_increment[k] = T(members.static_increment[m])
                 if members.status[m] == RUNNING:
                     any_running = 1
         if any_running == 0:
@@ -386,6 +406,7 @@ def lane_kernel(precision: str):
             row_depth = V64()
             row_state = VI()
             row_rest = V64()
+            row_field = V()
             for k in range(L):
                 m = member[k]
                 if m >= 0:
@@ -396,6 +417,10 @@ def lane_kernel(precision: str):
                     if track != 0:
                         row_state[k] = members.cell_state[m, i]
                         row_rest[k] = members.rest_start[m, i]
+                    if c.has_field != 0:
+                        row_field[k] = T(members.friction_field[m, i])
+            if c.has_field != 0:
+                lane_field[g, i] = row_field
             lane_state_h[g, i] = row_h
             lane_state_q[g, i] = row_q
             lane_since[g, i] = row_since
@@ -403,6 +428,7 @@ def lane_kernel(precision: str):
             lane_cell_state[g, i] = row_state
             lane_rest_start[g, i] = row_rest
             i = i + 1
+        field_i = V()  # a cell's bed field, per lane (c.has_field)
         step_count = int(0)
         while step_count < n_steps:
             step_count = step_count + 1
@@ -498,6 +524,8 @@ def lane_kernel(precision: str):
                     depth_r = lane_depth[g, i + 1]
                     state_i = lane_cell_state[g, i]
                     rest_i = lane_rest_start[g, i]
+                    if c.has_field != 0:
+                        field_i = lane_field[g, i]
                     old_stage_h = lane_h[g, i]
                     old_stage_q = lane_q[g, i]
                     for k in range(L):
@@ -507,12 +535,14 @@ def lane_kernel(precision: str):
                         qk = q_row[k]
                         f_mass, f_mom_right, f_mom_next = rest_flux(hk, h_right[k])
                         f_mass_right = boundary_mass_flux(f_mass, i + 1, n, c, BOUNDARY_WALL)
+                        f_cell = lane_friction(c, friction[k], field_i[k], static_increment[k], hk,
+                                               qk, h_dry)
                         h1, q1, drive = stage_one_update(hk, qk, f_mass_left[k], f_mom_left[k],
                                                          f_mass_right, f_mom_right, dt[k], dx, i,
-                                                         0, gravity[k], friction[k], h_dry, zero)
+                                                         0, gravity[k], f_cell, h_dry, zero)
                         h_new, q_new = stage_two_update(hk, qk, h1, drive, f_mass_left[k],
                                                         f_mom_left[k], f_mass_right, f_mom_right,
-                                                        dt[k], dx, i, 0, gravity[k], friction[k],
+                                                        dt[k], dx, i, 0, gravity[k], f_cell,
                                                         h_dry, zero)
                         state_out[k] = state_i[k]
                         rest_out[k] = rest_i[k]
@@ -632,6 +662,8 @@ def lane_kernel(precision: str):
                 stage_h_old = lane_h[g, i]
                 stage_q_old = lane_q[g, i]
                 drive_old = lane_drive[g, i]
+                if c.has_field != 0:
+                    field_i = lane_field[g, i]
                 for k in range(L):
                     n = n_cells[k]
                     h_i = h_c[k]
@@ -649,9 +681,11 @@ def lane_kernel(precision: str):
                         valid_e = causal
                     x_e, before_e = cell_disturbance(valid_e, h_e, h_e, q_e, since_e[k],
                                                      depth_e[k], dx64, h_dry, beta)
+                    f_cell = lane_friction(c, friction[k], field_i[k], static_increment[k], h_i,
+                                           q_i, h_dry)
                     h1, q1, drive = stage_one_update(h_i, q_i, f_mass_left[k], f_mom_left[k],
                                                      f_mass_right, f_mom_c, dt[k], dx, i, 0,
-                                                     gravity[k], friction[k], h_dry, zero)
+                                                     gravity[k], f_cell, h_dry, zero)
                     # the stage state of a lane outside its active cells stays as it was: the
                     # member shape leaves it, and reads it beyond the active cells
                     h_out[k] = stage_h_old[k]
@@ -713,6 +747,8 @@ def lane_kernel(precision: str):
                 x_e_in = lane_x[g, j]
                 before_e_in = lane_before[g, j]
                 drive_in = lane_drive[g, i]
+                if c.has_field != 0:
+                    field_i = lane_field[g, i]
                 for k in range(L):
                     n = n_cells[k]
                     active = live[k] != 0 and i < n_active[k]
@@ -735,9 +771,11 @@ def lane_kernel(precision: str):
                         before_e = h_e
                     h_old = start_h[k]
                     q_old = start_q[k]
+                    f_cell = lane_friction(c, friction[k], field_i[k], static_increment[k], h_old,
+                                           q_old, h_dry)
                     h_new, q_driven, threshold = stage_two_impulses(
                         h_old, q_old, h_i, drive_in[k], f_mass_left[k], f_mom_left[k],
-                        f_mass_right, f_mom_c, dt[k], dx, i, 0, gravity[k], friction[k], zero)
+                        f_mass_right, f_mom_c, dt[k], dx, i, 0, gravity[k], f_cell, zero)
                     if i == n - 1:
                         end_flux = T(0.5) * dt[k] * (outflow[k] + f_mass_right) * outlet_area(
                             n, dx, 0)

@@ -116,6 +116,9 @@ def test_solves_the_lanes_do_not_cover_take_the_member_shape(numerics, rheology,
 def test_auto_is_the_lane_kernel_on_the_cpu():
     solver = SlumpSolver(MemberParameters.from_eps([0.5]), Numerics(cells_per_lock=10), "cpu")
     assert solver.kernel_shape == "lanes"
+    rough = SlumpSolver(MemberParameters.from_eps([0.5]), Numerics(cells_per_lock=10), "cpu",
+                        bed=BedFriction(std_deg=0.5, length=0.5, delta_mean_deg=25.0, scale=2.0))
+    assert rough.kernel_shape == "member"  # not faster there: lanes only when asked for
     with_snapshots = SlumpSolver(MemberParameters.from_eps([0.5]), Numerics(cells_per_lock=10),
                                  "cpu", snapshot_times=[0.5])
     assert with_snapshots.kernel_shape == "member"

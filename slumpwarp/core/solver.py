@@ -165,6 +165,10 @@ class SlumpSolver:
         if not lanes.lanes_supported(self.numerics, self.rheology, self.constants, self.viscous,
                                      self._collapsing, self.n_cells):
             return
+        if self.numerics.kernel_shape == "auto" and self.constants.has_field:
+            # on a rough bed the lanes are no faster (resting patches beyond the prefix, which
+            # the member shape steps cheaply, and members that stop far apart: docs/performance.md)
+            return
         self.kernel_shape = "lanes"
         kernel, width, vec, vec64 = lanes.lane_kernel(self.numerics.precision)
         order = lanes.lane_order(self.members.gravity_term, self.members.friction_term,

@@ -1,34 +1,39 @@
 """Launch shape "lanes": L members per CPU thread, stepped together so that clang's loop
-vectorizer runs one member per SIMD lane (docs/performance.md, "Members in SIMD lanes").
+vectorizer runs one member per SIMD lane (docs/performance.md, "The lane kernel").
 
 The member shape (kernels.member) sweeps one member's cells with a sliding window of scalars:
 every operation is a scalar instruction. Here one thread takes a group of L members
-(``lane_members``: L member indices per group, -1 for an empty lane) and every step of the
-group is one sweep per Heun stage over the cells of the group's widest active range. The
-window holds a vector of L values per quantity, and each cell is three loops over the lanes:
+(``lane_members``: L member indices per group, -1 for an empty lane; 8 in float64, 16 in
+float32, one 512-bit register) and every step of the group is one sweep per Heun stage over
+the cells of the group's widest active range. The window holds a vector of L values per
+quantity, and each cell of a sweep is a loop over the lanes that calls the member shape's
+physics and scheme functions on the lane's components. The loop has no array access and no
+call out of line, so the loop vectorizer (the module keeps it a loop: ``max_unroll = 0``) runs
+it on packed registers and if-converts the functions' branches: a branch becomes a select
+between values computed by the same operations in the same order, so every lane gets the
+member shape's bits.
 
-1. *gather* (scalar): each lane's inputs of the cell from the (member, cell) arrays into
-   vector locals;
-2. *compute*: the cell's face flux and update for every lane, calling the same physics and
-   scheme functions as the member shape on the lane's components. This loop has no array
-   access and no call out of line, so the loop vectorizer (the module keeps it a loop:
-   ``max_unroll = 0``) runs it on packed registers and if-converts the functions' branches;
-   a branch becomes a select between values computed by the same operations in the same
-   order, so every lane gets the member shape's bits;
-3. *scatter* (scalar): each lane's results back, for the lanes whose active range holds the
-   cell.
+For a launch (up to steps_per_sync steps) the group's rows of the (member, cell) arrays are
+copied into lane rows, (group, cell) arrays of L-vectors, and back at its end: the state, the
+causality record, the refailure state and the bed field. The sweeps then load and store whole
+vectors (a gather of L rows inside the lane loop keeps it scalar: docs/performance.md). The
+stage state and each cell's disturbance at the step's start (computed once a stage, carried
+in the window; stage two reads stage one's) have lane rows of their own. The host, the store
+and every other shape keep the (member, cell) arrays.
 
-Lanes are masked where their member has stopped, beyond its active cells (its window still
-slides, on values no store uses) and beyond its own chute end, whose ghosts it forms from its
-window. The state stays in the (member, cell) arrays of every other shape: no layout change,
-and the host's view of the state is the same.
+A step is the member shape's: the resting prefix at the wall (member.resting_prefix; the
+group's shortest over its live lanes: any shorter prefix is one too) stepped on
+pressure-only faces in lane form, then a sweep per stage over the cells after it, every face
+face_flux's. Lanes are masked where their member has stopped, beyond its active cells (its
+window slides on, on values no store uses; its stage state stays as it was, which the
+member shape reads beyond the active cells) and beyond its own chute end, whose open-end
+ghost it forms from its window.
 
 What it covers (``lanes_supported``; other solves take the member shape, with the same bits):
-planar solves with the Coulomb or static_dynamic law (with a bed field; no slip events), inviscid, no
-collapse source, a wall at x = 0 and an open chute end, no snapshots; causality and refailure
-tracking on or off. Each member's step is the member shape's step without its resting prefix
-(member.resting_prefix, a shortcut with the sweeps' bits): every face of the sweep is
-face_flux's, as in the cell shapes.
+planar solves with the Coulomb or static_dynamic law (with or without a bed field; no slip
+events), inviscid, no collapse source, a wall at x = 0 and an open chute end, no snapshots;
+causality and refailure tracking on or off; the refined start. ``auto`` takes it where it
+covers the solve and the bed is smooth (on a rough bed it is no faster: core.solver).
 
 Measured in docs/performance.md (issue 26)."""
 

@@ -183,7 +183,8 @@ class SlumpSolver:
         scratch = [wp.zeros(shape, dtype=dtype, device=d)
                    for dtype in (vec, vec, vec, vec64, vec, vec, vec, vec64, vec64, vec_int, vec64)]
         scratch.append(wp.zeros(field_shape, dtype=vec, device=d))  # read only with a field
-        self._lanes = (kernel, lane_members, scratch)
+        group_serial = wp.zeros(shape[0], dtype=wp.int32, device=d)  # groups past their lanes
+        self._lanes = (kernel, lane_members, group_serial, scratch)
 
     def _refined_start(self, started: np.ndarray, snapshot_times):
         """The refined start of the members ``started`` (core.refined_start), or None; and the
@@ -316,9 +317,10 @@ class SlumpSolver:
     def advance(self, n_steps: int) -> None:
         """Queue up to n_steps steps for every running member (no host synchronisation)."""
         if self.kernel_shape == "lanes":
-            kernel, lane_members, scratch = self._lanes
+            kernel, lane_members, group_serial, scratch = self._lanes
             wp.launch(kernel, dim=scratch[0].shape[0],
-                      inputs=[self.h, self.q, lane_members, *scratch, self.member_state,
+                      inputs=[self.h, self.q, self.h_stage, self.q_stage, self.drive_stage,
+                              group_serial, lane_members, *scratch, self.member_state,
                               self.constants, int(n_steps)],
                       device=self.device)
             return

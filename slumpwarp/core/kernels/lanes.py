@@ -50,9 +50,9 @@ from .bookkeeping import (active_cells, finish_member_step, fold_resting_speed, 
 from .boundaries import boundary_mass_flux
 from .causality import crossed_by, motion_start
 from .closures import cell_at_rest
-from .codes import (BOUNDARY_WALL, LAW_STATIC_DYNAMIC, CELL_DEPOSITED, CELL_FLOWING, CELL_REMOBILISED,
+from .codes import (BOUNDARY_WALL, LAW_COULOMB, LAW_STATIC_DYNAMIC, CELL_DEPOSITED, CELL_FLOWING, CELL_REMOBILISED,
                     CELL_UNTOUCHED, MOVING_BEFORE_START, NOT_MOVING, RUNNING)
-from .member import window_slopes
+from .member import serial_step, window_slopes
 from .refailure import store_refailure_reductions
 from .scheme import (face_flux, outlet_area, stage_one_update, stage_two_friction, stage_two_impulses,
                      stage_two_update)
@@ -180,6 +180,30 @@ def lane_motion_start(q_old: Any, q_new: Any, h_old: Any, since: wp.float64, dep
     return since, depth
 
 
+@wp.func
+def step_member(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
+                h_stage: wp.array2d(dtype=Any), q_stage: wp.array2d(dtype=Any),
+                drive_stage: wp.array2d(dtype=Any), members: Members, c: StepConstants, m: int,
+                n_steps: int):
+    """Up to n_steps steps of member m as member.advance_members_serial takes them, for the
+    solves the lanes cover (planar, no collapse source, no snapshots): the same bits."""
+    zero = h[m, 0] - h[m, 0]
+    n = members.n_cells[m]
+    uniform_friction = int(0)
+    if c.friction_law == LAW_COULOMB and c.has_field == 0 and c.n_slip_max == 0:
+        uniform_friction = 1
+    step_count = int(0)
+    while step_count < n_steps:
+        step_count = step_count + 1
+        if members.status[m] != RUNNING:
+            break
+        dt = type(zero)(members.dt[m])
+        serial_step(h, q, h_stage, q_stage, drive_stage, members, c, m, n,
+                    active_cells(members, m, c), dt, members.t[m], zero, uniform_friction,
+                    type(zero)(members.friction_term[m]), 0)
+        finish_member_step(members, m, c)
+
+
 def lanes_supported(numerics, rheology, constants, viscous: bool, collapsing: np.ndarray,
                     n_cells: np.ndarray) -> bool:
     """Can the lane kernel step this solve (module docstring)? Else the member shape does."""
@@ -247,6 +271,9 @@ def lane_kernel(precision: str):
     VI = wp.types.vector(length=L, dtype=wp.int32)
     module = f"slumpwarp_lanes_{precision}"
     wp.set_module_options({"enable_backward": False, "max_unroll": 0}, module=module)
+    # below this many running members a group steps them one by one (the member shape's loop):
+    # a lane loop costs about what 2.5 scalar members do (docs/performance.md)
+    MIN_RUNNING = L // 3 + 1
 
     @wp.func(module=module)
     def window_start(c: StepConstants, n_cells: VI, i0: int, causal: int, t_end: V64,
@@ -362,6 +389,8 @@ def lane_kernel(precision: str):
 
     @wp.kernel(module=module)
     def advance_member_lanes(h: wp.array2d(dtype=T), q: wp.array2d(dtype=T),
+                             h_stage: wp.array2d(dtype=T), q_stage: wp.array2d(dtype=T),
+                             drive_stage: wp.array2d(dtype=T), group_serial: wp.array(dtype=wp.int32),
                              lane_members: wp.array(dtype=wp.int32),
                              lane_h: wp.array2d(dtype=V), lane_q: wp.array2d(dtype=V),
                              lane_drive: wp.array2d(dtype=V), lane_x: wp.array2d(dtype=V64),
@@ -389,7 +418,7 @@ def lane_kernel(precision: str):
         gravity = V()
         friction = V()
         static_increment = V()
-        any_running = int(0)
+        n_running = int(0)
         for k in range(L):
             m = lane_members[g * L + k]
             member[k] = m
@@ -399,8 +428,31 @@ def lane_kernel(precision: str):
                 friction[k] = T(members.friction_term[m])
                 static_increment[k] = T(members.static_increment[m])
                 if members.status[m] == RUNNING:
-                    any_running = 1
-        if any_running == 0:
+                    n_running = n_running + 1
+        if n_running == 0:
+            return
+        if n_running < MIN_RUNNING or group_serial[g] != 0:
+            # too few lanes left to pay for the lanes' full width: the member shape's loop for
+            # each running member (the same bits), from now on; the stage state it reads
+            # beyond the active cells moves to the member rows once
+            if group_serial[g] == 0:
+                group_serial[g] = 1
+                i = int(0)
+                while i < n_row:
+                    row_h = lane_h[g, i]
+                    row_q = lane_q[g, i]
+                    row_drive = lane_drive[g, i]
+                    for k in range(L):
+                        m = member[k]
+                        if m >= 0:
+                            h_stage[m, i] = row_h[k]
+                            q_stage[m, i] = row_q[k]
+                            drive_stage[m, i] = row_drive[k]
+                    i = i + 1
+            for k in range(L):
+                m = member[k]
+                if m >= 0:
+                    step_member(h, q, h_stage, q_stage, drive_stage, members, c, m, n_steps)
             return
         # the group's cells in lane rows for the launch: state, causality record, refailure state
         i = int(0)

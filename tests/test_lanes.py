@@ -38,6 +38,9 @@ SCENARIOS = {
     "causality off": dict(members=releases(), numerics=dict(causality=False)),
     "no refailure tracking": dict(members=releases(), rheology=Rheology(track_refailure=False)),
     "refined start": dict(members=releases(), numerics=dict(start_refinement=4)),
+    "snapshots": dict(members=releases(), snapshot_times=[0.3, 1.0, 2.5, 7.0, 40.0]),
+    "snapshots, refined start": dict(members=releases(), numerics=dict(start_refinement=4),
+                                     snapshot_times=[0.2, 0.6, 3.0]),
     "minmod, shape factor": dict(members=releases(), numerics=dict(limiter_theta=1.0),
                                  rheology=Rheology(shape_factor=1.25)),
     # a rough bed (a friction field per cell) under the static_dynamic law, and with the
@@ -63,7 +66,8 @@ def solve_with(shape, precision, scenario):
                         steps_per_sync=64, **scenario.get("numerics", {}))
     solver = SlumpSolver(scenario["members"], numerics, "cpu", rheology=scenario.get("rheology"),
                          closure=scenario.get("closure"), bed=scenario.get("bed"),
-                         initial=scenario.get("initial"))
+                         initial=scenario.get("initial"),
+                         snapshot_times=scenario.get("snapshot_times"))
     return solver, solver.run()
 
 
@@ -76,6 +80,13 @@ def test_lanes_give_the_member_shapes_bits(name, precision):
         if isinstance(value, np.ndarray):
             other = getattr(lane_result, key)
             assert value.dtype == other.dtype and value.tobytes() == other.tobytes(), key
+    if member_result.snapshots is not None:
+        # profiles on every chute at the first time, and still some wet at the last one
+        first, last = member_result.snapshots.h[:, 0], member_result.snapshots.h[:, -1]
+        assert np.all(np.isfinite(first[:, :member.n_cells.min()])) and np.any(last > 0)
+        for key, value in vars(member_result.snapshots).items():
+            if isinstance(value, np.ndarray):
+                assert value.tobytes() == getattr(lane_result.snapshots, key).tobytes(), key
     for key in ("h", "q"):
         assert getattr(member, key).numpy().tobytes() == getattr(lane, key).numpy().tobytes(), key
     for key in Members.vars:
@@ -121,7 +132,7 @@ def test_auto_is_the_lane_kernel_on_the_cpu():
     assert rough.kernel_shape == "member"  # not faster there: lanes only when asked for
     with_snapshots = SlumpSolver(MemberParameters.from_eps([0.5]), Numerics(cells_per_lock=10),
                                  "cpu", snapshot_times=[0.5])
-    assert with_snapshots.kernel_shape == "member"
+    assert with_snapshots.kernel_shape == "lanes"
 
 
 def test_lane_groups_hold_every_member_once():

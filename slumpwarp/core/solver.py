@@ -320,7 +320,8 @@ class SlumpSolver:
             kernel, lane_members, group_serial, scratch = self._lanes
             wp.launch(kernel, dim=scratch[0].shape[0],
                       inputs=[self.h, self.q, self.h_stage, self.q_stage, self.drive_stage,
-                              group_serial, lane_members, *scratch, self.member_state,
+                              self.snapshot_h, self.snapshot_q, group_serial, lane_members,
+                              *scratch, self.member_state,
                               self.constants, int(n_steps)],
                       device=self.device)
             return

@@ -31,7 +31,7 @@ ghost it forms from its window.
 
 What it covers (``lanes_supported``; other solves take the member shape, with the same bits):
 planar solves with the Coulomb or static_dynamic law (with or without a bed field; no slip
-events), inviscid, no collapse source, a wall at x = 0 and an open chute end, no snapshots;
+events), inviscid, no collapse source, a wall at x = 0 and an open chute end; snapshots,
 causality and refailure tracking on or off; the refined start. ``auto`` takes it where it
 covers the solve and the bed is smooth (on a rough bed it is no faster: core.solver).
 
@@ -45,7 +45,8 @@ import numpy as np
 import warp as wp
 
 from ..physics import limited_slope, motion_crossing_time, rest_flux, velocity
-from .bookkeeping import (active_cells, finish_member_step, fold_resting_speed, reduce_cell,
+from .bookkeeping import (active_cells, blend_snapshot_cell, finish_member_step,
+                          fold_resting_speed, reduce_cell, save_snapshot_start_cell,
                           store_member_reductions, wall_cell_changed)
 from .boundaries import boundary_mass_flux
 from .causality import crossed_by, motion_start
@@ -183,10 +184,11 @@ def lane_motion_start(q_old: Any, q_new: Any, h_old: Any, since: wp.float64, dep
 @wp.func
 def step_member(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
                 h_stage: wp.array2d(dtype=Any), q_stage: wp.array2d(dtype=Any),
-                drive_stage: wp.array2d(dtype=Any), members: Members, c: StepConstants, m: int,
+                drive_stage: wp.array2d(dtype=Any), snapshot_h: wp.array3d(dtype=Any),
+                snapshot_q: wp.array3d(dtype=Any), members: Members, c: StepConstants, m: int,
                 n_steps: int):
     """Up to n_steps steps of member m as member.advance_members_serial takes them, for the
-    solves the lanes cover (planar, no collapse source, no snapshots): the same bits."""
+    solves the lanes cover (planar, no collapse source): the same bits."""
     zero = h[m, 0] - h[m, 0]
     n = members.n_cells[m]
     uniform_friction = int(0)
@@ -198,10 +200,16 @@ def step_member(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
         if members.status[m] != RUNNING:
             break
         dt = type(zero)(members.dt[m])
+        if members.crossing[m] == 1:
+            for k in range(n):
+                save_snapshot_start_cell(h, q, snapshot_h, snapshot_q, members, c, m, k)
         serial_step(h, q, h_stage, q_stage, drive_stage, members, c, m, n,
                     active_cells(members, m, c), dt, members.t[m], zero, uniform_friction,
                     type(zero)(members.friction_term[m]), 0)
         finish_member_step(members, m, c)
+        if members.snapshot_pending[m] >= 0:
+            for k in range(n):
+                blend_snapshot_cell(h, q, snapshot_h, snapshot_q, members, c, m, k)
 
 
 def lanes_supported(numerics, rheology, constants, viscous: bool, collapsing: np.ndarray,
@@ -211,7 +219,7 @@ def lanes_supported(numerics, rheology, constants, viscous: bool, collapsing: np
     return (numerics.geometry == "planar" and rheology.law in ("coulomb", "static_dynamic")
             and constants.n_slip_max == 0 and not viscous
             and not np.any(collapsing) and b.left == "wall" and b.right == "open"
-            and constants.n_snapshots == 0 and int(np.min(n_cells)) >= 4)
+            and int(np.min(n_cells)) >= 4)
 
 
 def lane_order(gravity_term, friction_term, domain_length) -> np.ndarray:
@@ -387,10 +395,47 @@ def lane_kernel(precision: str):
             j = j + 1
         return wp.max(wp.min(j - 2, n_active - 2), 0)
 
+    @wp.func(module=module)
+    def lane_snapshot_start(lane_state_h: wp.array2d(dtype=V), lane_state_q: wp.array2d(dtype=V),
+                            snapshot_h: wp.array3d(dtype=T), snapshot_q: wp.array3d(dtype=T),
+                            members: Members, c: StepConstants, g: int, k: int, m: int):
+        """bookkeeping.save_snapshot_start_cell of lane k's member m, every cell, from the
+        lane rows: before a step that passes snapshot times, its start state into each."""
+        t_end = members.t[m] + members.dt[m]
+        i = int(0)
+        while i < members.n_cells[m]:
+            j = members.next_snapshot[m]
+            while j < c.n_snapshots and c.snapshot_times[j] <= t_end:
+                snapshot_h[m, j, i] = lane_state_h[g, i][k]
+                snapshot_q[m, j, i] = lane_state_q[g, i][k]
+                j = j + 1
+            i = i + 1
+
+    @wp.func(module=module)
+    def lane_snapshot_blend(lane_state_h: wp.array2d(dtype=V), lane_state_q: wp.array2d(dtype=V),
+                            snapshot_h: wp.array3d(dtype=T), snapshot_q: wp.array3d(dtype=T),
+                            members: Members, c: StepConstants, g: int, k: int, m: int):
+        """bookkeeping.blend_snapshot_cell of lane k's member m, every cell, from the lane rows:
+        after a step that passed snapshot times, the state at each, linear in time."""
+        t_start = members.t_step_start[m]
+        t_end = members.t[m]
+        i = int(0)
+        while i < members.n_cells[m]:
+            j = members.snapshot_pending[m]
+            while j < members.next_snapshot[m]:
+                w = T((c.snapshot_times[j] - t_start) / (t_end - t_start))
+                h_start = snapshot_h[m, j, i]
+                q_start = snapshot_q[m, j, i]
+                snapshot_h[m, j, i] = h_start + w * (lane_state_h[g, i][k] - h_start)
+                snapshot_q[m, j, i] = q_start + w * (lane_state_q[g, i][k] - q_start)
+                j = j + 1
+            i = i + 1
+
     @wp.kernel(module=module)
     def advance_member_lanes(h: wp.array2d(dtype=T), q: wp.array2d(dtype=T),
                              h_stage: wp.array2d(dtype=T), q_stage: wp.array2d(dtype=T),
-                             drive_stage: wp.array2d(dtype=T), group_serial: wp.array(dtype=wp.int32),
+                             drive_stage: wp.array2d(dtype=T), snapshot_h: wp.array3d(dtype=T),
+                             snapshot_q: wp.array3d(dtype=T), group_serial: wp.array(dtype=wp.int32),
                              lane_members: wp.array(dtype=wp.int32),
                              lane_h: wp.array2d(dtype=V), lane_q: wp.array2d(dtype=V),
                              lane_drive: wp.array2d(dtype=V), lane_x: wp.array2d(dtype=V64),
@@ -452,7 +497,8 @@ def lane_kernel(precision: str):
             for k in range(L):
                 m = member[k]
                 if m >= 0:
-                    step_member(h, q, h_stage, q_stage, drive_stage, members, c, m, n_steps)
+                    step_member(h, q, h_stage, q_stage, drive_stage, snapshot_h, snapshot_q,
+                                members, c, m, n_steps)
             return
         # the group's cells in lane rows for the launch: state, causality record, refailure state
         i = int(0)
@@ -535,6 +581,13 @@ def lane_kernel(precision: str):
                         remob_moving[k] = members.remob_moving[m]
             if i_end == 0:
                 break
+            if c.n_snapshots > 0:  # a step that passes snapshot times: its start state
+                for k in range(L):
+                    if live[k] != 0:
+                        m = member[k]
+                        if members.crossing[m] == 1:
+                            lane_snapshot_start(lane_state_h, lane_state_q, snapshot_h, snapshot_q,
+                                                members, c, g, k, m)
             h_rest_max = V()
             wall_changed = VI()
             outflow = V()
@@ -944,6 +997,9 @@ def lane_kernel(precision: str):
                         members.remob_new_max[m] = remob_max[k]
                         members.remob_moving[m] = remob_moving[k]
                     finish_member_step(members, m, c)
+                    if members.snapshot_pending[m] >= 0:
+                        lane_snapshot_blend(lane_state_h, lane_state_q, snapshot_h, snapshot_q,
+                                            members, c, g, k, m)
         # the lane rows back into the members' rows
         i = int(0)
         while i < n_row:

@@ -5,10 +5,10 @@ kernel change left every bit as it was (docs/performance.md, issue 26).
     python scripts/kernel_dump.py compare before.npz [--shape member]
 
 24 scenarios in both precisions: every friction law (the hysteresis law with and without an
-offset), a collapse source, a bed field (under Coulomb and static_dynamic), slip events, a resting deposit with friction drops
-(surges), shape factor 1.25, limiter theta = 1, causality off, refailure tracking off,
-snapshots, axisymmetric, periodic, an inflow that shuts off, an open back, a wall at the end,
-viscous members (with inviscid ones in the same launch), and 160
+offset), a collapse source, a bed field (under Coulomb and static_dynamic), slip events, a
+resting deposit with friction drops (surges), shape factor 1.25, limiter theta = 1, causality
+off, refailure tracking off, snapshots, axisymmetric, periodic, an inflow that shuts off, an
+open back, a wall at the end, viscous members (with inviscid ones in the same launch), and 160
 steps of the bench's steps workload. Each is solved to its end (or advanced), and the
 dump holds its SolveResult arrays, snapshots, final (h, q) and every Members array except the
 cell shapes' stage-one copy of the causality state (crossing_time, depth_before), which the

@@ -33,11 +33,11 @@ import argparse
 import json
 import os
 import sys
-import time
 
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from start_convergence import load, solve_row  # noqa: E402  (the same solve and JSON rows)
 from validation import observed  # noqa: E402  (same order / Richardson definition)
 
 FRACTIONS = (0.5, 0.9, 0.95, 0.99, 0.999)
@@ -53,27 +53,14 @@ def quantiles(x: np.ndarray, deposit: np.ndarray) -> dict:
 
 
 def solve_one(eps: float, cells: int, r: int, save: str | None = None) -> dict:
-    from slumpwarp import MemberParameters, Numerics, solve
-    t0, c0 = time.perf_counter(), time.thread_time()
-    res = solve(MemberParameters.from_eps([eps]), Numerics(cells_per_lock=cells, start_refinement=r),
-                device="cpu")
-    out = dict(eps=eps, cells=cells, r=r,
-               wall_s=time.perf_counter() - t0, thread_cpu_s=time.thread_time() - c0)
-    for q in ("h_inf", "t_wall_arrest", "runout", "runout_mass99", "mass_error"):
-        out[q] = float(getattr(res, q)[0])
-    out.update(steps=int(res.steps[0]), status=res.status_names()[0])
+    """start_convergence's row with the deposit's mass quantiles (``save``: a folder for the
+    deposit itself, not part of the JSON)."""
+    out, res = solve_row(eps, cells, r)
     out.update(quantiles(res.x, res.deposit[0]))
-    if save:  # the deposit itself, for a closer look (not part of the JSON)
+    if save:
         np.savez_compressed(os.path.join(save, f"deposit_eps{eps:g}_n{cells}_r{r}.npz"),
                             x=res.x, h=res.deposit[0])
     return out
-
-
-def load(path: str) -> list[dict]:
-    if os.path.exists(path):
-        with open(path) as f:
-            return json.load(f)
-    return []
 
 
 def run(args) -> None:

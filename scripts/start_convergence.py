@@ -36,7 +36,9 @@ QUANTITIES = {
 }
 
 
-def solve_one(eps: float, cells: int, r: int) -> dict:
+def solve_row(eps: float, cells: int, r: int):
+    """(the JSON row, the SolveResult) of one member of ``eps`` at ``cells`` per lock with
+    start_refinement ``r`` (float64, CPU)."""
     from slumpwarp import MemberParameters, Numerics
     from slumpwarp.core.solver import SlumpSolver
     t0, c0 = time.perf_counter(), time.thread_time()
@@ -49,7 +51,11 @@ def solve_one(eps: float, cells: int, r: int) -> dict:
         out[q] = float(getattr(result, q)[0])
     out.update(steps=int(result.steps[0]), start_steps=int(solver.start_steps[0]),
                status=result.status_names()[0])
-    return out
+    return out, result
+
+
+def solve_one(eps: float, cells: int, r: int) -> dict:
+    return solve_row(eps, cells, r)[0]
 
 
 def load(path: str) -> list[dict]:

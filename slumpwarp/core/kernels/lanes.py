@@ -45,18 +45,17 @@ import numpy as np
 import warp as wp
 
 from ..physics import limited_slope, motion_crossing_time, rest_flux, velocity
-from .bookkeeping import (active_cells, blend_snapshot_cell, finish_member_step,
-                          fold_resting_speed, reduce_cell, save_snapshot_start_cell,
+from .bookkeeping import (active_cells, finish_member_step, fold_resting_speed, reduce_cell,
                           store_member_reductions, wall_cell_changed)
 from .boundaries import boundary_mass_flux
 from .causality import crossed_by, motion_start
 from .closures import cell_at_rest
-from .codes import (BOUNDARY_WALL, LAW_COULOMB, LAW_STATIC_DYNAMIC, CELL_DEPOSITED, CELL_FLOWING, CELL_REMOBILISED,
-                    CELL_UNTOUCHED, MOVING_BEFORE_START, NOT_MOVING, RUNNING)
-from .member import serial_step, window_slopes
+from .codes import (BOUNDARY_WALL, CELL_DEPOSITED, CELL_FLOWING, CELL_REMOBILISED, CELL_UNTOUCHED,
+                    LAW_STATIC_DYNAMIC, MOVING_BEFORE_START, NOT_MOVING, RUNNING)
+from .member import step_member, window_slopes
 from .refailure import store_refailure_reductions
-from .scheme import (face_flux, outlet_area, stage_one_update, stage_two_friction, stage_two_impulses,
-                     stage_two_update)
+from .scheme import (face_flux, outlet_area, stage_one_update, stage_two_friction,
+                     stage_two_impulses, stage_two_update)
 from .structs import Members, StepConstants
 
 #: members per thread: one 512-bit register of the precision (AVX-512; on a narrower ISA the
@@ -179,37 +178,6 @@ def lane_motion_start(q_old: Any, q_new: Any, h_old: Any, since: wp.float64, dep
         since = motion_start(t, t_end, crossing_left, crossing_right)
         depth = wp.float64(h_old)
     return since, depth
-
-
-@wp.func
-def step_member(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
-                h_stage: wp.array2d(dtype=Any), q_stage: wp.array2d(dtype=Any),
-                drive_stage: wp.array2d(dtype=Any), snapshot_h: wp.array3d(dtype=Any),
-                snapshot_q: wp.array3d(dtype=Any), members: Members, c: StepConstants, m: int,
-                n_steps: int):
-    """Up to n_steps steps of member m as member.advance_members_serial takes them, for the
-    solves the lanes cover (planar, no collapse source): the same bits."""
-    zero = h[m, 0] - h[m, 0]
-    n = members.n_cells[m]
-    uniform_friction = int(0)
-    if c.friction_law == LAW_COULOMB and c.has_field == 0 and c.n_slip_max == 0:
-        uniform_friction = 1
-    step_count = int(0)
-    while step_count < n_steps:
-        step_count = step_count + 1
-        if members.status[m] != RUNNING:
-            break
-        dt = type(zero)(members.dt[m])
-        if members.crossing[m] == 1:
-            for k in range(n):
-                save_snapshot_start_cell(h, q, snapshot_h, snapshot_q, members, c, m, k)
-        serial_step(h, q, h_stage, q_stage, drive_stage, members, c, m, n,
-                    active_cells(members, m, c), dt, members.t[m], zero, uniform_friction,
-                    type(zero)(members.friction_term[m]), 0)
-        finish_member_step(members, m, c)
-        if members.snapshot_pending[m] >= 0:
-            for k in range(n):
-                blend_snapshot_cell(h, q, snapshot_h, snapshot_q, members, c, m, k)
 
 
 def lanes_supported(numerics, rheology, constants, viscous: bool, collapsing: np.ndarray,

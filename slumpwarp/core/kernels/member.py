@@ -563,17 +563,17 @@ def serial_step(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
         store_refailure_reductions(members, m, moving_end, front_next)
 
 
-@wp.kernel(enable_backward=False)
-def advance_members_serial(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
-                           h_stage: wp.array2d(dtype=Any), q_stage: wp.array2d(dtype=Any),
-                           drive_stage: wp.array2d(dtype=Any),
-                           snapshot_h: wp.array3d(dtype=Any), snapshot_q: wp.array3d(dtype=Any),
-                           members: Members, c: StepConstants, n_steps: int):
-    """Up to n_steps Heun steps of one member (thread = member); stops with the member.
+@wp.func
+def step_member(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
+                h_stage: wp.array2d(dtype=Any), q_stage: wp.array2d(dtype=Any),
+                drive_stage: wp.array2d(dtype=Any), snapshot_h: wp.array3d(dtype=Any),
+                snapshot_q: wp.array3d(dtype=Any), members: Members, c: StepConstants, m: int,
+                n_steps: int):
+    """Up to n_steps Heun steps of member m; stops with the member (advance_members_serial's
+    thread, and kernels.lanes' for a group's last members).
 
     ``while`` counters rather than ``range`` let the C++ compiler treat the index as an
     induction variable (docs/toolchain.md)."""
-    m = wp.tid()
     zero = h[m, 0] - h[m, 0]
     n = members.n_cells[m]
     step_count = int(0)
@@ -607,3 +607,14 @@ def advance_members_serial(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
         if members.snapshot_pending[m] >= 0:
             for k in range(n):
                 blend_snapshot_cell(h, q, snapshot_h, snapshot_q, members, c, m, k)
+
+
+@wp.kernel(enable_backward=False)
+def advance_members_serial(h: wp.array2d(dtype=Any), q: wp.array2d(dtype=Any),
+                           h_stage: wp.array2d(dtype=Any), q_stage: wp.array2d(dtype=Any),
+                           drive_stage: wp.array2d(dtype=Any),
+                           snapshot_h: wp.array3d(dtype=Any), snapshot_q: wp.array3d(dtype=Any),
+                           members: Members, c: StepConstants, n_steps: int):
+    """Up to n_steps Heun steps of one member (thread = member): step_member."""
+    step_member(h, q, h_stage, q_stage, drive_stage, snapshot_h, snapshot_q, members, c, wp.tid(),
+                n_steps)

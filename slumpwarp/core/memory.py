@@ -27,9 +27,10 @@ REFAILURE_BYTES_PER_CELL = 4 + 8  # cell state (int32) and rest start time (floa
 FRICTION_FIELD_BYTES_PER_CELL = 8  # a bed-friction field (float64), when one is used
 CAUSALITY_BYTES_PER_CELL = 4 * 8  # Members.moving_since, start_depth, crossing_time, depth_before
 VISCOUS_BYTES_PER_CELL = 7 * 8  # Members.viscous_work (kernels.viscosity.VISCOUS_ROWS float64), with nu > 0
-# kernel shape "lanes" (the CPU's): its lane rows, per member and cell, of the stage state (h, q,
-# drive), the step's state (h, q) and the disturbance's depth in the precision, the crossing
-# time, causality record (2) and rest start in float64, and the refailure state (int32)
+# kernel shape "lanes" (the CPU's; kernels.lanes.lane_rows): its lane rows, per member and cell,
+# of the stage state (h, q, drive), the step's state (h, q) and the disturbance's depth in the
+# precision (and a bed field's), the crossing time, causality record (2) and rest start in
+# float64, and the refailure state (int32)
 LANE_ARRAYS = 6
 LANE_BYTES_PER_CELL = 4 * 8 + 4
 
@@ -41,7 +42,7 @@ def bytes_per_member(n_cells: int, precision: str = "float32", n_snapshots: int 
     ``viscous``: some member of the batch has viscosity > 0)."""
     itemsize = 4 if precision == "float32" else 8
     arrays = STATE_ARRAYS + (FLUX_ARRAYS if kernel_shape == "cell_split" else 0) \
-        + (LANE_ARRAYS if kernel_shape == "lanes" else 0)
+        + ((LANE_ARRAYS + friction_field) if kernel_shape == "lanes" else 0)
     per_cell = itemsize * (arrays + 2 * n_snapshots) + REFAILURE_BYTES_PER_CELL * track_refailure \
         + FRICTION_FIELD_BYTES_PER_CELL * friction_field + CAUSALITY_BYTES_PER_CELL \
         + VISCOUS_BYTES_PER_CELL * viscous + LANE_BYTES_PER_CELL * (kernel_shape == "lanes")

@@ -159,7 +159,7 @@ class SlumpSolver:
         are grouped by their expected work (lanes.lane_order). Called again by whoever changes
         the step constants after the solver was built, before its first step (refined_start's
         shared bed)."""
-        if self.kernel_shape not in ("lanes", "member") or not self._lanes_requested:
+        if not self._lanes_requested:
             return
         self.kernel_shape, self._lanes = "member", None
         if not lanes.lanes_supported(self.numerics, self.rheology, self.constants, self.viscous,
@@ -170,21 +170,15 @@ class SlumpSolver:
             # the member shape steps cheaply, and members that stop far apart: docs/performance.md)
             return
         self.kernel_shape = "lanes"
-        kernel, width, vec, vec64 = lanes.lane_kernel(self.numerics.precision)
+        kernel, width, _, _ = lanes.lane_kernel(self.numerics.precision)
         order = lanes.lane_order(self.members.gravity_term, self.members.friction_term,
                                  self.members.domain_length)
         lane_members = _i32(lanes.lane_groups(order, width), self.device)
-        shape = (lane_members.shape[0] // width, self.h.shape[1])
-        d = self.device
-        vec_int = wp.types.vector(length=width, dtype=wp.int32)
-        # the lanes' rows: stage state (h, q, drive), each cell's disturbance at the step's start
-        # (crossing, depth before), and for a launch the state, causality record and refailure state
-        field_shape = shape if self.constants.has_field else (1, 1)  # the bed field's lane row
-        scratch = [wp.zeros(shape, dtype=dtype, device=d)
-                   for dtype in (vec, vec, vec, vec64, vec, vec, vec, vec64, vec64, vec_int, vec64)]
-        scratch.append(wp.zeros(field_shape, dtype=vec, device=d))  # read only with a field
-        group_serial = wp.zeros(shape[0], dtype=wp.int32, device=d)  # groups past their lanes
-        self._lanes = (kernel, lane_members, group_serial, scratch)
+        n_groups = lane_members.shape[0] // width
+        rows = lanes.lane_rows(n_groups, self.h.shape[1], self.numerics.precision,
+                               bool(self.constants.has_field), self.device)
+        group_serial = wp.zeros(n_groups, dtype=wp.int32, device=self.device)  # past their lanes
+        self._lanes = (kernel, lane_members, group_serial, rows)
 
     def _refined_start(self, started: np.ndarray, snapshot_times):
         """The refined start of the members ``started`` (core.refined_start), or None; and the
@@ -317,12 +311,11 @@ class SlumpSolver:
     def advance(self, n_steps: int) -> None:
         """Queue up to n_steps steps for every running member (no host synchronisation)."""
         if self.kernel_shape == "lanes":
-            kernel, lane_members, group_serial, scratch = self._lanes
-            wp.launch(kernel, dim=scratch[0].shape[0],
+            kernel, lane_members, group_serial, rows = self._lanes
+            wp.launch(kernel, dim=group_serial.shape[0],
                       inputs=[self.h, self.q, self.h_stage, self.q_stage, self.drive_stage,
-                              self.snapshot_h, self.snapshot_q, group_serial, lane_members,
-                              *scratch, self.member_state,
-                              self.constants, int(n_steps)],
+                              self.snapshot_h, self.snapshot_q, group_serial, lane_members, *rows,
+                              self.member_state, self.constants, int(n_steps)],
                       device=self.device)
             return
         if self.kernel_shape == "member":

@@ -402,7 +402,7 @@ def warm_kernel_cache(spec: EnsembleSpec, device: str) -> None:
     solve(probe, numerics, device=device, **viscous)  # the viscous kernel too
     if device == "cpu" and numerics.kernel_shape in ("auto", "lanes"):
         # the probe took the lane kernel: the member shape too, which takes the solves the
-        # lanes do not cover (bed fields, snapshots, other laws: kernels.lanes.lanes_supported)
+        # lanes do not cover (slip events, the rate laws, rough beds under auto: core.solver)
         solve(probe, replace(numerics, kernel_shape="member"), device=device, **viscous)
     log.debug("kernel cache warm in %.2f s", time.perf_counter() - t0)
 

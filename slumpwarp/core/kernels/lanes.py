@@ -209,6 +209,21 @@ def lane_order(gravity_term, friction_term, domain_length) -> np.ndarray:
     return np.argsort(work, kind="stable")
 
 
+def lane_rows(n_groups: int, n_cells: int, precision: str, has_field: bool, device: str) -> list:
+    """The lane kernel's lane rows, (group, cell) arrays of L-vectors, in its arguments' order:
+    the stage state (h, q, drive), each cell's disturbance at the step's start (crossing time,
+    depth before), and for a launch the state (h, q), causality record (moving_since,
+    start_depth), refailure state (cell state, rest start) and bed field (only with a field:
+    else a placeholder the kernel never reads)."""
+    kernel, width, vec, vec64 = lane_kernel(precision)
+    vec_int = wp.types.vector(length=width, dtype=wp.int32)
+    shape = (n_groups, n_cells)
+    rows = [wp.zeros(shape, dtype=dtype, device=device)
+            for dtype in (vec, vec, vec, vec64, vec, vec, vec, vec64, vec64, vec_int, vec64)]
+    rows.append(wp.zeros(shape if has_field else (1, 1), dtype=vec, device=device))
+    return rows
+
+
 def lane_groups(order: np.ndarray, lanes: int) -> np.ndarray:
     """``order`` (member indices in the order to group them) padded with -1 to whole groups
     of ``lanes``: the lane kernel's lane_members, shape (groups * lanes,)."""
@@ -992,5 +1007,5 @@ def lane_kernel(precision: str):
     return advance_member_lanes, L, V, V64
 
 
-__all__ = ["LANES", "cell_disturbance", "lane_groups", "lane_order", "lane_kernel",
+__all__ = ["LANES", "cell_disturbance", "lane_groups", "lane_order", "lane_rows", "lane_kernel",
            "lane_motion_start", "lane_refailure_cell", "lanes_supported", "open_end_cell"]

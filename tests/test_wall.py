@@ -156,3 +156,32 @@ def test_wall_arrest_time_converges():
     assert abs(t50 - t100) < 0.005 * t100, (t50, t100)
     h50, h100 = (r.h_inf[0] for r in runs)
     assert abs(h50 - h100) < 0.003 * h100
+
+
+def _wall_arrest_times(eps, cells, precision):
+    """t_wall_arrest of the members eps at each grid, shape (grid, member); each run ends soon
+    after the wall cell stopped (t_max = 1.75 / eps^2)."""
+    times = []
+    for n in cells:
+        solver = SlumpSolver(MemberParameters.from_eps(eps, t_max=1.75 / eps ** 2),
+                             Numerics(cells_per_lock=n, precision=precision), "cpu")
+        solver.run()
+        times.append(solver.member_state.t_wall_arrest.numpy())
+    return np.array(times)
+
+
+def test_wall_arrest_time_converges_at_first_order_inside_the_step():
+    """t_wall_arrest, resolved inside the step that stopped the wall cell, converges
+    monotonically at first order at eps = 0.5 and 0.8 on 25/50/100/200 cells per lock (the end
+    of a step had a jitter of a step: at eps = 0.5 and 50/100/200 the differences were not
+    monotone, 1.43665, 1.43661, 1.43686 in t eps^2). float32 gives the same times to 2e-4
+    (its arrest balances round-off of the float32 state)."""
+    eps = np.array([0.5, 0.8])
+    cells = (25, 50, 100, 200)
+    times = _wall_arrest_times(eps, cells, "float64")
+    steps = np.diff(times, axis=0)
+    assert np.all(steps > 0), times  # monotone: rising under refinement
+    orders = np.log2(steps[:-1] / steps[1:])
+    assert np.all((orders > 0.8) & (orders < 1.2)), orders
+    times32 = _wall_arrest_times(eps, cells, "float32")
+    np.testing.assert_allclose(times32, times, rtol=2e-4)

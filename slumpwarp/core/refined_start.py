@@ -61,7 +61,8 @@ class StartState:
     """The refined start's outcome, on the grid. ``started``: which members start at t0,
     shape (member,); ``t0``; ``h``, ``q``: the averaged state of the started members (and the
     lock elsewhere), shape (member, cell), float64; ``steps``: fine steps, shape (member,)
-    (0 where not started); ``mass_out``, ``t_wall_arrest``, ``wall_moving``, ``t_bulk_stop``: the
+    (0 where not started); ``mass_out``, ``t_wall_arrest``, ``wall_moving``, ``wall_rest_time``,
+    ``t_bulk_stop``: the
     fine run's records, shape (member,); ``snapshot_count``: snapshots taken before t0 (member-wide, the
     times being shared); ``snapshot_h``, ``snapshot_q``: their averages, shape
     (member, snapshot_count, cell) (NaN where not started); ``lock``: the grid's lock (the mass
@@ -75,6 +76,7 @@ class StartState:
     mass_out: np.ndarray
     t_wall_arrest: np.ndarray
     wall_moving: np.ndarray
+    wall_rest_time: np.ndarray
     t_bulk_stop: np.ndarray
     snapshot_count: int
     snapshot_h: np.ndarray | None
@@ -194,6 +196,7 @@ def run_refined_start(solver_cls, members: MemberParameters, numerics: Numerics,
                       mass_out=per_member(ms.mass_out.numpy(), 0.0),
                       t_wall_arrest=per_member(ms.t_wall_arrest.numpy(), np.nan),
                       wall_moving=per_member(ms.wall_moving.numpy(), 0),
+                      wall_rest_time=per_member(ms.wall_rest_time.numpy(), np.nan),
                       t_bulk_stop=per_member(ms.t_bulk_stop.numpy(), 0.0),
                       snapshot_count=count, snapshot_h=snap_h, snapshot_q=snap_q,
                       lock=lock.astype(np.float64))
@@ -243,6 +246,7 @@ def apply_start(solver, start: StartState, snapshot_times: np.ndarray) -> None:
     patch("step", start.steps, wp.int32)
     patch("mass_out", start.mass_out)
     patch("t_wall_arrest", start.t_wall_arrest)
+    patch("wall_rest_time", start.wall_rest_time)
     patch("t_bulk_stop", start.t_bulk_stop)  # the last fine step with |q| > stop_discharge
     wall = ms.wall_moving.numpy()
     patch("wall_moving", np.where(rows, np.maximum(wall, start.wall_moving), wall), wp.int32)

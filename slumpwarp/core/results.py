@@ -24,8 +24,10 @@ class SolveResult:
     * ``h_inf``: depth at the back wall x = 0 (see :func:`wall_depth`);
     * ``runout``: far edge of the last cell deeper than ``runout_threshold``;
     * ``runout_mass99``: position that holds 99% of the mass in the chute;
-    * ``t_wall_arrest``: the end of the last step that changed the back-wall cell's
-      depth or velocity (NaN if none did);
+    * ``t_wall_arrest``: the time the back-wall cell came to rest for the last time: inside
+      the last step that changed its depth or velocity, where that step's friction stopped a
+      decelerating cell (q continued at the step before's rate to 0), else that step's end
+      (NaN if no step changed it);
     * ``t_stop``: time the whole layer came to rest (NaN if it did not);
     * ``t_bulk_stop``: the end of the last step in which some cell's discharge |q| exceeded
       ``Numerics.stop_discharge`` (0 if none did; NaN where ``t_stop`` is): grid-converged

@@ -138,6 +138,8 @@ def member_fields(members: MemberParameters, numerics: Numerics, closure: Closur
         mass_inflow=f64(zeros),
         was_at_rest=i32(np.all(q0 == 0, axis=1)), rest_since=f64(zeros),
         wall_moving=i32(q0[:, 0] != 0), wall_changed=i32(zeros),
+        wall_discharge=f64(q0[:, 0]), wall_discharge_last=f64(q0[:, 0]),
+        wall_discharge_rate=f64(zeros), wall_rest_time=f64(np.full(n, np.nan)),
         t_wall_arrest=f64(np.full(n, np.nan)), t_stop=f64(np.full(n, np.nan)),
         t_bulk_stop=f64(zeros),
         depth_changed=i32(zeros), depth_steady_since=f64(zeros),

@@ -91,14 +91,29 @@ def advance_member_clock(members: Members, m: int, c: StepConstants):
 
 @wp.func
 def record_wall_arrest(members: Members, m: int, t: wp.float64):
-    """Wall: the end of the last step in which the back-wall cell changed. Its velocity
-    alone is not enough: a cell with q = 0 still drains into a moving neighbour, so the
-    wall depth is final only once h stops changing too (docs/numerics.md)."""
+    """Wall: the time the back-wall cell came to rest for the last time, once a step leaves
+    it unchanged. Its velocity alone is not enough: a cell with q = 0 still drains into a
+    moving neighbour, so the wall depth is final only once h stops changing too
+    (docs/numerics.md). Friction stops the cell inside a step (q is clipped to 0 at the
+    step's end), so where the last step that changed it brought a decelerating q to 0, the
+    rest time is where q, continued at the step before's rate, reaches 0 within that step:
+    the end of a step would put a jitter of one step (O(dx)) on the grid-convergence of
+    t_wall_arrest (docs/validation.md)."""
+    q_end = members.wall_discharge[m]
+    q_start = members.wall_discharge_last[m]
     if members.wall_changed[m] == 1:
         members.wall_moving[m] = 1
+        dt = members.dt[m]
+        rest_time = t
+        rate = members.wall_discharge_rate[m]
+        if q_end == wp.float64(0.0) and q_start * rate < wp.float64(0.0):
+            rest_time = wp.min(t, t - dt - q_start / rate)
+        members.wall_rest_time[m] = rest_time
+        members.wall_discharge_rate[m] = (q_end - q_start) / dt
     elif members.wall_moving[m] == 1:
         members.wall_moving[m] = 0
-        members.t_wall_arrest[m] = t
+        members.t_wall_arrest[m] = members.wall_rest_time[m]
+    members.wall_discharge_last[m] = q_end
 
 
 @wp.func
@@ -286,6 +301,7 @@ def record_cell_update(members: Members, c: StepConstants, m: int, i: int, n: in
         wp.atomic_max(members.wet_next, m, i)
     if i == 0:
         members.wall_changed[m] = wall_cell_changed(h_old, h_new, q_new)
+        members.wall_discharge[m] = wp.float64(q_new)
     if members.depth_changed[m] == 0 and depth_moved(h_old, h_new,
                                                      c.steady_depth_rate * members.dt[m]):
         members.depth_changed[m] = 1  # every writer writes 1: no race on the value

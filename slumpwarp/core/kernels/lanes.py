@@ -573,6 +573,7 @@ def lane_kernel(precision: str):
                                                 members, c, g, k, m)
             h_rest_max = V()
             wall_changed = VI()
+            wall_discharge = V64()
             outflow = V()
             outflow_step = V64()
             reached_end = VI()
@@ -642,6 +643,7 @@ def lane_kernel(precision: str):
                         if active:
                             if i == 0:
                                 wall_changed[k] = wall_cell_changed(hk, h_new, q_new)
+                                wall_discharge[k] = wp.float64(q_new)
                             (sm, qm, hm, wl, dc, hr) = reduce_cell(
                                 speed_max[k], q_abs_max[k], h_min[k], wet_last[k],
                                 depth_changed[k], h_rest_max[k], i, hk, h_new, q_new, h_dry, beta,
@@ -882,6 +884,7 @@ def lane_kernel(precision: str):
                     if active:
                         if i == 0:
                             wall_changed[k] = wall_cell_changed(h_old, h_new, q_new)
+                            wall_discharge[k] = wp.float64(q_new)
                         (sm, qm, hm, wl, dc, hr) = reduce_cell(
                             speed_max[k], q_abs_max[k], h_min[k], wet_last[k], depth_changed[k],
                             h_rest_max[k], i, h_old, h_new, q_new, h_dry, beta,
@@ -968,6 +971,7 @@ def lane_kernel(precision: str):
                 if live[k] != 0:
                     m = member[k]
                     members.wall_changed[m] = wall_changed[k]
+                    members.wall_discharge[m] = wall_discharge[k]
                     if reached_end[k] != 0:
                         members.outflow_step[m] = outflow_step[k]
                     speed = fold_resting_speed(speed_max[k], h_rest_max[k], h_dry, beta)

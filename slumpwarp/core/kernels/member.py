@@ -224,6 +224,7 @@ def record_cell(members: Members, c: StepConstants, m: int, i: int, h_old: Any, 
     (refailure_cell); returns the reductions."""
     if i == 0:
         members.wall_changed[m] = wall_cell_changed(h_old, h_new, q_new)
+        members.wall_discharge[m] = wp.float64(q_new)
     (speed_max, q_abs_max, h_min, wet_last, depth_changed,
      h_rest_max) = reduce_cell(speed_max, q_abs_max, h_min, wet_last, depth_changed, h_rest_max,
                                i, h_old, h_new, q_new, h_dry, beta, depth_tolerance)

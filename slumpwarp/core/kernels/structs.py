@@ -37,7 +37,11 @@ class Members:
     rest_since: wp.array(dtype=wp.float64)  # since when
     wall_moving: wp.array(dtype=wp.int32)  # did the back-wall cell change in the last step
     wall_changed: wp.array(dtype=wp.int32)  # did the back-wall cell's h or q change this step
-    t_wall_arrest: wp.array(dtype=wp.float64)  # end of the last step that changed it (NaN: none)
+    wall_discharge: wp.array(dtype=wp.float64)  # the back-wall cell's q at the end of this step
+    wall_discharge_last: wp.array(dtype=wp.float64)  # ... at the end of the step before
+    wall_discharge_rate: wp.array(dtype=wp.float64)  # its dq/dt over the step before
+    wall_rest_time: wp.array(dtype=wp.float64)  # when the last step that changed it left it at rest
+    t_wall_arrest: wp.array(dtype=wp.float64)  # wall_rest_time once a step leaves it unchanged (NaN: none)
     t_stop: wp.array(dtype=wp.float64)  # time the whole layer came to rest (NaN: not yet)
     t_bulk_stop: wp.array(dtype=wp.float64)  # end of the last step with some |q| > stop_discharge (0: none)
     depth_changed: wp.array(dtype=wp.int32)  # per step: did any cell's depth change

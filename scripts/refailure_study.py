@@ -185,10 +185,11 @@ def closure_for(case: SlumpCase, law: str, n: int, viscosity: float) -> ClosureP
 
 def solve_points(case: SlumpCase, points: list[Point], member_index: np.ndarray, cells: int,
                  device: str = "cpu", precision: str = "float64", t_max_factor: float = T_MAX_FACTOR,
-                 cap_mm: float = SMALLEST_SCALE_MM) -> tuple[list[dict], dict]:
+                 cap_mm: float = SMALLEST_SCALE_MM,
+                 min_discharge: float = 0.0) -> tuple[list[dict], dict]:
     """Solve members ``member_index`` (global indices: their beds) of each of ``points`` (one
     law and nu) at ``cells`` per lock in one solve: (per point, the members' raw records;
-    the solve's timing)."""
+    the solve's timing). ``min_discharge``: Rheology.refailure_min_discharge."""
     laws = {p.law for p in points}
     if len(laws) != 1 or len({p.viscosity for p in points}) != 1:
         raise ParameterError("solve_points: the points of one solve share their law and viscosity")
@@ -207,7 +208,8 @@ def solve_points(case: SlumpCase, points: list[Point], member_index: np.ndarray,
                       smallest_scale=np.repeat([smallest_scale_m(p.length_cm, cap_mm) / x0 for p in points], k))
     start = time.perf_counter()
     solver = SlumpSolver(members, Numerics(cells_per_lock=cells, precision=precision), device=device,
-                         rheology=Rheology(law=law, refailure_min_rest=MIN_REST),
+                         rheology=Rheology(law=law, refailure_min_rest=MIN_REST,
+                                           refailure_min_discharge=min_discharge),
                          closure=closure_for(case, law, n, nu), bed=bed)
     r = solver.run()
     seconds = time.perf_counter() - start
@@ -223,7 +225,7 @@ def solve_points(case: SlumpCase, points: list[Point], member_index: np.ndarray,
     records = []
     for j, p in enumerate(points):
         rows = slice(j * k, (j + 1) * k)
-        records.append({**asdict(p), "cells_per_lock": cells,
+        records.append({**asdict(p), "cells_per_lock": cells, "refailure_min_discharge": min_discharge,
                         "smallest_scale_mm": smallest_scale_m(p.length_cm, cap_mm) * 1e3,
                         "cells_per_smallest_scale": cells_per_smallest_scale(p.length_cm, cells, x0, cap_mm),
                         "member_index": [int(i) for i in member_index],
@@ -325,24 +327,27 @@ def table_lines(records: list[dict]) -> list[str]:
 
 
 def convergence_lines(records: list[dict]) -> list[str]:
-    """P(refailure) and the mean extension of each point at each grid, side by side."""
+    """P(refailure), refailures per member and the mean extension of each point at each grid,
+    side by side (q_min: the records' refailure_min_discharge)."""
     grids = sorted({r["cells_per_lock"] for r in records})
     by_point: dict[tuple, dict[int, dict]] = {}
     for rec in records:
         by_point.setdefault(_point_key(rec), {})[rec["cells_per_lock"]] = point_statistics(rec)
     head = " / ".join(f"{g}" for g in grids)
-    lines = [f"| σ [°] | ℓ [cm] | law | ν' | P(refail) at {head} cells/lock | mean extension [cm] at the same |",
-             "|---|---|---|---|---|---|"]
-    for key in sorted(by_point, key=lambda k: (LAWS.index(k[2]), k[3], k[0], k[1])):
+    lines = [f"| σ [°] | ℓ [cm] | law | ν' | q_min | P(refail) at {head} cells/lock | refailures/member at "
+             "the same | mean extension [cm] at the same |", "|---|---|---|---|---|---|---|---|"]
+    for key in sorted(by_point, key=lambda k: (LAWS.index(k[2]), k[3], k[4], k[0], k[1])):
         stats = by_point[key]
-        p = " / ".join(f"{stats[g]['p_refailure']:.2f}" if g in stats else "·" for g in grids)
-        e = " / ".join(f"{stats[g]['extension_mean_cm']:.2f}" if g in stats else "·" for g in grids)
-        lines.append(f"| {key[0]:g} | {key[1]:g} | {key[2]} | {key[3]:.3g} | {p} | {e} |")
+        columns = [" / ".join(f"{stats[g][name]:.2f}" if g in stats else "·" for g in grids)
+                   for name in ("p_refailure", "refailures_mean", "extension_mean_cm")]
+        lines.append(f"| {key[0]:g} | {key[1]:g} | {key[2]} | {key[3]:.3g} | {key[4]:g} | "
+                     + " | ".join(columns) + " |")
     return lines
 
 
 def _point_key(rec: dict) -> tuple:
-    return (rec["sigma_deg"], rec["length_cm"], rec["law"], rec["viscosity"])
+    return (rec["sigma_deg"], rec["length_cm"], rec["law"], rec["viscosity"],
+            rec.get("refailure_min_discharge", 0.0))
 
 
 def _record_order(rec: dict) -> tuple:
@@ -416,6 +421,9 @@ def parse_args(argv=None):
     parser.add_argument("--smallest-scale-mm", type=float, default=SMALLEST_SCALE_MM,
                         help="l_min = min(l, this) [mm]")
     parser.add_argument("--t-max-factor", type=float, default=T_MAX_FACTOR)
+    parser.add_argument("--refailure-min-discharge", type=float, default=0.0,
+                        help="Rheology.refailure_min_discharge: |q| above which a cell moves for "
+                             "the refailure records (0: any q != 0)")
     parser.add_argument("--device", default="cpu", help="cpu or cuda[:N]")
     parser.add_argument("--precision", default="float64", choices=("float64", "float32"))
     parser.add_argument("--part", default="1/1", help="I/N: the I-th of N parts of the solves")
@@ -430,6 +438,8 @@ def parse_args(argv=None):
         parser.error(f"--first-member = {args.first_member} must be in [0, 2^31 - members)")
     if not args.smallest_scale_mm > 0:
         parser.error(f"--smallest-scale-mm = {args.smallest_scale_mm:g} must be > 0")
+    if not args.refailure_min_discharge >= 0:
+        parser.error(f"--refailure-min-discharge = {args.refailure_min_discharge:g} must be >= 0")
     if not args.t_max_factor > 0:
         parser.error(f"--t-max-factor = {args.t_max_factor:g} must be > 0")
     if not (args.device == "cpu" or args.device.startswith("cuda")):
@@ -508,13 +518,15 @@ def main(argv=None) -> None:
             "positive_viscosity": nu_positive, "eps": case.eps, "seed": SEED,
             "smallest_scale_mm": args.smallest_scale_mm, "t_max_factor": args.t_max_factor,
             "limit_causes": list(LIMIT_CAUSES), "grids": grids, "part": args.part,
-            "first_member": args.first_member, "solves": []}
+            "first_member": args.first_member,
+            "refailure_min_discharge": args.refailure_min_discharge, "solves": []}
     records = []
     start = time.perf_counter()
     for s in sorted(solves, key=lambda s: (s["cells"], LAWS.index(s["law"]), s["viscosity"])):
         recs, timing = solve_points(case, s["points"], member_index, s["cells"], device=device,
                                     precision=args.precision, t_max_factor=args.t_max_factor,
-                                    cap_mm=args.smallest_scale_mm)
+                                    cap_mm=args.smallest_scale_mm,
+                                    min_discharge=args.refailure_min_discharge)
         timing["expected_s"] = s["cost_s"]
         records += recs
         meta["solves"].append(timing)

@@ -87,3 +87,24 @@ def test_results_and_statistics_do_not_depend_on_the_batch_and_a_smooth_bed_neve
     assert len(set(rough["members"]["steps"])) > 1  # the rough beds differ between members
     with pytest.raises(study.ParameterError, match="appear in two records"):
         study.merge_records(whole + first)
+
+
+def test_creep_below_the_remobilising_discharge_is_no_refailure_and_changes_no_solution():
+    """Rheology.refailure_min_discharge: members 0-7 of a rough bed (sigma = 1 deg, l = 5 cm,
+    20 cells per lock) with the threshold 1e-3 and without it. Every solution record (runout,
+    the front's first arrest and its extension, h_inf, stop time, steps, status) is the same bit
+    for bit, and the members count far fewer refailures (the slow stick-slip of the deposit at
+    its Coulomb bound, |q| ~ 1e-6, no longer counts; 64 -> 2 today). Not member by member: creep
+    no longer restarts a deposited cell's rest clock either, so a later real remobilisation
+    can count where it did not (member 0: 0 -> 1)."""
+    case = study.study_case()
+    points = study.design([1.0], [5.0], ["coulomb"], [0.0])
+    plain, _ = study.solve_points(case, points, np.arange(8), 20, cap_mm=12.5)
+    creep, _ = study.solve_points(case, points, np.arange(8), 20, cap_mm=12.5, min_discharge=1e-3)
+    a, b = plain[0]["members"], creep[0]["members"]
+    for name in ("runout_cm", "runout_first_arrest_cm", "extension_cm", "t_first_arrest_s", "h_inf",
+                 "t_stop_s", "steps", "status", "reason"):
+        np.testing.assert_array_equal(np.array(a[name], dtype=float), np.array(b[name], dtype=float),
+                                      err_msg=name)
+    refail_a, refail_b = np.array(a["refailures"]), np.array(b["refailures"])
+    assert np.sum(refail_b) < 0.25 * np.sum(refail_a)

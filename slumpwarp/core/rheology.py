@@ -116,7 +116,12 @@ class Rheology:
     ``law``: one of FrictionLaw; ``shape_factor``: beta >= 1 (1: plug flow);
     ``refailure_min_rest``: a cell counts as deposited (for refailure detection) once it
     has been at rest this long (dimensionless time), so flicker at the edge of the
-    moving region is not a refailure; ``track_refailure``: keep the per-cell rest/motion
+    moving region is not a refailure; ``refailure_min_discharge``: a deposited cell that moves
+    counts as remobilised (a refailure or a surge) only with |q| above this (in h0 (K g cos
+    theta h0)^(1/2)); slower, it creeps and stays deposited. 0: any q != 0. Above 0 it sets
+    apart the slow stick-slip of a deposit at its Coulomb bound, a grid-scale creep whose events
+    multiply under refinement (docs/refailure.md); the solution and the front's arrest do not
+    change; ``track_refailure``: keep the per-cell rest/motion
     bookkeeping (two (member, cell) arrays) that refailure detection needs;
     ``mu_i_cutoff``: I / (I0 + I) below which mu(I) is taken as mu_s (so a marginal
     deposit arrests instead of creeping at I ~ 1e-10; see physics.mu_i_friction);
@@ -138,6 +143,7 @@ class Rheology:
     law: FrictionLaw = "coulomb"
     shape_factor: float = 1.0
     refailure_min_rest: float = 1.0
+    refailure_min_discharge: float = 0.0
     track_refailure: bool = True
     mu_i_cutoff: float = 1.0e-6
     steady_depth_time: float = 10.0
@@ -150,6 +156,7 @@ class Rheology:
         check_range("shape_factor", self.shape_factor, 1.0, 2.0, low_open=False)
         check_range("mu_i_cutoff", self.mu_i_cutoff, 0.0, 1.0, low_open=False)
         check_range("refailure_min_rest", self.refailure_min_rest, 0.0, None, low_open=False)
+        check_range("refailure_min_discharge", self.refailure_min_discharge, 0.0, None, low_open=False)
         check_range("steady_depth_time", self.steady_depth_time, 0.0, None, low_open=False)
         if self.steady_depth_rate is not None:
             check_range("steady_depth_rate", self.steady_depth_rate, 0.0, None, low_open=False)

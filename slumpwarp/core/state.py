@@ -327,6 +327,7 @@ def build_step_constants(numerics: Numerics, rheology: Rheology, bed: BedFrictio
     c.n_slip_max = n_slip
     c.track_refailure = int(rheology.track_refailure)
     c.refailure_min_rest = float(rheology.refailure_min_rest)
+    c.refailure_min_discharge = float(rheology.refailure_min_discharge)
     c.runout_threshold = float(numerics.runout_threshold)
     c.stop_discharge = float(numerics.stop_discharge)
     c.collapse_cells = int(numerics.cells_per_lock)

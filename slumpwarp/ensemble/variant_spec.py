@@ -39,7 +39,7 @@ DEFAULT_VARIANT = VariantSpec("default", Rheology(), 1.0, {})
 
 
 
-VARIANT_KEYS = ("name", "law", "shape_factor", "refailure_min_rest", "mu_i_cutoff",
+VARIANT_KEYS = ("name", "law", "shape_factor", "refailure_min_rest", "refailure_min_discharge", "mu_i_cutoff",
                 "steady_depth_rate", "t_max_factor", "viscosity", "viscosity_nu") + tuple(CLOSURE_INPUTS)
 
 
@@ -84,7 +84,8 @@ def _parse_variants(raw) -> tuple[VariantSpec, ...]:
         if not isinstance(law, str) or law not in FRICTION_LAW_CODES:
             raise ParameterError(f"{where}law = {law!r} is unknown{_suggest(str(law), FRICTION_LAW_CODES)}")
         rheology_args = {"law": law}
-        for key in ("shape_factor", "refailure_min_rest", "mu_i_cutoff", "steady_depth_rate"):
+        for key in ("shape_factor", "refailure_min_rest", "refailure_min_discharge", "mu_i_cutoff",
+                    "steady_depth_rate"):
             if key in table:
                 if isinstance(table[key], dict):
                     raise ParameterError(f"{where}{key} must be a number (it is shared by every member of "

@@ -53,7 +53,7 @@ from .closures import cell_at_rest
 from .codes import (BOUNDARY_WALL, CELL_DEPOSITED, CELL_FLOWING, CELL_REMOBILISED, CELL_UNTOUCHED,
                     LAW_STATIC_DYNAMIC, MOVING_BEFORE_START, NOT_MOVING, RUNNING)
 from .member import step_member, window_slopes
-from .refailure import store_refailure_reductions
+from .refailure import remobilising, store_refailure_reductions
 from .scheme import (face_flux, outlet_area, stage_one_update, stage_two_friction,
                      stage_two_impulses, stage_two_update)
 from .structs import Members, StepConstants
@@ -142,7 +142,9 @@ def lane_refailure_cell(c: StepConstants, i: int, h_new: Any, q_new: Any, h_dry:
     if wet:  # a dry cell's state stays
         if moving:
             if state == CELL_DEPOSITED:
-                if t_end - rest_start >= c.refailure_min_rest:
+                if not remobilising(q_new, c):
+                    state = CELL_DEPOSITED  # creep below refailure_min_discharge
+                elif t_end - rest_start >= c.refailure_min_rest:
                     state = CELL_REMOBILISED
                     remob_new = remob_new + 1
                     remob_min = wp.min(remob_min, i)

@@ -14,15 +14,25 @@ from .structs import Members, StepConstants
 
 
 @wp.func
+def remobilising(q_new: Any, c: StepConstants):
+    """May a deposited cell moving with q_new count as remobilised: |q| above
+    Rheology.refailure_min_discharge (0: any q != 0)? Below it the cell creeps and stays
+    deposited."""
+    return wp.abs(q_new) > type(q_new)(c.refailure_min_discharge)
+
+
+@wp.func
 def next_cell_state(members: Members, c: StepConstants, m: int, i: int, state: int, wet: bool,
-                    moving: bool, t_end: wp.float64):
+                    moving: bool, strong: bool, t_end: wp.float64):
     """The cell's rest/motion state after the step [.., t_end] from its state before
-    (``state``) and whether it is wet and moving now; counts a remobilisation (integer
-    atomics and min/max only: the per-member results do not depend on thread order) and
-    records when a cell came to rest."""
+    (``state``) and whether it is wet and moving now (``strong``: fast enough to remobilise,
+    remobilising); counts a remobilisation (integer atomics and min/max only: the per-member
+    results do not depend on thread order) and records when a cell came to rest."""
     if moving:
         if state == CELL_DEPOSITED:
-            if t_end - members.rest_start[m, i] >= c.refailure_min_rest:
+            if not strong:
+                state = CELL_DEPOSITED  # creep below refailure_min_discharge: still deposited
+            elif t_end - members.rest_start[m, i] >= c.refailure_min_rest:
                 state = CELL_REMOBILISED
                 wp.atomic_add(members.remob_new, m, 1)
                 wp.atomic_min(members.remob_new_min, m, i)
@@ -48,7 +58,7 @@ def record_refailure_cell(members: Members, c: StepConstants, m: int, i: int, h_
     wet = h_new > h_dry
     moving = wet and q_new != type(h_new)(0.0)
     members.cell_state[m, i] = next_cell_state(members, c, m, i, members.cell_state[m, i], wet,
-                                               moving, t_end)
+                                               moving, remobilising(q_new, c), t_end)
     if moving and i > members.moving_end[m]:  # a plain read first, as in record_cell_update
         wp.atomic_max(members.moving_end, m, i)
     if h_new > type(h_new)(c.runout_threshold) and i > members.front_next[m]:
@@ -68,7 +78,8 @@ def refailure_cell(members: Members, c: StepConstants, m: int, i: int, h_new: An
     moving = wet and q_new != type(h_new)(0.0)
     state = members.cell_state[m, i]
     if wet:  # a dry cell's state stays
-        new_state = next_cell_state(members, c, m, i, state, wet, moving, t_end)
+        new_state = next_cell_state(members, c, m, i, state, wet, moving, remobilising(q_new, c),
+                                    t_end)
         if new_state != state:
             members.cell_state[m, i] = new_state
     if moving and i > moving_end:

@@ -120,6 +120,7 @@ class StepConstants:
     n_slip_max: wp.int32  # slip events per member (columns of slip_events / SLIP_VALUES)
     track_refailure: wp.int32
     refailure_min_rest: wp.float64
+    refailure_min_discharge: wp.float64  # |q| above which a cell moves for the refailure records
     runout_threshold: wp.float64
     stop_discharge: wp.float64  # |q| above which a cell counts as moving for t_bulk_stop (Numerics)
     collapse_cells: wp.int32  # cells of the lock fed by the collapse source

@@ -77,15 +77,16 @@ def viscous_steps(h, p, T, nu, dx, dt, n_steps=1, boundaries=PERIODIC, precision
     return solver.member_state.viscous_work.numpy()[:, ROW_DRIVEN], iterations.numpy()
 
 
-def oracle(h, p, T, nu, dx, dt, left, right, h_in=0.0, u_in=0.0, h_dry=1e-10, tol=1e-17):
-    """The same implicit step by another method: coordinate descent on its convex energy
-    sum(h u^2 / 2 - p u + T |u|) + dt / (2 dx^2) sum D (du)^2, each cell in turn
-    u_i = soft(p_i + r sum D u_j, T_i) / (h_i + r sum D) (r = dt / dx^2), until nothing moves;
-    returns h u (0 in dry cells)."""
+GAMMA = 1 - 1 / np.sqrt(2)  # kernels.viscosity.SDIRK_GAMMA
+
+
+def oracle_operator(h, nu, left, right, h_in=0.0, u_in=0.0, h_dry=1e-10):
+    """The viscous operator's pieces: (wet cells, D[i] of the face between cells i - 1 and i
+    (D[0] = D[n] the periodic face), the boundaries' diagonal terms, their right-hand side
+    terms)."""
     n = h.size
-    r = dt / dx ** 2
     wet = h > h_dry
-    D = np.zeros(n + 1)  # D[i]: the face between cells i - 1 and i
+    D = np.zeros(n + 1)
     harmonic = lambda a, b: 2 * a * b / (a + b)  # noqa: E731
     with np.errstate(invalid="ignore", divide="ignore"):
         D[1:n] = np.where(wet[:-1] & wet[1:], nu * harmonic(h[:-1], h[1:]) ** 1.5, 0.0)
@@ -99,6 +100,15 @@ def oracle(h, p, T, nu, dx, dt, left, right, h_in=0.0, u_in=0.0, h_dry=1e-10, to
         rhs[0] = diag[0] * u_in
     if right == "wall" and wet[-1]:
         diag[-1] = 2 * nu * h[-1] ** 1.5
+    return wet, D, diag, rhs
+
+
+def oracle_stage(h, p, T, r, wet, D, diag, rhs, tol=1e-17):
+    """One implicit stage by another method: coordinate descent on its convex energy
+    sum(h u^2 / 2 - p u + T |u|) + r / 2 sum D (du)^2, each cell in turn
+    u_i = soft(p_i + r sum D u_j, T_i) / (h_i + r sum D) (r = the stage's dt / dx^2), until
+    nothing moves; returns u (0 in dry cells)."""
+    n = h.size
     u = np.zeros(n)
     for _ in range(400000):
         change = 0.0
@@ -111,7 +121,24 @@ def oracle(h, p, T, nu, dx, dt, left, right, h_in=0.0, u_in=0.0, h_dry=1e-10, to
             u[i] = new
         if change < tol:
             break
-    return np.where(wet, h * u, 0.0)
+    return u
+
+
+def oracle(h, p, T, nu, dx, dt, left, right, h_in=0.0, u_in=0.0, h_dry=1e-10, tol=1e-17):
+    """The same two-stage step (kernels.viscosity: SDIRK2) by another method: stage one
+    (oracle_stage with gamma dt, drive p), the explicit impulse (1 - gamma) dt / dx^2 of its
+    velocity U (D (U_{i+1} - U_i) - D (U_i - U_{i-1}), the boundaries' rhs - diag U), stage two
+    (gamma dt, the drive with it); returns h u (0 in dry cells)."""
+    wet, D, diag, rhs = oracle_operator(h, nu, left, right, h_in, u_in, h_dry)
+    r = dt / dx ** 2
+    u1 = oracle_stage(h, p, T, GAMMA * r, wet, D, diag, rhs, tol)
+    flux = D[1:-1] * np.diff(u1)  # the inner faces
+    impulse = np.concatenate([flux, [0.0]]) - np.concatenate([[0.0], flux]) + rhs - diag * u1
+    if left == "periodic":
+        impulse[0] += D[0] * (u1[-1] - u1[0])
+        impulse[-1] += D[0] * (u1[0] - u1[-1])
+    u2 = oracle_stage(h, p + (1 - GAMMA) * r * impulse, T, GAMMA * r, wet, D, diag, rhs, tol)
+    return np.where(wet, h * u2, 0.0)
 
 
 BOUNDARY_CASES = {
@@ -163,7 +190,8 @@ def test_a_layer_held_by_friction_stays_exactly_at_rest_and_costs_no_solve():
     """Every cell within its friction bound and none moving: no cell is free, nothing is solved
     (0 iterations) and every momentum is exactly 0, also with one cell beyond its bound by
     round-off only (kernels.viscosity.ROUND_OFF_MARGIN); with one cell well beyond it the
-    viscous stress drags its neighbours only as far as their friction lets it."""
+    viscous stress drags its neighbours only as far as their friction lets it (the oracle's
+    cells at rest, exactly)."""
     n = 30
     h = np.linspace(1.0, 0.1, n)
     T = 0.01 * h
@@ -178,7 +206,13 @@ def test_a_layer_held_by_friction_stays_exactly_at_rest_and_costs_no_solve():
     q, _ = viscous_steps(h, p, T, 5.0, 1 / 20, 0.05, boundaries=Boundaries())
     ref = oracle(h, p, T, 5.0, 1 / 20, 0.05, "wall", "open")
     np.testing.assert_array_equal(q[0] == 0.0, ref == 0.0)
-    assert q[0, 10] > 0 and 0 < np.count_nonzero(q[0]) < n
+    np.testing.assert_allclose(q[0], ref, rtol=0, atol=1e-11 * np.abs(ref).max())
+    assert np.all(q[0] >= 0.0) and 0 < np.count_nonzero(q[0]) < n
+    # this step is stiff (nu dt / dx^2 = 100): the second stage's explicit part (1 - gamma) dt
+    # V(U) of stage one's drag takes back more than stage one gave, and the driven cell itself
+    # ends at rest while the neighbours it dragged move (SDIRK2 is not monotone at z >> 1, as no
+    # second-order step can be: Bolley & Crouzeix 1978); backward Euler moved cell 10
+    assert q[0, 10] == 0.0 and np.count_nonzero(q[0, 7:12]) == 4
 
 
 def _sine_decay(n, steps, t_end=0.5, nu=0.05, depth=0.64, precision="float64"):
@@ -192,9 +226,10 @@ def _sine_decay(n, steps, t_end=0.5, nu=0.05, depth=0.64, precision="float64"):
     return x, q[0] / depth, dx
 
 
-def test_viscous_decay_is_first_order_in_time():
-    """Backward Euler: against the semi-discrete exact decay exp(-nu h^(1/2) lambda_dx t) of the
-    grid's sine mode (lambda_dx = 4 sin^2(k dx / 2) / dx^2), order >= 0.9 in dt."""
+def test_viscous_decay_is_second_order_in_time():
+    """The two-stage SDIRK: against the semi-discrete exact decay exp(-nu h^(1/2) lambda_dx t) of
+    the grid's sine mode (lambda_dx = 4 sin^2(k dx / 2) / dx^2), order 2 in dt (1.9-2.1; the
+    backward Euler step before it: order 0.98)."""
     nu, depth, t_end, k = 0.05, 0.64, 0.5, 2 * np.pi
     steps = np.array([8, 16, 32, 64])
     errors = []
@@ -203,7 +238,26 @@ def test_viscous_decay_is_first_order_in_time():
         rate = nu * np.sqrt(depth) * 4 / dx ** 2 * np.sin(k * dx / 2) ** 2
         errors.append(np.abs(u - np.sin(k * x) * np.exp(-rate * t_end)).max())
     order = np.polyfit(np.log(t_end / steps), np.log(errors), 1)[0]
-    assert order >= 0.9, (order, errors)
+    assert 1.9 <= order <= 2.1, (order, errors)
+
+
+@pytest.mark.parametrize("precision", ["float64", "float32"])
+def test_stiff_modes_are_damped_in_one_step(precision):
+    """L-stability: the grid's shortest mode (u = (-1)^i, periodic, uniform depth) through one
+    step is multiplied by R(z) = (1 - (1 - 2 gamma) z) / (1 + gamma z)^2, z = 4 nu h^(1/2) dt /
+    dx^2 (-0.21 < R <= 1 at every z, R -> 0 as z grows: Crank-Nicolson's (1 - z/2) / (1 + z/2)
+    would keep it near -1), to round-off."""
+    n, dx, nu, depth = 32, 1 / 32, 1.0, 0.64
+    h = np.full(n, depth)
+    u0 = (-1.0) ** np.arange(n)
+    for dt in (1e-5, 1e-3, 1e-2, 1e-1, 10.0):
+        z = 4 * nu * np.sqrt(depth) * dt / dx ** 2
+        expected = (1 - (1 - 2 * GAMMA) * z) / (1 + GAMMA * z) ** 2
+        q, _ = viscous_steps(h, h * u0, np.zeros(n), nu, dx, dt, precision=precision)
+        factor = q[0] / (depth * u0)
+        tolerance = 1e-12 if precision == "float64" else 1e-5
+        np.testing.assert_allclose(factor, expected, rtol=0, atol=tolerance)
+        assert -0.21 < expected < 1 and (z < 1e4 or abs(expected) < 1e-3)
 
 
 def test_viscous_decay_is_second_order_in_space():
@@ -343,7 +397,11 @@ def test_members_on_a_rough_bed_end_exactly_at_rest_with_viscosity():
     ulp crept at q ~ 1e-19 (1 at the limit, 2 no_mass_moving with nu = 0.05).) The cost is
     about the inviscid one: a creep takes the members to their time limit, tens of times the
     steps. (Before the inviscid static friction margin the viscous members took fewer steps than
-    the inviscid ones; with it the inviscid rough bed ends sooner: 18,000 against 18,070.)"""
+    the inviscid ones; with it the inviscid rough bed ends sooner: 18,000 against 18,070.) With
+    the second-order viscous step 22,882: members 0 and 5 end at t 352 and 475 instead of 52 and
+    165, each held by one thin-film cell driven at its friction to round-off whose velocity the
+    drag of its resting neighbours takes down by 1.2% a step, from 1e-6 to the round-off margin
+    (about 2,500 steps); the other ten take the steps they took with backward Euler, to 7%."""
     import sys
     from pathlib import Path
 
@@ -360,33 +418,36 @@ def test_members_on_a_rough_bed_end_exactly_at_rest_with_viscosity():
     assert np.all(solver.q.numpy() == 0.0)
     assert set(r.status.tolist()) <= {Status.ARRESTED, Status.LEFT_CHUTE}
     assert set(r.reason.tolist()) <= {Reason.NONE, Reason.PART_OF_MASS_LEFT}
-    assert r.steps.sum() < 1.25 * inviscid.steps.sum()
+    assert r.steps.sum() < 1.3 * inviscid.steps.sum()
 
 
 def test_viscosity_damps_acoustic_waves_at_the_linear_rate():
     """A periodic layer h = 1, u = a sin(k x), frictionless: each acoustic mode decays at
     nu k^2 / 2, u's amplitude as exp(-alpha t) (cos(omega t) - alpha / omega sin(omega t)),
     alpha = nu h^(1/2) k^2 / 2, omega = (h k^2 - alpha^2)^(1/2). The whole scheme (hyperbolic
-    step, then the viscous one) converges to it at first order (the split backward-Euler step):
-    at t = 1 (nu = 0.1) 6.8e-3, 3.8e-3, 1.9e-3 at 32, 64, 128 cells per wavelength."""
+    step, then the viscous one) converges to it; at t = 1 (nu = 0.1, exact 0.14632) 6.3e-4,
+    4.5e-5, 3.2e-5 at 32, 64, 128 cells per wavelength, and the time step no longer matters:
+    halving the CFL number moves the 128-cell amplitude by 1.6e-6 (the backward-Euler step
+    before SDIRK2: 6.8e-3, 3.8e-3, 1.9e-3, first order, and halving the CFL halved them)."""
     nu, a, k, t = 0.1, 1e-4, 2 * np.pi, 1.0
     alpha = nu * k ** 2 / 2
     omega = np.sqrt(k ** 2 - alpha ** 2)
     exact = np.exp(-alpha * t) * (np.cos(omega * t) - alpha / omega * np.sin(omega * t))
-    errors = []
-    for n in (32, 64, 128):
+
+    def amplitude(n, cfl=Numerics().cfl):
         dx = 1 / n
         x = (np.arange(n) + 0.5) * dx
         u0 = a * (np.cos(k * (x - dx / 2)) - np.cos(k * (x + dx / 2))) / (k * dx)  # cell averages
-        r = solve(MemberParameters([0.0], [0.0], [1.0], [t]), Numerics(cells_per_lock=n, boundaries=PERIODIC),
-                  "cpu", initial_depth=np.ones(n), initial_discharge=u0, snapshot_times=[t],
+        r = solve(MemberParameters([0.0], [0.0], [1.0], [t]),
+                  Numerics(cells_per_lock=n, boundaries=PERIODIC, cfl=cfl), "cpu",
+                  initial_depth=np.ones(n), initial_discharge=u0, snapshot_times=[t],
                   closure=ClosureParameters(viscosity=nu))
-        amplitude = 2 * np.sum(r.snapshots.u[0, -1] * np.sin(k * x)) / n / (a * np.sinc(dx))
-        errors.append(abs(amplitude - exact))
+        return 2 * np.sum(r.snapshots.u[0, -1] * np.sin(k * x)) / n / (a * np.sinc(dx))
+
+    errors = [abs(amplitude(n) - exact) for n in (32, 64, 128)]
     assert errors[0] > errors[1] > errors[2]
-    assert errors[2] < 0.02 * exact
-    order = np.polyfit(np.log([32, 64, 128]), np.log(errors), 1)[0]
-    assert -1.3 < order < -0.7, (order, errors)
+    assert errors[0] < 5e-3 * exact and max(errors[1:]) < 1e-3 * exact, errors
+    assert abs(amplitude(128, cfl=Numerics().cfl / 2) - exact - errors[2]) < 5e-5 * exact
 
 
 # --------------------------------------------------------------------------- the closure's forms

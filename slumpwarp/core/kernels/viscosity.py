@@ -3,29 +3,61 @@ core/viscosity.py) as Warp functions, and the kernel that applies it in the "cel
 
 Splitting. Heun's second stage gives each cell its new depth h* and the momentum p driven by
 every impulse but friction, with the stage's friction impulse bound T
-(scheme.stage_two_impulses). For a member with nu > 0 the step then ends with one
-backward-Euler step of the viscous term and the friction together, at fixed h*:
+(scheme.stage_two_impulses). For a member with nu > 0 the step then ends with the viscous term
+and the friction together, at fixed h*, integrated by the two-stage, second-order, L-stable
+SDIRK of Alexander (1977) (gamma = 1 - 1/sqrt(2), SDIRK_GAMMA), with V(u)_i = (1 / dx^2)
+[D_{i+1/2} (u_{i+1} - u_i) - D_{i-1/2} (u_i - u_{i-1})] (plus the boundaries' terms):
 
-    h*_i u_i = p_i + (dt / dx^2) [D_{i+1/2} (u_{i+1} - u_i) - D_{i-1/2} (u_i - u_{i-1})] - f_i,
-    |f_i| <= T_i, f_i = T_i sgn(u_i) where u_i != 0,
+    stage one:  h*_i U_i = p_i + gamma dt V(U)_i - f_i,
+    stage two:  h*_i u_i = p_i + (1 - gamma) dt V(U)_i + gamma dt V(u)_i - g_i,
+    |f_i|, |g_i| <= T_i, f_i = T_i sgn(U_i) where U_i != 0, g_i = T_i sgn(u_i) where u_i != 0,
 
 D = nu h_f^(3/2) at a face with h_f the harmonic mean of its two cells' depths, D = 0 at a face
-with a dry side (h <= h_dry: no viscous flux, u = 0 in the dry cell). The new momentum is h* u: mass
-is untouched, and the viscous fluxes cancel between neighbours (momentum changes only at a
-wall, by friction and by the inflow). This is the minimum of a strictly convex function
-(sum of h* u^2 / 2 - p u + T |u| and dt D (du)^2 / (2 dx^2)), so it has one solution; a cell
-stays exactly at rest (u = 0) whenever the net impulse on it, the viscous one included, is
-within its friction bound, which today's friction clamp (nu = 0: u = coulomb_friction(p, T) /
-h*) generalises. The step is implicit: dt is the hyperbolic CFL step whatever nu.
+with a dry side (h <= h_dry: no viscous flux, u = 0 in the dry cell). The new momentum is h* u.
+Each stage is the minimum of a strictly convex function (sum of h* u^2 / 2 - b u + T |u| and
+gamma dt D (du)^2 / (2 dx^2), b its drive: p, then p + (1 - gamma) dt V(U)), so it has one
+solution, found by the same active-set solve. Mass is untouched, and the viscous fluxes cancel
+between neighbours in both stages (each face's explicit flux is computed once for both cells:
+add_explicit_impulse); momentum changes only at a wall, by friction and by the inflow.
+
+Friction. Both stages carry the whole step's friction bound T, once (the friction is not a rate
+spread over the stages): stage one is the backward-Euler step of the viscous term with gamma dt,
+friction included, and stage two the convex problem with the drive p plus stage one's explicit
+viscous impulse. So a cell stays exactly at rest (u = 0) whenever its net impulse -- p, the
+explicit (1 - gamma) dt V(U) of stage one and the implicit viscous impulse of its neighbours --
+is within its bound, and stage one's U is 0 wherever its own net impulse is: a layer at rest
+(|p| <= T everywhere, nothing dragged) has no free cell in stage one, costs one sweep, touches
+nothing and stays at rest bit for bit, as with backward Euler (and stage two is then not
+started). Where every cell moves one way, f = g = T sgn, and the two stages are exactly the
+SDIRK of the viscous term applied to the friction-clamped momentum p - T sgn(p): the viscous
+part is second order in dt. (Friction spread over the stages as a force, gamma T in stage one,
+would let a stopping cell's stage two friction reverse it; and an explicit trapezoid of V at
+the step's start (Crank-Nicolson, TR-BDF2) would diffuse the virtual velocities p / h* of cells
+held by friction, pushing deposits over their bound.) nu = 0 members never come here.
+
+Why SDIRK2. nu dt / dx^2 reaches 10-100 at the hyperbolic CFL step: the amplification of a mode
+of viscous rate z = nu h^(1/2) lambda dt is R(z) = (1 - (1 - 2 gamma) z) / (1 + gamma z)^2 =
+exp(-z) + O(z^3), -0.21 < R <= 1, R -> 0 as z grows (L-stable; Crank-Nicolson's (1 - z/2) / (1
++ z/2) -> -1 leaves grid-scale modes undamped; backward Euler's 1 / (1 + z) is first order).
+Both stages solve with the same weight gamma dt, and neither evaluates V at the step's start.
+Price: two active-set solves per step instead of one; and the step is not monotone where z >> 1
+(R < 0 for z > 2.4: a grid-scale bump can come back inverted by up to 21%; with friction a
+driven cell can end at rest while the neighbours it dragged move) -- no second-order step can
+be positive at every dt (Bolley & Crouzeix 1978), backward Euler is. The whole step is the
+viscous stage after Heun (a Lie splitting); its propagator is conjugate (by half a viscous step)
+to the symmetric Strang splitting's, so rates of growth and decay are second order in dt, while
+the state at a given time carries a non-accumulating O(dt) offset (docs/refailure.md, linear
+growth).
 
 Solution: a primal-dual active set (semi-smooth Newton) iteration. Each cell is fixed (u = 0:
 at rest or dry) or free with the sign s of its friction; one tridiagonal (Thomas) solve of the
 free cells' rows, fixed cells as u = 0 (cyclic, Sherman-Morrison, on a periodic chute whose
 end cells are both free); a free cell whose u has not the sign s becomes fixed, a fixed cell
 whose net impulse exceeds its bound (by more than round-off: ROUND_OFF_MARGIN) becomes free
-with that impulse's sign; repeat until no cell changes (at most VISCOUS_ITERATIONS). It starts from today's clamp (free where |p| > T,
-s = sgn p): a layer at rest (every cell fixed, none dragged) costs one sweep and stays at rest
-bit for bit; a layer moving one way costs one solve.
+with that impulse's sign; repeat until no cell changes (at most VISCOUS_ITERATIONS per stage).
+Each stage starts from today's clamp of its drive (free where |b| > T, s = sgn b): a layer at
+rest (every cell fixed, none dragged) costs one sweep and stays at rest bit for bit; a layer
+moving one way costs one solve per stage.
 
 Boundaries (for the cells 0 .. n_solve - 1 of the step, kernels.bookkeeping.active_cells): a
 wall is u = 0 at its face (the mirrored ghost, gradient 2 u / dx); an open end has no viscous
@@ -35,8 +67,9 @@ chute is dry.
 
 The rows of Members.viscous_work (member, VISCOUS_ROWS, cell), in float64 (a float32 value
 stored there and read back is the same value: every operation is made in the solver's
-precision) hold each cell's h*, p, T, the Thomas factors, the solution u, the
-Sherman-Morrison vector and the active set (-1, 0, 1)."""
+precision) hold each cell's h*, p (stage two's drive after add_explicit_impulse), T, the Thomas
+factors, the solution (U, then u), the Sherman-Morrison vector and the active set (-1, 0,
+1)."""
 
 from __future__ import annotations
 
@@ -54,10 +87,11 @@ from .structs import Members, StepConstants
 #: rows of Members.viscous_work
 VISCOUS_ROWS = 7
 ROW_DEPTH = wp.constant(0)  # h*, the depth after the step (fixed in the viscous step)
-ROW_DRIVEN = wp.constant(1)  # p, the momentum before the viscous impulse and friction
+#: p, the momentum before the viscous impulse and friction (stage two: p + (1 - gamma) dt V(U))
+ROW_DRIVEN = wp.constant(1)
 ROW_THRESHOLD = wp.constant(2)  # T, the friction impulse bound
 ROW_FACTOR = wp.constant(3)  # the Thomas algorithm's modified upper diagonal
-ROW_VELOCITY = wp.constant(4)  # the solution u (and the eliminated right-hand side before it)
+ROW_VELOCITY = wp.constant(4)  # the stage's solution U or u (the eliminated right-hand side before)
 ROW_CYCLIC = wp.constant(5)  # Sherman-Morrison's second solution (periodic chute)
 ROW_STATE = wp.constant(6)  # 0: fixed (u = 0); -1, 1: free, the sign of its motion
 #: active-set iterations at most per step (a step that needs more keeps the last iterate, with
@@ -70,6 +104,9 @@ VISCOUS_ITERATIONS = wp.constant(40)
 #: its resting neighbours took each step's ulp of impulse away again, and it crept at q ~ 1e-19
 #: for ever, moving no mass (docs/numerics.md, "Viscosity")
 ROUND_OFF_MARGIN = wp.constant(wp.float64(16.0))
+#: gamma = 1 - 1/sqrt(2) of the two-stage L-stable SDIRK (Alexander 1977): both stages implicit
+#: with the weight gamma dt, the second adding (1 - gamma) dt times the first's viscous term
+SDIRK_GAMMA = wp.constant(wp.float64(1.0 - 0.5 ** 0.5))
 
 
 @wp.func
@@ -362,40 +399,30 @@ def update_states(members: Members, m: int, start: int, end: int, n_solve: int, 
 
 
 @wp.func
-def viscous_update(members: Members, c: StepConstants, m: int, n_solve: int, n: int, dt: Any,
-                   t: wp.float64):
-    """The viscous step of member m over the step [t, t + dt] on its cells 0 .. n_solve - 1
-    (stage two stored their h*, p, T: store_viscous_cell); the result is read by
-    viscous_cell_result. Each iteration solves and updates only the range of the free cells
-    and one fixed cell beyond each end (only there can a cell change; on a periodic chute, every
-    cell). Returns the active-set iterations taken (0: every cell fixed, and nothing drags one)."""
-    zero = dt - dt
-    nu = type(dt)(members.viscosity[m])
-    h_dry = type(dt)(c.h_dry)
-    dx = type(dt)(c.dx)
-    r = dt / (dx * dx)
-    margin = round_off_margin(c, dt)
-    free, first, last_free = initial_states(members, m, n_solve, h_dry, margin)
-    diag_left, rhs_left, diag_right, cyclic = boundary_coefficients(
-        members, c, m, n_solve, n, nu, h_dry, left_in_effect(c, t))
-    if free == 0 and rhs_left == zero:
-        return int(0)
+def active_set_solve(members: Members, m: int, n_solve: int, r: Any, nu: Any, h_dry: Any,
+                     diag_left: Any, rhs_left: Any, diag_right: Any, cyclic: Any, margin: Any,
+                     first: int, last_free: int, periodic: int):
+    """The active-set iteration of one implicit stage (the viscous weight ``r``, the drive in
+    ROW_DRIVEN, the initial active set in ROW_STATE with its free cells in first .. last_free):
+    each iteration solves and updates only the range of the free cells and one fixed cell beyond
+    each end (only there can a cell change; on a periodic chute, every cell). Returns (the
+    iterations taken, the range of the free cells, widened by those freed)."""
+    zero = r - r
     if rhs_left != zero:
         first = 0  # the inflow drags cell 0
         last_free = wp.max(last_free, 0)
-    periodic = is_periodic(c)
     iterations = int(0)
     while iterations < VISCOUS_ITERATIONS:
         iterations = iterations + 1
         start = wp.max(first - 1, 0)
         end = wp.min(last_free + 2, n_solve)
         corner = int(0)
-        if periodic:
+        if periodic != 0:
             start = 0
             end = n_solve
             if cyclic > zero:
-                if work(members, m, ROW_STATE, 0, dt) != zero:
-                    if work(members, m, ROW_STATE, n_solve - 1, dt) != zero:
+                if work(members, m, ROW_STATE, 0, r) != zero:
+                    if work(members, m, ROW_STATE, n_solve - 1, r) != zero:
                         corner = 1
         solve_rows(members, m, start, end, n_solve, r, nu, h_dry, diag_left, rhs_left, diag_right,
                    cyclic, corner)
@@ -403,7 +430,112 @@ def viscous_update(members: Members, c: StepConstants, m: int, n_solve: int, n: 
                                                   rhs_left, cyclic, margin, first, last_free)
         if changed == 0:
             break
-    return iterations
+    return iterations, first, last_free
+
+
+@wp.func
+def stage_velocity(members: Members, m: int, i: int, h_dry: Any):
+    """u of cell i after an implicit stage, as viscous_cell_result reads it: 0 where the cell
+    is fixed or dry, or where a free cell's last iterate moves against its friction."""
+    zero = h_dry - h_dry
+    u = zero
+    state = work(members, m, ROW_STATE, i, h_dry)
+    if work(members, m, ROW_DEPTH, i, h_dry) > h_dry and state != zero:
+        u_i = work(members, m, ROW_VELOCITY, i, h_dry)
+        if u_i * state > zero:
+            u = u_i
+    return u
+
+
+@wp.func
+def add_explicit_impulse(members: Members, m: int, n_solve: int, weight: Any, nu: Any,
+                         h_dry: Any, diag_left: Any, rhs_left: Any, diag_right: Any, cyclic: Any,
+                         first: int, last_free: int, periodic: int):
+    """SDIRK's explicit part: ROW_DRIVEN += ``weight`` [D_{i+1/2} (U_{i+1} - U_i) - D_{i-1/2}
+    (U_i - U_{i-1})] with U stage one's velocity (stage_velocity; the boundaries' terms of
+    boundary_coefficients: a wall's - diag U, an inflow's rhs - diag U, the periodic face),
+    ``weight`` = (1 - gamma) dt / dx^2, on the cells next to stage one's free cells first ..
+    last_free (every cell on a periodic chute). Each face's flux is computed once and given to
+    both its cells (they cancel to the bit); a cell whose impulse is 0 keeps its p to the bit."""
+    zero = nu - nu
+    last = n_solve - 1
+    start = wp.max(first - 1, 0)
+    end = wp.min(last_free + 2, n_solve)
+    if periodic != 0:
+        start = 0
+        end = n_solve
+    u_first = stage_velocity(members, m, 0, h_dry)
+    u_last = stage_velocity(members, m, last, h_dry)
+    h_i = work(members, m, ROW_DEPTH, start, nu)
+    u_i = stage_velocity(members, m, start, h_dry)
+    flux_left = zero  # D_{i-1/2} (U_i - U_{i-1})
+    if start > 0:
+        h_prev = work(members, m, ROW_DEPTH, start - 1, nu)
+        flux_left = face_coefficient(nu, h_prev, h_i, h_dry) * (
+            u_i - stage_velocity(members, m, start - 1, h_dry))
+    i = start
+    while i < end:
+        flux_right = zero
+        h_next = zero
+        u_next = zero
+        if i < last:
+            h_next = work(members, m, ROW_DEPTH, i + 1, nu)
+            u_next = stage_velocity(members, m, i + 1, h_dry)
+            flux_right = face_coefficient(nu, h_i, h_next, h_dry) * (u_next - u_i)
+        impulse = flux_right - flux_left
+        if i == 0:
+            impulse = impulse + rhs_left - diag_left * u_i + cyclic * (u_last - u_i)
+        if i == last:
+            impulse = impulse - diag_right * u_i + cyclic * (u_first - u_i)
+        if impulse != zero:
+            set_work(members, m, ROW_DRIVEN, i, work(members, m, ROW_DRIVEN, i, nu)
+                     + weight * impulse)
+        flux_left = flux_right
+        h_i = h_next
+        u_i = u_next
+        i = i + 1
+
+
+@wp.func
+def viscous_update(members: Members, c: StepConstants, m: int, n_solve: int, n: int, dt: Any,
+                   t: wp.float64):
+    """The viscous step of member m over the step [t, t + dt] on its cells 0 .. n_solve - 1
+    (stage two stored their h*, p, T: store_viscous_cell); the result is read by
+    viscous_cell_result. Two implicit stages of the L-stable SDIRK2 (SDIRK_GAMMA = gamma), each
+    the convex problem with the friction bound T: stage one with the viscous weight gamma dt,
+    drive p; stage two with gamma dt, drive p + (1 - gamma) dt V(U) (U: stage one's velocity;
+    add_explicit_impulse). Each starts from today's clamp. Returns the active-set iterations of
+    both stages (0: every cell fixed, and nothing drags one: p is not touched and nothing
+    solved)."""
+    zero = dt - dt
+    nu = type(dt)(members.viscosity[m])
+    h_dry = type(dt)(c.h_dry)
+    dx = type(dt)(c.dx)
+    gamma = type(dt)(SDIRK_GAMMA)
+    r = dt / (dx * dx)
+    r_implicit = gamma * r
+    r_explicit = (type(dt)(1.0) - gamma) * r
+    margin = round_off_margin(c, dt)
+    free, first, last_free = initial_states(members, m, n_solve, h_dry, margin)
+    diag_left, rhs_left, diag_right, cyclic = boundary_coefficients(
+        members, c, m, n_solve, n, nu, h_dry, left_in_effect(c, t))
+    if free == 0 and rhs_left == zero:
+        return int(0)
+    periodic = int(0)
+    if is_periodic(c):
+        periodic = 1
+    iterations, first, last_free = active_set_solve(
+        members, m, n_solve, r_implicit, nu, h_dry, diag_left, rhs_left, diag_right, cyclic,
+        margin, first, last_free, periodic)
+    add_explicit_impulse(members, m, n_solve, r_explicit, nu, h_dry, diag_left, rhs_left,
+                         diag_right, cyclic, first, last_free, periodic)
+    free, first, last_free = initial_states(members, m, n_solve, h_dry, margin)
+    if free == 0 and rhs_left == zero:
+        return iterations
+    more, first, last_free = active_set_solve(
+        members, m, n_solve, r_implicit, nu, h_dry, diag_left, rhs_left, diag_right, cyclic,
+        margin, first, last_free, periodic)
+    return iterations + more
 
 
 @wp.func

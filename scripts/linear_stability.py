@@ -2,7 +2,8 @@
 without the viscous term (nu h^(3/2) u_x)_x: the solver against the dispersion relation of
 slumpwarp.theory.linear_stability.
 
-    python scripts/linear_stability.py        (prints the markdown table of docs/refailure.md)
+    python scripts/linear_stability.py [--viscous]   (prints the markdown tables of docs/refailure.md;
+                                                      --viscous: only the viscous ones)
 
 A steady uniform flow h0 = 1, u0 = Fr sqrt(h0) of a rate-dependent law (``pouliquen`` or
 ``mu_i``, glass-bead angles mu_1 = tan 20.9 deg, mu_2 = tan 32.76 deg, K = 1) on a periodic
@@ -13,7 +14,7 @@ the slope of arg h_k, over k). Friction scale S = x0 / (K h0) = 100: the length 
 depths, so one wavelength is 100 (k = 2 pi) or 200 (k = pi) depths. tests/test_linear_stability.py
 asserts the error at the finest grid and its convergence with measure_mode.
 
-Viscous check (viscous_lines, time_step_lines): measure_mode(viscosity=nu) gives the solver
+Viscous check (viscous_lines, time_step_lines, time_order_lines): measure_mode(viscosity=nu) gives the solver
 ClosureParameters(viscosity=nu) (with the law's parameters) and starts from omega(k; nu)'s mode.
 The solver's term is the theory's: kernels/viscosity.py adds (dt / dx^2) [D_{i+1/2} (u_{i+1} -
 u_i) - D_{i-1/2} (u_i - u_{i-1})] to h* u, D = nu h_f^(3/2), h_f the harmonic mean of the two
@@ -21,7 +22,14 @@ cells' depths, i.e. (nu h^m u_x)_x with m = 3/2 (the theory's default depth_expo
 uniform state the face mean only enters at second order in the amplitude, so the linearised
 term is nu h0^(3/2) u'_xx in both. Its "lock units" nu' = nu / (x0 (K g cos theta)^(1/2))
 (core/viscosity.py) are the theory module's scaled nu (the same formula): no conversion. The
-viscous step is one backward-Euler step (with the friction) per time step: first order in dt."""
+viscous step (with the friction) is the two-stage L-stable SDIRK2 per time step: second order in
+dt (time_step_lines, time_order_lines; it was one backward-Euler step, first order, before).
+time_order_lines takes the differences of the growth rate between successive halvings of the CFL
+number (the spatial error cancels in them) and fits also from t = FIT_FROM: the step is the
+viscous stage after Heun (a Lie splitting), whose eigenvectors differ from the exact ones by
+O(dt), so the exact initial mode carries an O(dt) part of the fast-decaying companion mode,
+which biases a fit over the first half time unit at first order (scripts/refailure.py prints
+viscous_lines and time_step_lines into docs/refailure.md, not time_order_lines)."""
 
 from __future__ import annotations
 
@@ -49,8 +57,11 @@ LIMITER_THETAS = (1.0, 1.3, 1.9)  # Numerics.limiter_theta: minmod, the default,
 #: nu (lock units) of the viscous check at pouliquen Fr = 1, k = 2 pi, where nu_c = 0.0724 (k_c = 2 pi):
 #: well inside the unstable band (k_c = 16.9), just inside (k_c = 6.87) and beyond it (k_c = 5.61)
 VISCOSITIES = (0.01, 0.06, 0.09)
-VISCOUS_GRIDS = (16, 32, 64, 128)
-CFLS = (0.45, 0.225, 0.1125)  # Numerics.cfl, halved twice: the viscous step's first-order time error
+VISCOUS_GRIDS = (16, 32, 64, 128, 256)
+CFLS = (0.45, 0.225, 0.1125, 0.05625)  # Numerics.cfl, halved three times: the time error's order
+#: the later fit window of time_order_lines: the companion mode (decaying at about F_u + nu k^2 = 8)
+#: that the split step's O(dt) change of the eigenvectors puts into the initial state has decayed
+FIT_FROM = 0.5
 
 
 @dataclass(frozen=True)
@@ -108,13 +119,14 @@ CASES = (ModeCase("pouliquen", 0.5), ModeCase("pouliquen", 0.8), ModeCase("pouli
 def measure_mode(case: ModeCase, cells_per_wavelength: int, amplitude: float = AMPLITUDE,
                  t_end: float = T_END, snapshots: int = SNAPSHOTS,
                  limiter_theta: float = Numerics().limiter_theta, viscosity: float = 0.0,
-                 cfl: float = Numerics().cfl) -> complex:
+                 cfl: float = Numerics().cfl, fit_from: float = 0.0) -> complex:
     """The measured frequency omega (Re: k times the phase speed, Im: the growth rate) of the
     mode on a grid of ``cells_per_wavelength`` cells (float64, CPU, default Numerics but for
     ``limiter_theta`` and ``cfl``). ``viscosity``: nu of the term (nu h^(3/2) u_x)_x, lock
     units, given to the solver (ClosureParameters.viscosity, with the law's parameters) and to
     the theory (the initial mode is omega(k; nu)'s eigenvector): the solver's lock units are the
-    theory's scaled units (both nu_SI / (x0 (K g cos theta)^(1/2)); core/viscosity.py)."""
+    theory's scaled units (both nu_SI / (x0 (K g cos theta)^(1/2)); core/viscosity.py).
+    ``fit_from``: the fits take the snapshots at t >= fit_from only (time_order_lines)."""
     cells_per_lock = cells_per_wavelength / case.wavelength
     if cells_per_lock != int(cells_per_lock):
         raise ValueError(f"cells_per_wavelength = {cells_per_wavelength} is not a whole number of cells "
@@ -133,6 +145,8 @@ def measure_mode(case: ModeCase, cells_per_wavelength: int, amplitude: float = A
                    snapshot_times=times)
     x = 0.5 * (faces[1:] + faces[:-1])
     projection = result.snapshots.h[0] @ np.exp(-1j * k * x)
+    fitted = times >= fit_from
+    times, projection = times[fitted], projection[fitted]
     growth = np.polyfit(times, np.log(np.abs(projection)), 1)[0]
     frequency = -np.polyfit(times, np.unwrap(np.angle(projection)), 1)[0]
     return complex(frequency, growth)
@@ -200,10 +214,10 @@ def viscous_lines(case: ModeCase = CASES[2], viscosities=VISCOSITIES, grids=VISC
     return lines
 
 
-def time_step_lines(case: ModeCase = CASES[2], viscosities=(0.0,) + VISCOSITIES, grids=(64, 128, 256),
+def time_step_lines(case: ModeCase = CASES[2], viscosities=(0.0,) + VISCOSITIES, grids=(32, 64, 128, 256),
                     cfls=CFLS) -> list[str]:
     """The growth rate's absolute error (measured - theory) against the time step (Numerics.cfl)
-    at each nu: the viscous step's backward Euler is first order in dt."""
+    at each nu, and relative to |Im omega|."""
     lines = ["| ν | cells/λ | growth-rate error at CFL " + " / ".join(f"{c:g}" for c in cfls)
              + " | relative |", "|---|---|---|---|"]
     for nu in viscosities:
@@ -212,6 +226,32 @@ def time_step_lines(case: ModeCase = CASES[2], viscosities=(0.0,) + VISCOSITIES,
             errors = [measure_mode(case, n, viscosity=nu, cfl=c).imag - omega.imag for c in cfls]
             lines.append(f"| {nu:g} | {n} | " + " / ".join(f"{e:+.2e}" for e in errors) + " | "
                          + " / ".join(f"{e / abs(omega.imag):+.2e}" for e in errors) + " |")
+    return lines
+
+
+def time_order(case: ModeCase, cells: int, viscosity: float, cfls=CFLS, fit_from: float = 0.0):
+    """(the growth rates at each CFL, the differences between successive halvings, the observed
+    order in dt: log2 of successive differences' ratios; the spatial error cancels in the
+    differences, so they are the time error's)."""
+    growth = np.array([measure_mode(case, cells, viscosity=viscosity, cfl=c, fit_from=fit_from).imag
+                       for c in cfls])
+    differences = growth[:-1] - growth[1:]
+    return growth, differences, np.log2(np.abs(differences[:-1] / differences[1:]))
+
+
+def time_order_lines(case: ModeCase = CASES[2], viscosities=(0.0,) + VISCOSITIES, grids=(64, 128, 256),
+                     cfls=CFLS, fit_froms=(0.0, FIT_FROM)) -> list[str]:
+    """The order in dt of the growth rate: the differences of the growth rate between successive
+    halvings of the CFL number and log2 of their ratios, with the fit over 0 <= t <= T_END and
+    over FIT_FROM <= t <= T_END."""
+    lines = ["| ν | cells/λ | fit from t = | growth-rate differences, CFL " + " / ".join(
+        f"{a:g}-{b:g}" for a, b in zip(cfls[:-1], cfls[1:])) + " | order in dt |", "|---|---|---|---|---|"]
+    for nu in viscosities:
+        for n in grids:
+            for t0 in fit_froms:
+                _, differences, order = time_order(case, n, nu, cfls, t0)
+                lines.append(f"| {nu:g} | {n} | {t0:g} | " + " / ".join(f"{d:+.2e}" for d in differences)
+                             + " | " + " / ".join(f"{p:.2f}" for p in order) + " |")
     return lines
 
 
@@ -251,12 +291,16 @@ def limiter_lines(case: ModeCase = CASES[2], grids=GRIDS[:3], thetas=LIMITER_THE
 
 
 if __name__ == "__main__":
-    print("\n".join(table_lines()))
-    print()
-    print("\n".join(limiter_lines()))
-    print()
-    print("\n".join(cutoff_lines()))
-    print()
+    import sys
+    if "--viscous" not in sys.argv[1:]:
+        print("\n".join(table_lines()))
+        print()
+        print("\n".join(limiter_lines()))
+        print()
+        print("\n".join(cutoff_lines()))
+        print()
     print("\n".join(viscous_lines()))
     print()
     print("\n".join(time_step_lines()))
+    print()
+    print("\n".join(time_order_lines()))

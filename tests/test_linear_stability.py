@@ -222,12 +222,14 @@ def test_solver_mu_i_and_a_longer_wave_match_the_dispersion_relation():
 
 def test_solver_growth_rate_with_viscosity_converges_and_changes_sign_at_the_cutoff():
     """The viscosity closure (ClosureParameters(viscosity=nu), lock units: the theory's nu), pouliquen
-    Fr = 1, k = 2 pi, where nu_c = 0.0724: nu = 0.01 (k_c = 16.9) within 2% of omega(k; nu) at 32
-    cells per wavelength (measured 1.7%) and 0.1% at 64 and 128 (0.008%, 0.03%); nu = 0.06 (k_c =
-    6.90 > k) grows and nu = 0.09 (k_c = 5.64 < k) decays at 32-128 cells, their errors falling from
-    64 to 128 to 256 (+2.1/+1.2/+0.6% and +3.1/+1.7/+0.8%) and halving with the time step at 128
-    (CFL 0.45 -> 0.225: ratios 2.2 and 2.1; the viscous step is backward Euler, first order in dt);
-    the phase speed within 0.2% at 64 cells."""
+    Fr = 1, k = 2 pi, where nu_c = 0.0724, CFL 0.45: nu = 0.01 (k_c = 16.9) within 2% of omega(k; nu)
+    at 32 cells per wavelength (measured 1.7%) and 0.1% at 64 and 128 (0.018%, 0.024%); nu = 0.06
+    (k_c = 6.90 > k) grows and nu = 0.09 (k_c = 5.64 < k) decays at 32-256 cells, within 0.5% at 64,
+    128 and 256 (measured +0.095/+0.21/+0.081% and +0.066/+0.17/+0.070%; with the backward-Euler
+    viscous step +2.1/+1.2/+0.6% and +3.1/+1.7/+0.8%), and at 32 below the theory by the
+    limiter's damping (measured -7.0% and -5.4%: -1.2e-2 absolute, the inviscid mode's -2.2e-2 is
+    of that size; backward Euler's positive first-order error had cancelled part of it: -3.3%,
+    +0.5%); the phase speed within 0.2% at 64 cells."""
     script = linear_stability()
     case = script.ModeCase("pouliquen", 1.0)
     flow = case.flow()
@@ -241,8 +243,27 @@ def test_solver_growth_rate_with_viscosity_converges_and_changes_sign_at_the_cut
         assert omega.imag * sign > 0
         measured = {n: script.measure_mode(case, n, viscosity=nu) for n in (32, 64, 128, 256)}
         assert all(m.imag * sign > 0 for m in measured.values())
-        growth = [abs(measured[n].imag - omega.imag) for n in (64, 128, 256)]
-        assert growth[0] > growth[1] > growth[2] and growth[2] < 0.01 * abs(omega.imag)
+        growth = {n: (m.imag - omega.imag) / abs(omega.imag) for n, m in measured.items()}
+        assert max(abs(growth[n]) for n in (64, 128, 256)) < 0.005, growth
+        assert -0.1 < growth[32] < 0
         assert abs(measured[64].real - omega.real) < 0.002 * omega.real
-        half_step = abs(script.measure_mode(case, 128, viscosity=nu, cfl=0.225).imag - omega.imag)
-        assert 1.7 < growth[1] / half_step < 2.6
+
+
+@pytest.mark.parametrize("nu", [0.06, 0.09])
+def test_solver_viscous_growth_rate_is_second_order_in_the_time_step(nu):
+    """The growth rate at 128 cells per wavelength at CFL 0.45, 0.225, 0.1125 (the spatial error
+    cancels in the differences of successive halvings, which are the time error's): the
+    differences fall by 4 (observed order in dt 1.7-2.3; measured 2.06 and 2.05, fitting from
+    t = 0.5, scripts/linear_stability.py's FIT_FROM) and are those of the inviscid step (within
+    10%: measured 2.29e-4 and 2.22e-4 against 2.26e-4 from CFL 0.45 to 0.225: Heun's), where the
+    backward-Euler viscous step's fell by 2 (orders 1.16, 1.08) and were 5 and 9 times as large
+    (1.10e-3, 1.99e-3). Fitting from t = 0 the order is lower (1.82, 1.73): the split step's O(dt)
+    change of the eigenvectors puts an O(dt) part of the fast-decaying companion mode into the
+    initial state."""
+    script = linear_stability()
+    case = script.ModeCase("pouliquen", 1.0)
+    cfls = script.CFLS[:3]
+    _, differences, order = script.time_order(case, 128, nu, cfls, script.FIT_FROM)
+    _, inviscid, _ = script.time_order(case, 128, 0.0, cfls, script.FIT_FROM)
+    assert np.all((order > 1.7) & (order < 2.3)), (order, differences)
+    np.testing.assert_allclose(differences, inviscid, rtol=0.1)

@@ -173,47 +173,80 @@ def linear_stability_lines() -> list[str]:
 
 
 VISCOUS_INTRO = (
-    "With ν (the viscosity closure, `ClosureParameters(viscosity=ν)`; docs/numerics.md 'Viscosity'):"
-    " the kernel (`slumpwarp/core/kernels/viscosity.py`) adds (Δt/Δx²)[D_{i+1/2}(u_{i+1} − u_i) −"
-    " D_{i−1/2}(u_i − u_{i−1})] to h* u with D = ν h_f^{3/2}, h_f the harmonic mean of the two cells'"
-    " depths: the theory's (ν h^m u_x)_x with m = 3/2 (its default `depth_exponent`); about the"
-    " uniform state the face mean enters only at second order in the amplitude, so both linearise to"
-    " ν h0^{3/2} u'_xx. The solver's lock units, ν' = ν/(x0 (K g cos θ)^{1/2}) (`core/viscosity.py`),"
-    " are the theory's scaled ν: no conversion. `measure_mode(viscosity=ν)` gives ν to both (the"
-    " law's closure parameters `.with_viscosity(ν)`) and starts from ω(k; ν)'s mode. `pouliquen`,"
-    " Fr = 1, k = 2π, where ν_c = F_u ((3/2) Fr − 1)/(k² h0^{1/2}) = 0.0724 puts k_c at k: ν = 0.01"
-    " well inside the unstable band, 0.06 just inside, 0.09 beyond (CFL 0.45; the table's columns"
-    " as above, k_c the cut-off at that ν):")
+    "With ν (the viscosity closure, `ClosureParameters(viscosity=ν)`; docs/numerics.md"
+    " 'Viscosity'): the kernel (`slumpwarp/core/kernels/viscosity.py`) integrates h* u_t ="
+    " (1/Δx²)[D_{i+1/2}(u_{i+1} − u_i) − D_{i−1/2}(u_i − u_{i−1})] with the friction over each"
+    " step after Heun's stage two, by the two-stage L-stable SDIRK2 (γ = 1 − 1/√2; until"
+    " 2026-12-22 one backward-Euler step, first order in Δt), with D = ν h_f^{3/2}, h_f the"
+    " harmonic mean of the two cells' depths: the theory's (ν h^m u_x)_x with m = 3/2 (its"
+    " default `depth_exponent`); about the uniform state the face mean enters only at second"
+    " order in the amplitude, so both linearise to ν h0^{3/2} u'_xx. The solver's lock units, ν'"
+    " = ν/(x0 (K g cos θ)^{1/2}) (`core/viscosity.py`), are the theory's scaled ν: no conversion."
+    " `measure_mode(viscosity=ν)` gives ν to both (the law's closure parameters"
+    " `.with_viscosity(ν)`) and starts from ω(k; ν)'s mode. `pouliquen`, Fr = 1, k = 2π, where"
+    " ν_c = F_u ((3/2) Fr − 1)/(k² h0^{1/2}) = 0.0724 puts k_c at k: ν = 0.01 well inside the"
+    " unstable band, 0.06 just inside, 0.09 beyond (CFL 0.45; the table's columns as above, k_c"
+    " the cut-off at that ν; `python scripts/linear_stability.py --viscous` prints this section's"
+    " tables):")
 VISCOUS_MIDDLE = (
-    "The sign changes at the cut-off as the theory says: from 32 cells per wavelength ν = 0.06 grows"
-    " (+0.165 to +0.174 against +0.171) and ν = 0.09 decays (−0.222 to −0.228 against −0.229); at 16"
-    " the limiter's damping (−3% of k √h0, as inviscid) makes the ν = 0.06 mode decay too. The phase"
-    " speed converges at second order (1.65–1.98 from 64 to 128) and is within 0.55% at 32 cells."
-    " The growth rate at ν = 0.01 behaves as the inviscid one (1.7% at 32, 0.008% / 0.03% at 64 /"
-    " 128). At ν = 0.06 and 0.09 a positive error of first order (orders 0.6–0.9 from 64 to 128)"
-    " takes over from the limiter's negative one between 32 and 64 cells (the two cancel at 32 for"
-    " ν = 0.09: 0.5%): the issue's 2% at ≥ 32 cells is missed at 32 for ν = 0.06 (3.3%, the limiter)"
-    " and at 64 for both (2.1%, 3.1%), met from 128 (1.2%, 1.7%). The error is the viscous step's"
-    " backward Euler, first order in Δt (Δt ∝ Δx at a fixed CFL): halving `Numerics.cfl` halves it"
-    " (growth-rate error, measured − theory, and relative to |Im ω|):")
+    "The sign changes at the cut-off as the theory says: from 32 cells per wavelength ν = 0.06"
+    " grows (+0.159 to +0.171 against +0.171) and ν = 0.09 decays (−0.229 to −0.242 against"
+    " −0.2295); at 16 the limiter's damping (−3% of k √h0, as inviscid) makes the ν = 0.06 mode"
+    " decay too. The phase speed converges at second order (1.99–2.01 from 64 to 256) and is"
+    " within 0.5% at 32 cells. From 64 cells per wavelength every viscous growth rate is within"
+    " 0.21% (ν = 0.06: +0.095% / +0.21% / +0.081% at 64 / 128 / 256; ν = 0.09: +0.066% / +0.17% /"
+    " +0.070%; ν = 0.01: −0.018% / +0.024% / +0.009%): the issue's 2% is met at 64 cells and"
+    " beyond for every ν. At 32 cells it is met for ν = 0.01 (1.7%) and missed for ν = 0.06"
+    " (−7.0%) and 0.09 (−5.4%): that error is the limiter's damping (−1.2 × 10⁻² absolute, −2 ×"
+    " 10⁻³ k √h0; the inviscid mode's is −2.2 × 10⁻², the inviscid 2.04% at 32 cells of the first"
+    " table), a large fraction of these small growth rates. With backward Euler its positive"
+    " first-order time error had cancelled part of it (−3.3% and +0.5% at 32 cells), and was"
+    " itself 2.1% and 3.1% at 64. Before and after, relative growth-rate error at CFL 0.45:")
+BACKWARD_EULER_COMPARISON = [  # measured with the commit before 11fb615 (one backward-Euler step) and after
+    "| ν | 32 cells/λ: backward Euler | SDIRK2 | 64: backward Euler | SDIRK2 | 128: backward Euler | SDIRK2 | 256: backward Euler | SDIRK2 |",
+    "|---|---|---|---|---|---|---|---|---|",
+    "| 0.01 | −1.66% | −1.68% | −0.0075% | −0.018% | +0.030% | +0.024% | +0.012% | +0.009% |",
+    "| 0.06 | −3.29% | −7.03% | +2.11% | +0.095% | +1.23% | +0.21% | +0.59% | +0.081% |",
+    "| 0.09 | +0.50% | −5.38% | +3.12% | +0.066% | +1.71% | +0.17% | +0.84% | +0.070% |",
+]
+VISCOUS_TIME_STEP = (
+    "The growth-rate error against the time step (`Numerics.cfl`; measured − theory, and relative"
+    " to |Im ω|):")
+VISCOUS_TIME_ORDER = (
+    "From 64 cells the time step matters about as much with ν as without: the growth rate changes"
+    " between CFL 0.45 and 0.05625 by 1.0–1.4 × 10⁻³ at 64 cells at every ν (inviscid 1.0 ×"
+    " 10⁻³), against 2.7 × 10⁻³ and 4.5 × 10⁻³ from 0.45 to 0.225 alone with backward Euler at ν"
+    " = 0.06 and 0.09; at 32 cells by 5 × 10⁻³ at ν = 0.06 and 0.09 (inviscid 1.2 × 10⁻³),"
+    " falling by 4 at each halving. The order in Δt, from the differences between successive"
+    " halvings of the CFL number (the spatial error cancels in them; `time_order_lines`), with"
+    " the fit over 0 ≤ t ≤ 2 and over 0.5 ≤ t ≤ 2 (`FIT_FROM`):")
 VISCOUS_END = (
-    "At 128 and 256 cells the ν = 0.06 and 0.09 errors halve with each halving of the CFL (ratios"
-    " 1.95–2.19) and with the refinement at a fixed CFL (2.04–2.08 from 128 to 256); at CFL 0.225"
-    " every viscous growth rate is within 1.2% from 64 cells, at 0.1125 within 0.4%. Inviscid the"
-    " time step hardly matters (within 0.16% at 64 cells at every CFL). The relative error is large"
-    " only because the growth rate is small near the cut-off: the absolute error is at most"
-    " 1.1 × 10⁻³ k √h0 from 32 cells. With the time error made small (CFL 0.1125) 64 cells are"
-    " within 0.3%, so a second-order viscous step would be expected to meet 2% at 64 cells at CFL"
-    " 0.45 (not tried). `tests/test_linear_stability.py` asserts, with"
-    " ν, 2% at 32 cells and 0.1% at 64 / 128 for ν = 0.01, the sign at ν = 0.06 and 0.09 on 32–256"
-    " cells, their errors falling 64 → 128 → 256 and halving with the CFL at 128 cells.")
+    "Fitted from t = 0.5 every growth rate is second order in Δt (orders 1.96–2.12), and from 128"
+    " cells its differences are Heun's inviscid ones to 3% (22% at 64; at 128 cells 2.29 × 10⁻⁴"
+    " and 2.22 × 10⁻⁴ at ν = 0.06 and 0.09 against 2.26 × 10⁻⁴ from CFL 0.45 to 0.225). Backward"
+    " Euler's were first order at ν = 0.06 and 0.09 (orders 1.02–1.16 with either fit) and 5 and"
+    " 9 times as large at 128 cells (1.10 × 10⁻³, 1.99 × 10⁻³ from 0.45 to 0.225, fitted from"
+    " 0.5). Fitted from t = 0 the order falls to 1.4–1.8 at ν = 0.06 and 0.09 from 128 cells: the"
+    " step is the viscous stage after Heun (a Lie splitting), whose propagator is conjugate by"
+    " half a viscous step to the symmetric (Strang) one, so its eigenvalues -- the growth rates"
+    " -- are second order but its eigenvectors move by O(Δt); the exact mode the run starts from"
+    " then carries an O(Δt) part of the companion mode, which decays at about F_u + ν k² ≈ 8 and"
+    " biases a fit that includes the first half time unit (at 256 cells, ν = 0.06, CFL 0.45:"
+    " +1.39 × 10⁻⁴ fitted from 0, +0.97 × 10⁻⁴ from 0.5). `tests/test_linear_stability.py`"
+    " asserts, with ν: 2% at 32 cells and 0.1% at 64 / 128 for ν = 0.01; for ν = 0.06 and 0.09"
+    " the sign on 32–256 cells, 0.5% at 64, 128 and 256, a negative error within 10% at 32, the"
+    " phase speed within 0.2% at 64; and at 128 cells, fitted from t = 0.5, the order in Δt"
+    " within 1.7–2.3 over CFL 0.45 / 0.225 / 0.1125 and the differences within 10% of the"
+    " inviscid ones (`test_solver_viscous_growth_rate_is_second_order_in_the_time_step`).")
 
 
 def linear_stability_viscous_lines(linear_stability) -> list[str]:
     """The viscous part of the linear-growth section (scripts/linear_stability.py's viscous_lines,
-    time_step_lines)."""
+    time_step_lines, time_order_lines; the backward-Euler column of the before/after table is a
+    constant: that step is no longer in the code)."""
     return [VISCOUS_INTRO, "", *linear_stability.viscous_lines(), "", VISCOUS_MIDDLE, "",
-            *linear_stability.time_step_lines(), "", VISCOUS_END]
+            *BACKWARD_EULER_COMPARISON, "", VISCOUS_TIME_STEP, "", *linear_stability.time_step_lines(), "",
+            VISCOUS_TIME_ORDER, "", *linear_stability.time_order_lines(), "", VISCOUS_END]
 
 
 def retrogressive_lines() -> list[str]:

@@ -90,11 +90,13 @@ def test_no_wave_without_a_held_layer(law):
 
 
 def test_the_solver_front_runs_at_the_wave_speed(law):
-    """nu = 0.03: the front's speed over t = 8 ... 16 within 0.3 % of c(nu) at 40 cells per lock
-    (docs/refailure.md: -0.14 %), its error falling by more than 3 from 20 to 40 (order about
-    1.9 there), and the flow behind at h_- within 0.05 %."""
+    """nu = 0.03: the front's speed over t = 8 ... 16 within 0.05 % of c(nu) at 40 cells per lock
+    (docs/refailure.md, with the viscous step's SDIRK2: -0.0039 % at 40, -0.26 % at 20; the error
+    changes sign between 40 and 80, so the order 6.1 from 20 to 40 is partly a cancellation; with
+    backward Euler -0.14 % at 40, which the bound rejects), its error falling by more than 3 from
+    20 to 40, and the flow behind at h_- within 0.01 % (measured -5.9e-6; backward Euler -1.9e-4)."""
     wave = theory.retrogressive_wave(law, 1.0, 0.03)
     coarse, fine = (script.measure(n, 0.03, wave) for n in (20, 40))
     error_coarse, error_fine = (abs(r["speed"] / wave.speed - 1) for r in (coarse, fine))
-    assert error_fine < 3e-3 and error_coarse > 3 * error_fine
-    assert abs(fine["flow_depth"] / wave.flow_depth - 1) < 5e-4
+    assert error_fine < 5e-4 and error_coarse > 3 * error_fine
+    assert abs(fine["flow_depth"] / wave.flow_depth - 1) < 1e-4

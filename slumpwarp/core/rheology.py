@@ -119,9 +119,11 @@ class Rheology:
     moving region is not a refailure; ``refailure_min_discharge``: a deposited cell that moves
     counts as remobilised (a refailure or a surge) only with |q| above this (in h0 (K g cos
     theta h0)^(1/2)); slower, it creeps and stays deposited. 0: any q != 0. Above 0 it sets
-    apart the slow stick-slip of a deposit at its Coulomb bound, a grid-scale creep whose events
-    multiply under refinement (docs/refailure.md); the solution and the front's arrest do not
-    change; ``track_refailure``: keep the per-cell rest/motion
+    apart creep (a Coulomb deposit at its bound creeps at |q| ~ 1e-6 in grid-scale stick-slip);
+    creep then no longer restarts a cell's rest clock either, so with static_dynamic and
+    hysteresis the count of strong remobilisations can rise (docs/numerics.md, "How strong
+    are the refailures"). The solution and the front's arrest do not change;
+    ``track_refailure``: keep the per-cell rest/motion
     bookkeeping (two (member, cell) arrays) that refailure detection needs;
     ``mu_i_cutoff``: I / (I0 + I) below which mu(I) is taken as mu_s (so a marginal
     deposit arrests instead of creeping at I ~ 1e-10; see physics.mu_i_friction);

@@ -220,7 +220,8 @@ def solve_points(case: SlumpCase, points: list[Point], member_index: np.ndarray,
               "runout_cm": r.runout * cm, "runout_first_arrest_cm": r.runout_first_arrest * cm,
               "extension_cm": r.runout_extension * cm, "t_first_arrest_s": r.t_first_arrest * T,
               "t_refailure_s": r.t_refailure * T, "x_refailure_cm": r.x_refailure * cm,
-              "t_stop_s": r.t_stop * T, "h_inf": r.h_inf, "mass_left": r.mass_left,
+              "t_stop_s": r.t_stop * T, "t_bulk_stop_s": r.t_bulk_stop * T, "t_max_s": members.t_max * T,
+              "h_inf": r.h_inf, "mass_left": r.mass_left,
               "status": r.status, "reason": r.reason, "limit_cause": causes, "steps": r.steps}
     records = []
     for j, p in enumerate(points):
@@ -296,7 +297,19 @@ def point_statistics(record: dict) -> dict:
             "extended": int(np.sum(finite > 0)), "runout_median_cm": float(np.median(runout)), "no_first_arrest": int(n - finite.size),
             "left_chute": int(np.sum(status == Status.LEFT_CHUTE)),
             "failed": int(np.sum(status == Status.FAILED)),
-            "limit": [int(np.sum(causes == c)) for c in range(len(LIMIT_CAUSES))]}
+            "limit": [int(np.sum(causes == c)) for c in range(len(LIMIT_CAUSES))],
+            "creeping": _creeping(m, causes, order)}
+
+
+def _creeping(m: dict, causes: np.ndarray, order: np.ndarray) -> int | None:
+    """Of the members at the time limit with no bed cause, how many had no discharge above
+    stop_discharge (t_bulk_stop) over the second half of their time limit: only creep was
+    left (None for records written before t_bulk_stop was recorded)."""
+    if "t_bulk_stop_s" not in m:
+        return None
+    bulk = _array(m["t_bulk_stop_s"])[order]
+    t_max = _array(m["t_max_s"])[order]
+    return int(np.sum((causes == 2) & (bulk <= 0.5 * t_max)))
 
 
 LIMIT_SHORT = ("mean", "end", "none")  # LIMIT_CAUSES, abbreviated for the tables
@@ -310,11 +323,13 @@ def table_lines(records: list[dict]) -> list[str]:
     """The markdown table, one row per point and grid."""
     lines = ["| σ [°] | ℓ [cm] | law | ν' | cells/lock | cells/ℓmin | members | P(refail) [95% CI] |"
              " refailures/member (max) | surges/member | extension mean [cm] [95% CI] |"
-             " extension 10/50/90% [cm] | extended | runout median [m] | time limit (mean/end/none) |",
+             " extension 10/50/90% [cm] | extended | runout median [m] | time limit (mean/end/none; of none,"
+             " creeping: no discharge above stop_discharge over the second half) |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for rec in sorted(records, key=_record_order):
         s = point_statistics(rec)
         q = s["extension_quantiles_cm"]
+        creep = "" if s["creeping"] is None else f" ({s['creeping']} creeping)"
         lines.append(
             f"| {rec['sigma_deg']:g} | {rec['length_cm']:g} | {rec['law']} | {rec['viscosity']:.3g} |"
             f" {rec['cells_per_lock']} | {rec['cells_per_smallest_scale']:.2g} | {s['members']} |"
@@ -322,7 +337,7 @@ def table_lines(records: list[dict]) -> list[str]:
             f" {s['refailures_mean']:.2f} ({s['refailures_max']}) | {s['surges_mean']:.2f} |"
             f" {s['extension_mean_cm']:.2f} {_interval(*s['extension_interval_cm'], 2)} |"
             f" {' / '.join(f'{v:.2f}' for v in q)} | {s['extended']} | {s['runout_median_cm'] / 100:.2f} |"
-            f" {'/'.join(str(c) for c in s['limit'])} |")
+            f" {'/'.join(str(c) for c in s['limit'])}{creep} |")
     return lines
 
 

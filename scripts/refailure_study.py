@@ -220,7 +220,8 @@ def solve_points(case: SlumpCase, points: list[Point], member_index: np.ndarray,
               "runout_cm": r.runout * cm, "runout_first_arrest_cm": r.runout_first_arrest * cm,
               "extension_cm": r.runout_extension * cm, "t_first_arrest_s": r.t_first_arrest * T,
               "t_refailure_s": r.t_refailure * T, "x_refailure_cm": r.x_refailure * cm,
-              "t_stop_s": r.t_stop * T, "t_bulk_stop_s": r.t_bulk_stop * T, "t_max_s": members.t_max * T,
+              "t_stop_s": r.t_stop * T, "t_last_discharge_s": solver.member_state.t_bulk_stop.numpy() * T,
+              "t_max_s": members.t_max * T,
               "h_inf": r.h_inf, "mass_left": r.mass_left,
               "status": r.status, "reason": r.reason, "limit_cause": causes, "steps": r.steps}
     records = []
@@ -303,11 +304,12 @@ def point_statistics(record: dict) -> dict:
 
 def _creeping(m: dict, causes: np.ndarray, order: np.ndarray) -> int | None:
     """Of the members at the time limit with no bed cause, how many had no discharge above
-    stop_discharge (t_bulk_stop) over the second half of their time limit: only creep was
-    left (None for records written before t_bulk_stop was recorded)."""
-    if "t_bulk_stop_s" not in m:
+    stop_discharge over the second half of their time limit (the solver's t_bulk_stop record,
+    which the results give only for members that stopped): only creep was left (None for
+    records written before it was recorded)."""
+    if "t_last_discharge_s" not in m:
         return None
-    bulk = _array(m["t_bulk_stop_s"])[order]
+    bulk = _array(m["t_last_discharge_s"])[order]
     t_max = _array(m["t_max_s"])[order]
     return int(np.sum((causes == 2) & (bulk <= 0.5 * t_max)))
 

@@ -544,11 +544,9 @@ def viscous_cell_result(members: Members, m: int, i: int, h_dry: Any):
     free cell's last iterate moves against its friction)."""
     h_new = work(members, m, ROW_DEPTH, i, h_dry)
     q_new = h_dry - h_dry
-    state = work(members, m, ROW_STATE, i, h_dry)
-    if h_new > h_dry and state != q_new:
-        u = work(members, m, ROW_VELOCITY, i, h_dry)
-        if u * state > q_new:
-            q_new = h_new * u
+    u = stage_velocity(members, m, i, h_dry)
+    if u != q_new:
+        q_new = h_new * u
     return h_new, q_new
 
 

@@ -34,6 +34,12 @@ def observed(values):
     return p, float(c + (c - b) / (2 ** p - 1))
 
 
+def triple_orders(values) -> list[float]:
+    """observed's order of every triple of successive grids, from the coarsest (NaN: not
+    monotone)."""
+    return [observed(values[:j + 3])[0] for j in range(len(values) - 2)]
+
+
 def run_resolution(n: int, eps):
     t0 = time.perf_counter()
     r = solve(MemberParameters.from_eps(eps), Numerics(cells_per_lock=n), device="cpu")
@@ -84,9 +90,8 @@ def main():
                 p_prev, limit_prev = observed(values[:-1])
                 if np.isfinite(p) and np.isfinite(p_prev):
                     error = f" ± {abs(limit - limit_prev):.1g} (the previous triple's limit {limit_prev:.5g})"
-            triples = ", ".join(f"{orders:.2f}" if np.isfinite(orders) else "n/m"
-                                for orders in (observed(values[:j + 3])[0]
-                                               for j in range(len(values) - 2)))
+            triples = ", ".join(f"{order:.2f}" if np.isfinite(order) else "n/m"
+                                for order in triple_orders(values))
             lines.append(f"- {name}: observed order {p:.2f}, Richardson limit {limit:.5g}{error}, "
                          f"finest − limit = {values[-1] - limit:.2g}; orders on every triple "
                          f"from the coarsest: {triples}")

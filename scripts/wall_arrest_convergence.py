@@ -12,12 +12,17 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import sys
 import time
 
 import numpy as np
 
 from slumpwarp import MemberParameters, Numerics
 from slumpwarp.core.solver import SlumpSolver
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from validation import triple_orders  # noqa: E402  (validation.md's order of a grid triple)
 
 
 def wall_arrest_times(eps: np.ndarray, cells: int, precision: str, device: str) -> np.ndarray:
@@ -26,14 +31,6 @@ def wall_arrest_times(eps: np.ndarray, cells: int, precision: str, device: str) 
                          Numerics(cells_per_lock=cells, precision=precision), device)
     solver.run()
     return solver.member_state.t_wall_arrest.numpy()
-
-
-def orders(values: np.ndarray) -> list[float]:
-    """The observed order of each triple of successive grids (NaN where not monotone)."""
-    d = np.diff(values)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        p = np.log2(d[:-1] / d[1:])
-    return [float(x) if d[j] * d[j + 1] > 0 else float("nan") for j, x in enumerate(p)]
 
 
 def main() -> None:
@@ -54,7 +51,7 @@ def main() -> None:
     table = np.array(rows)
     result = {"eps": args.eps, "cells": args.cells, "precision": args.precision,
               "device": args.device, "t_wall_eps2": table.tolist(),
-              "orders": [orders(table[:, k]) for k in range(eps.size)]}
+              "orders": [triple_orders(table[:, k]) for k in range(eps.size)]}
     for e, p in zip(args.eps, result["orders"]):
         print(f"eps = {e}: orders " + ", ".join(f"{x:.2f}" for x in p))
     if args.json:

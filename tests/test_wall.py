@@ -2,6 +2,10 @@
 generalized minmod slope, and what they change: a wedge at the Coulomb bound holds or fails
 in every cell, the wall cell included, and the wall-arrest time converges."""
 
+import importlib
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 import warp as wp
@@ -10,6 +14,9 @@ from slumpwarp import MemberParameters, Numerics, Status, solve
 from slumpwarp.bench.numpy_baseline import _limited_slope
 from slumpwarp.core import kernels, physics
 from slumpwarp.core.solver import SlumpSolver
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+wall_arrest_convergence = importlib.import_module("wall_arrest_convergence")
 
 
 @wp.kernel
@@ -159,15 +166,10 @@ def test_wall_arrest_time_converges():
 
 
 def _wall_arrest_times(eps, cells, precision):
-    """t_wall_arrest of the members eps at each grid, shape (grid, member); each run ends soon
-    after the wall cell stopped (t_max = 1.75 / eps^2)."""
-    times = []
-    for n in cells:
-        solver = SlumpSolver(MemberParameters.from_eps(eps, t_max=1.75 / eps ** 2),
-                             Numerics(cells_per_lock=n, precision=precision), "cpu")
-        solver.run()
-        times.append(solver.member_state.t_wall_arrest.numpy())
-    return np.array(times)
+    """t_wall_arrest of the members eps at each grid, shape (grid, member), as
+    scripts/wall_arrest_convergence.py solves them."""
+    return np.array([wall_arrest_convergence.wall_arrest_times(eps, n, precision, "cpu")
+                     for n in cells])
 
 
 def test_wall_arrest_time_converges_at_first_order_inside_the_step():
